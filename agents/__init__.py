@@ -1,0 +1,1 @@
+"""Agents that act in the benchmark: the VSGM agent and its baselines."""

@@ -1,0 +1,1 @@
+"""The ManiSkill household world: object catalog, procedural geometry, SAPIEN builders."""

@@ -1,0 +1,1 @@
+"""ALFRED's seven task types (goal conditions, sampler, expert, language)."""

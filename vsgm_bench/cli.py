@@ -1,0 +1,113 @@
+"""The ``vsgm-bench`` command line.
+
+Sub-commands are grouped by what they act on; ``vsgm-bench assets ...`` regenerates, checks and
+shows the asset library. Errors a user can cause (a bad path, a missing file) print one line and
+exit non-zero; they never end in a traceback.
+"""
+
+from __future__ import annotations
+
+import filecmp
+import tempfile
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+app = typer.Typer(help="vsgm-bench: ALFRED-style household benchmark on ManiSkill 3 / SAPIEN.",
+                  no_args_is_help=True, pretty_exceptions_enable=False)
+assets_app = typer.Typer(help="Build, check and show the household asset library.", no_args_is_help=True)
+app.add_typer(assets_app, name="assets")
+
+
+def fail(message: str) -> None:
+    """Prints a one-line error and exits with status 2."""
+    typer.echo(f"error: {message}", err=True)
+    raise typer.Exit(code=2)
+
+
+def _default_meshes_dir() -> Path:
+    from vsgm_bench.envs.objects import meshes_dir
+
+    return meshes_dir()
+
+
+def _writable_dir(path: Path) -> Path:
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / ".vsgm-write-test"
+        probe.touch()
+        probe.unlink()
+    except OSError as err:
+        fail(f"cannot write to {path}: {err.strerror}")
+    return path
+
+
+@assets_app.command("build")
+def assets_build(out: Optional[Path] = typer.Option(None, help="Output folder (default: the package's assets/meshes).")) -> None:
+    """Regenerates every mesh of the catalog, deterministically."""
+    from vsgm_bench.envs.catalog import load_catalog
+    from vsgm_bench.envs.geometry import build_assets
+
+    target = _writable_dir(out or _default_meshes_dir())
+    manifest = build_assets(load_catalog(), target)
+    files = sum(1 for _ in target.glob("*.obj"))
+    typer.echo(f"built {len(manifest)} classes, {files} mesh files in {target}")
+
+
+def stale_asset_files(reference: Path) -> list[str]:
+    """Files under ``reference`` that differ from a fresh build (missing, extra or changed)."""
+    from vsgm_bench.envs.catalog import load_catalog
+    from vsgm_bench.envs.geometry import build_assets
+
+    with tempfile.TemporaryDirectory() as tmp:
+        fresh = Path(tmp)
+        build_assets(load_catalog(), fresh)
+        names = sorted({p.name for p in fresh.iterdir()} | {p.name for p in reference.iterdir() if p.is_file()})
+        return [n for n in names if not ((reference / n).exists() and (fresh / n).exists()
+                                         and filecmp.cmp(reference / n, fresh / n, shallow=False))]
+
+
+@assets_app.command("check")
+def assets_check(path: Optional[Path] = typer.Option(None, help="Mesh folder to check (default: the package's).")) -> None:
+    """Checks that the committed meshes equal a fresh build of the catalog."""
+    reference = path or _default_meshes_dir()
+    if not reference.is_dir():
+        fail(f"{reference} is not a folder")
+    stale = stale_asset_files(reference)
+    if stale:
+        fail(f"{len(stale)} mesh files differ from a fresh build (run `vsgm-bench assets build`): {', '.join(stale[:5])}")
+    typer.echo(f"{reference}: up to date with the catalog")
+
+
+@assets_app.command("sheet")
+def assets_sheet(out: Path = typer.Option(Path("docs/contact_sheet.png"), help="PNG to write."),
+                 columns: int = typer.Option(10, min=1, help="Tiles per row."),
+                 tile: int = typer.Option(256, min=64, max=1024, help="Tile side in pixels.")) -> None:
+    """Renders every class (and its visible states) through SAPIEN into one PNG."""
+    from vsgm_bench.contact_sheet import render_contact_sheet
+    from vsgm_bench.runtime import configure_threads
+
+    configure_threads()
+    if out.suffix.lower() != ".png":
+        fail(f"{out} must end in .png")
+    _writable_dir(out.parent)
+    render_contact_sheet(out, columns=columns, tile=tile)
+    typer.echo(f"wrote {out}")
+
+
+@assets_app.command("list")
+def assets_list() -> None:
+    """Lists the catalog's classes by kind, with their affordances."""
+    from vsgm_bench.envs.catalog import KINDS, load_catalog
+
+    catalog = load_catalog()
+    for kind in KINDS:
+        names = catalog.names(kind)
+        typer.echo(f"{kind} ({len(names)}):")
+        for name in names:
+            typer.echo(f"  {name:15s} {', '.join(sorted(catalog[name].affordances))}")
+
+
+if __name__ == "__main__":
+    app()
