@@ -1,0 +1,111 @@
+"""ALFRED's 13 low-level actions, the navigation grid moves, and interaction-mask resolution.
+
+The index order is the benchmark's action space: ``Discrete(13)`` over ``ACTIONS``. Navigation
+follows ALFRED's constants (0.25 m steps, 90° turns, 15° camera pitch within AI2-THOR's
+[-30°, 60°]); an interaction's mask is resolved to one object as ALFRED's ``ThorEnv.va_interact``
+does: IoU of the mask with each instance under it, best first, the held object dropped, objects
+that afford no interaction pruned.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+
+ACTIONS = ("Stop", "MoveAhead", "RotateLeft", "RotateRight", "LookUp", "LookDown", "PickupObject",
+           "PutObject", "OpenObject", "CloseObject", "ToggleObjectOn", "ToggleObjectOff", "SliceObject")
+"""ALFRED's low-level actions in the benchmark's index order."""
+
+
+class Action(IntEnum):
+    """Index of each action in ``ACTIONS``."""
+
+    Stop = 0
+    MoveAhead = 1
+    RotateLeft = 2
+    RotateRight = 3
+    LookUp = 4
+    LookDown = 5
+    PickupObject = 6
+    PutObject = 7
+    OpenObject = 8
+    CloseObject = 9
+    ToggleObjectOn = 10
+    ToggleObjectOff = 11
+    SliceObject = 12
+
+    @property
+    def interactive(self) -> bool:
+        """ALFRED's ``has_interaction``: everything but Stop, moves, turns and looks."""
+        return self >= Action.PickupObject
+
+
+HORIZON_STEP = 15.0
+"""Degrees per LookUp/LookDown (ALFRED's AGENT_HORIZON_ADJ)."""
+
+INTERACTION_DISTANCE = 1.5
+"""ALFRED's VISIBILITY_DISTANCE: an object farther than this from the camera cannot be acted on."""
+
+HEADINGS = ((1, 0), (0, 1), (-1, 0), (0, -1))
+"""Grid step of MoveAhead for headings 0..3 (yaw 0°, 90°, 180°, 270°; yaw turns left)."""
+
+
+@dataclass
+class NavState:
+    """The robot's pose on the grid: cell (i, j), heading 0..3 and camera horizon in degrees."""
+
+    i: int
+    j: int
+    heading: int
+    horizon: float = 30.0
+
+    @property
+    def yaw(self) -> float:
+        return self.heading * np.pi / 2
+
+
+def validate_action(action, mask_shape: tuple[int, int]) -> tuple[Action, np.ndarray | None]:
+    """Checks a raw action, raising ValueError that names what is wrong.
+
+    Accepts ``{"action": int, "mask": (H, W) bool/integer array}``; the mask may be omitted or None
+    for non-interactive actions. Returns the action and the mask as a bool array.
+    """
+    if not isinstance(action, dict) or "action" not in action:
+        raise ValueError(f"action must be a dict with keys 'action' and 'mask', got {type(action).__name__}")
+    raw_id = np.asarray(action["action"])
+    if raw_id.shape != () or not np.issubdtype(raw_id.dtype, np.integer):
+        raise ValueError(f"action['action'] must be an integer id in [0, {len(ACTIONS)}), got {action['action']!r}")
+    if not 0 <= int(raw_id) < len(ACTIONS):
+        raise ValueError(f"unknown action id {int(raw_id)}; valid ids are 0..{len(ACTIONS) - 1} ({', '.join(ACTIONS)})")
+    act = Action(int(raw_id))
+    mask = action.get("mask")
+    if mask is None:
+        if act.interactive:
+            raise ValueError(f"{act.name} needs an interaction mask of shape {mask_shape}")
+        return act, None
+    mask = np.asarray(mask)
+    if mask.shape != tuple(mask_shape):
+        raise ValueError(f"mask has shape {mask.shape}, expected {tuple(mask_shape)}")
+    if np.issubdtype(mask.dtype, np.floating):
+        if np.isnan(mask).any():
+            raise ValueError("mask contains NaN")
+        raise ValueError(f"mask dtype must be bool or integer 0/1, got {mask.dtype}")
+    if not (mask.dtype == bool or np.issubdtype(mask.dtype, np.integer)):
+        raise ValueError(f"mask dtype must be bool or integer 0/1, got {mask.dtype}")
+    if mask.dtype != bool and ((mask < 0) | (mask > 1)).any():
+        raise ValueError("an integer mask must contain only 0 and 1")
+    return act, mask.astype(bool)
+
+
+def rank_instances(mask: np.ndarray, segmentation: np.ndarray) -> list[int]:
+    """Instance ids under the mask, sorted by IoU with the mask, best first (ALFRED's va_interact)."""
+    under = segmentation[mask]
+    if under.size == 0:
+        return []
+    ids, inter = np.unique(under, return_counts=True)
+    sizes = np.bincount(segmentation.ravel(), minlength=int(ids.max()) + 1)[ids]
+    iou = inter / (sizes + mask.sum() - inter)
+    order = np.argsort(-iou, kind="stable")
+    return [int(ids[k]) for k in order if ids[k] != 0]

@@ -1,0 +1,450 @@
+"""The household's object state: what each object is, where it is, and what ALFRED's actions do.
+
+``HouseholdWorld`` owns every object of a built floor plan (furniture, appliances, and a pool of
+small objects that episodes place or park) and keeps AI2-THOR's state for each: the flags of the
+23-d attribute vector, temperature, and which receptacle it is in. Its action methods implement
+AI2-THOR's preconditions and effects on the SAPIEN scene; each returns an ``ActionResult``, and a
+failed action changes nothing. Task code reads the state (``objects``, ``contents``, the
+``heated``/``cooled``/``cleaned`` sets kept as ALFRED's ThorEnv wrapper does); it never touches
+the rendering.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import sapien
+
+from vsgm_bench.envs.catalog import Catalog, ObjectClass
+from vsgm_bench.envs.objects import StateMaterials, load_manifest
+
+PARK_Z = -5.0
+"""Height at which objects that are not in the episode wait, hidden and without collisions."""
+
+SETTLE_STEPS = 25
+"""Physics substeps run after an interaction (0.25 s at 100 Hz), so put objects come to rest."""
+
+FLAGS = ("visible", "isToggled", "isBroken", "isFilledWithLiquid", "isDirty", "isUsedUp", "isCooked",
+         "isSliced", "isOpen", "isPickedUp", "isMoving")
+
+
+@dataclass(frozen=True)
+class ActionResult:
+    """Outcome of one action: AI2-THOR's lastActionSuccess and errorMessage."""
+
+    success: bool
+    error: str = ""
+    target: str | None = None
+    """Object id the action acted on, when it resolved one."""
+
+
+@dataclass
+class WorldObject:
+    """One object of the floor plan and its AI2-THOR state."""
+
+    object_id: str
+    cls: ObjectClass
+    name: str
+    instance_id: int
+    entity: Any
+    """ManiSkill Actor (rigid) or Articulation."""
+    materials: StateMaterials
+    fixed: bool
+    host: str | None = None
+    """Object id of the furniture a mounted item stands on (a faucet's sink)."""
+    flags: dict[str, bool] = field(default_factory=lambda: {f: False for f in FLAGS})
+    temperature: str = "RoomTemp"
+    parent: str | None = None
+    """Object id of the receptacle it is in or on."""
+    active: bool = True
+    """False for pool objects parked out of the episode, and for objects that were sliced."""
+    pieces: tuple[str, ...] = ()
+    """Object ids of the slices this object turns into."""
+    light: Any = None
+    """The point light of a lamp."""
+    water: Any = None
+    """The render-only water stream of a faucet."""
+
+    @property
+    def articulated(self) -> bool:
+        return self.cls.articulated
+
+    def pose(self) -> sapien.Pose:
+        return self.entity.pose.sp
+
+    def link_pose(self, link: str) -> sapien.Pose:
+        if not self.articulated:
+            return self.pose()
+        return self.entity.links_map[link].pose.sp
+
+    def world_aabb(self) -> np.ndarray:
+        """(2, 3) world bounds of the object's visuals in its current pose (joints closed)."""
+        low, high = np.asarray(load_manifest()[self.cls.name]["bounds"])
+        corners = np.array([[x, y, z] for x in (low[0], high[0]) for y in (low[1], high[1]) for z in (low[2], high[2])])
+        matrix = self.pose().to_transformation_matrix()
+        world = corners @ matrix[:3, :3].T + matrix[:3, 3]
+        return np.stack([world.min(axis=0), world.max(axis=0)])
+
+    def distance_to(self, point: np.ndarray) -> float:
+        box = self.world_aabb()
+        return float(np.linalg.norm(np.maximum(np.maximum(box[0] - point, point - box[1]), 0.0)))
+
+    @property
+    def interactable(self) -> bool:
+        """ALFRED's ``prune_by_any_interaction``: pickupable, receptacle, openable, toggleable or sliceable."""
+        return bool(self.cls.affordances & {"pickupable", "receptacle", "openable", "toggleable", "sliceable"})
+
+    def attributes(self, catalog: Catalog) -> np.ndarray:
+        """The VSGM paper's 23-d attribute vector of this object now."""
+        return catalog.attribute_vector(self.cls.name, self.flags)
+
+
+def _rigid_body(entity) -> sapien.physx.PhysxRigidBodyComponent:
+    return entity._bodies[0]
+
+
+def set_collisions(entity, enabled: bool) -> None:
+    """Turns every collision shape of a rigid actor on or off (held and parked objects collide with nothing)."""
+    for shape in _rigid_body(entity).get_collision_shapes():
+        shape.set_collision_groups([1, 1, 0, 0] if enabled else [0, 0, 0, 0])
+
+
+def set_kinematic(entity, kinematic: bool) -> None:
+    body = _rigid_body(entity)
+    body.kinematic = kinematic
+    if not kinematic:
+        body.wake_up()
+
+
+def set_visible(entity, visible: bool) -> None:
+    for obj in entity._objs:
+        obj.find_component_by_type(sapien.render.RenderBodyComponent).visibility = 1.0 if visible else 0.0
+
+
+class HouseholdWorld:
+    """All objects of one built floor plan, with AI2-THOR's semantics for ALFRED's actions."""
+
+    def __init__(self, catalog: Catalog, scene):
+        self.catalog = catalog
+        self.scene = scene
+        self.objects: dict[str, WorldObject] = {}
+        self.held: str | None = None
+        self.heated: set[str] = set()
+        self.cooled: set[str] = set()
+        self.cleaned: set[str] = set()
+        self._held_offsets: dict[str, sapien.Pose] = {}
+
+    # ------------------------------------------------------------------ registry
+    def add(self, obj: WorldObject) -> WorldObject:
+        self.objects[obj.object_id] = obj
+        return obj
+
+    def active(self) -> list[WorldObject]:
+        return [o for o in self.objects.values() if o.active]
+
+    def by_class(self, cls: str) -> list[WorldObject]:
+        return [o for o in self.active() if o.cls.name == cls]
+
+    def contents(self, receptacle_id: str) -> list[WorldObject]:
+        """Objects directly in or on a receptacle (AI2-THOR's receptacleObjectIds)."""
+        return [o for o in self.active() if o.parent == receptacle_id]
+
+    def reset_state(self) -> None:
+        """Clears per-episode state; object poses are set by the episode's placement."""
+        self.held = None
+        self._held_offsets.clear()
+        self.heated.clear()
+        self.cooled.clear()
+        self.cleaned.clear()
+        for obj in self.objects.values():
+            obj.flags = {f: False for f in FLAGS}
+            obj.temperature = "RoomTemp"
+            obj.parent = None
+            obj.materials.set_dirty(False)
+            obj.materials.set_lit(False)
+            if obj.light is not None:
+                obj.light.color = [0.0, 0.0, 0.0]
+            if obj.water is not None:
+                set_visible(obj.water, False)
+            if obj.articulated:
+                obj.entity.set_qpos(np.zeros((1, obj.entity.max_dof), dtype=np.float32))
+
+    # ------------------------------------------------------------------ placement
+    def park(self, obj: WorldObject, slot: int) -> None:
+        """Takes a pool object out of the episode: hidden, collision-free, below the floor."""
+        obj.active = False
+        obj.parent = None
+        set_kinematic(obj.entity, True)
+        set_collisions(obj.entity, False)
+        set_visible(obj.entity, False)
+        obj.entity.set_pose(sapien.Pose([0.3 * (slot % 30), 0.3 * (slot // 30), PARK_Z]))
+
+    def release(self, obj: WorldObject, pose: sapien.Pose, parent: str | None) -> None:
+        """Puts an object into the scene as a dynamic body at ``pose``, resting on ``parent``."""
+        obj.active = True
+        obj.parent = parent
+        set_visible(obj.entity, True)
+        set_collisions(obj.entity, True)
+        obj.entity.set_pose(pose)
+        set_kinematic(obj.entity, False)
+        body = _rigid_body(obj.entity)
+        body.set_linear_velocity([0.0, 0.0, 0.0])
+        body.set_angular_velocity([0.0, 0.0, 0.0])
+
+    def zones_world(self, receptacle: WorldObject) -> list[tuple[np.ndarray, np.ndarray, sapien.Pose]]:
+        """The receptacle's put zones as (min, max, link pose): min/max in the link frame."""
+        return [(np.asarray(z.min), np.asarray(z.max), receptacle.link_pose(z.link))
+                for z in receptacle.cls.receptacle.zones]
+
+    def _occupied_boxes(self, exclude: set[str]) -> list[np.ndarray]:
+        boxes = []
+        for other in self.active():
+            if other.object_id in exclude or other.object_id == self.held:
+                continue
+            if other.cls.kind in ("object", "slice") or other.host is not None:
+                boxes.append(other.world_aabb())
+        return boxes
+
+    def find_free_spot(self, obj: WorldObject, receptacle: WorldObject, rng: np.random.Generator | None = None,
+                       near: np.ndarray | None = None, tries: int = 40) -> sapien.Pose | None:
+        """A pose where ``obj`` rests in a zone of ``receptacle`` without touching other objects.
+
+        Candidates are upright, turned like the receptacle (0/90/180/270° more when sampled), with
+        the object's footprint inside the zone and its top below the zone's top. Free means its
+        box overlaps no other object's box. Without ``rng`` the candidates are a grid and the one
+        nearest ``near`` wins (a put lands where the robot is looking).
+        """
+        low, high = np.asarray(load_manifest()[obj.cls.name]["bounds"])
+        exclude = {obj.object_id} | {o.object_id for o in self.contents(obj.object_id)}
+        occupied = self._occupied_boxes(exclude | {receptacle.object_id})
+        candidates = []
+        for zmin, zmax, link_pose in self.zones_world(receptacle):
+            if high[2] - low[2] > zmax[2] - zmin[2]:
+                continue
+            for quarter in ([int(rng.integers(4))] if rng is not None else [0, 1]):
+                c, s = math.cos(quarter * math.pi / 2), math.sin(quarter * math.pi / 2)
+                corners = np.array([[x, y] for x in (low[0], high[0]) for y in (low[1], high[1])]) @ np.array([[c, s], [-s, c]])
+                half_lo, half_hi = corners.min(axis=0), corners.max(axis=0)
+                lo_xy, hi_xy = zmin[:2] - half_lo, zmax[:2] - half_hi
+                if np.any(lo_xy > hi_xy):
+                    continue
+                if rng is not None:
+                    points = rng.uniform(lo_xy, hi_xy, size=(tries, 2))
+                else:
+                    gx = np.linspace(lo_xy[0], hi_xy[0], 6)
+                    gy = np.linspace(lo_xy[1], hi_xy[1], 6)
+                    points = np.array([[x, y] for x in gx for y in gy])
+                local_q = sapien.Pose(q=[math.cos(quarter * math.pi / 4), 0, 0, math.sin(quarter * math.pi / 4)])
+                for px, py in points:
+                    pose = link_pose * sapien.Pose([px, py, zmin[2] + 0.003]) * local_q
+                    candidates.append(pose)
+        free = [p for p in candidates if not self._collides(obj, p, occupied)]
+        if not free:
+            return None
+        if near is None:
+            return free[0]
+        return min(free, key=lambda p: float(np.linalg.norm(p.p - near)))
+
+    def _collides(self, obj: WorldObject, pose: sapien.Pose, occupied: list[np.ndarray]) -> bool:
+        low, high = np.asarray(load_manifest()[obj.cls.name]["bounds"])
+        corners = np.array([[x, y, z] for x in (low[0], high[0]) for y in (low[1], high[1]) for z in (low[2], high[2])])
+        matrix = pose.to_transformation_matrix()
+        world = corners @ matrix[:3, :3].T + matrix[:3, 3]
+        box = np.stack([world.min(axis=0), world.max(axis=0)])
+        return any(np.all(box[0] < other[1] + 0.01) and np.all(other[0] < box[1] + 0.01) for other in occupied)
+
+    # ------------------------------------------------------------------ holding
+    def follow_hand(self, hand: sapien.Pose) -> None:
+        """Moves the held object (and what it carries) to the hand."""
+        if self.held is None:
+            return
+        for object_id, offset in self._held_offsets.items():
+            self.objects[object_id].entity.set_pose(hand * offset)
+
+    def _carried(self, root: WorldObject) -> list[WorldObject]:
+        """The object and, recursively, everything in or on it."""
+        stack, out = [root], []
+        while stack:
+            obj = stack.pop()
+            out.append(obj)
+            stack.extend(self.contents(obj.object_id))
+        return out
+
+    # ------------------------------------------------------------------ actions
+    def pickup(self, target: WorldObject, hand: sapien.Pose) -> ActionResult:
+        if self.held is not None:
+            return ActionResult(False, f"cannot pick up {target.object_id}: already holding {self.held}", target.object_id)
+        if not target.cls.pickupable:
+            return ActionResult(False, f"{target.object_id} is not pickupable", target.object_id)
+        if self._inside_closed(target):
+            return ActionResult(False, f"{target.object_id} is inside a closed receptacle", target.object_id)
+        carried = self._carried(target)
+        grip = sapien.Pose(q=(hand.inv() * target.pose()).q)
+        base = grip * sapien.Pose(-self._hold_point(target))
+        for obj in carried:
+            offset = base * (target.pose().inv() * obj.pose())
+            self._held_offsets[obj.object_id] = offset
+            set_kinematic(obj.entity, True)
+            set_collisions(obj.entity, False)
+        target.parent = None
+        target.flags["isPickedUp"] = True
+        self.held = target.object_id
+        self.follow_hand(hand)
+        return ActionResult(True, target=target.object_id)
+
+    def _hold_point(self, obj: WorldObject) -> np.ndarray:
+        low, high = np.asarray(load_manifest()[obj.cls.name]["bounds"])
+        return (low + high) / 2
+
+    def _inside_closed(self, obj: WorldObject) -> bool:
+        parent = self.objects.get(obj.parent) if obj.parent else None
+        return parent is not None and "openable" in parent.cls.affordances and not parent.flags["isOpen"]
+
+    def put(self, receptacle: WorldObject, near: np.ndarray) -> ActionResult:
+        if self.held is None:
+            return ActionResult(False, "nothing to put: the hand is empty", receptacle.object_id)
+        held = self.objects[self.held]
+        rule = receptacle.cls.receptacle
+        if rule is None:
+            return ActionResult(False, f"{receptacle.object_id} is not a receptacle", receptacle.object_id)
+        if not receptacle.cls.can_hold(held.cls.name):
+            return ActionResult(False, f"{held.cls.name} cannot be put in/on {receptacle.cls.name}", receptacle.object_id)
+        if "openable" in receptacle.cls.affordances and not receptacle.flags["isOpen"]:
+            return ActionResult(False, f"{receptacle.object_id} is closed", receptacle.object_id)
+        if receptacle.flags["isPickedUp"]:
+            return ActionResult(False, f"cannot put into the held object {receptacle.object_id}", receptacle.object_id)
+        pose = self.find_free_spot(held, receptacle, near=near)
+        if pose is None:
+            return ActionResult(False, f"no free space for {held.cls.name} in/on {receptacle.object_id}", receptacle.object_id)
+        carried = self._carried(held)
+        for obj in carried:
+            relative = held.pose().inv() * obj.pose()
+            self.release(obj, pose * relative, obj.parent if obj is not held else receptacle.object_id)
+        held.flags["isPickedUp"] = False
+        self.held = None
+        self._held_offsets.clear()
+        return ActionResult(True, target=receptacle.object_id)
+
+    def open(self, target: WorldObject, opening: bool) -> ActionResult:
+        verb = "open" if opening else "close"
+        if "openable" not in target.cls.affordances:
+            return ActionResult(False, f"{target.object_id} cannot be opened or closed", target.object_id)
+        if target.flags["isOpen"] == opening:
+            return ActionResult(False, f"{target.object_id} is already {'open' if opening else 'closed'}", target.object_id)
+        if target.flags["isToggled"] and target.cls.name == "Microwave" and opening:
+            return ActionResult(False, f"turn {target.object_id} off before opening it", target.object_id)
+        moving = target.cls.links[1].name
+        before = target.link_pose(moving)
+        upper = target.cls.links[1].joint.limits[1]
+        target.entity.set_qpos(np.array([[upper if opening else 0.0]], dtype=np.float32))
+        target.entity.set_qvel(np.zeros((1, 1), dtype=np.float32))
+        self._hold_joint(target, upper if opening else 0.0)
+        after = target.link_pose(moving)
+        self._carry_with_link(target, moving, before, after)
+        target.flags["isOpen"] = opening
+        if not opening and "canChangeTempToCold" in target.cls.affordances:
+            self._change_temperature(target, "Cold", self.cooled)
+        return ActionResult(True, target=target.object_id)
+
+    @staticmethod
+    def _hold_joint(target: WorldObject, value: float) -> None:
+        joint = target.entity.active_joints[0]
+        joint.set_drive_properties(stiffness=1e4, damping=1e3)
+        joint.set_drive_target(value)
+
+    def _carry_with_link(self, target: WorldObject, link: str, before: sapien.Pose, after: sapien.Pose) -> None:
+        """Objects resting in a drawer move with it."""
+        zone_links = {z.link for z in target.cls.receptacle.zones} if target.cls.receptacle else set()
+        if link not in zone_links:
+            return
+        delta = after * before.inv()
+        for obj in self.contents(target.object_id):
+            for carried in self._carried(obj):
+                carried.entity.set_pose(delta * carried.pose())
+
+    def toggle(self, target: WorldObject, on: bool) -> ActionResult:
+        if "toggleable" not in target.cls.affordances:
+            return ActionResult(False, f"{target.object_id} cannot be toggled", target.object_id)
+        if target.flags["isToggled"] == on:
+            return ActionResult(False, f"{target.object_id} is already {'on' if on else 'off'}", target.object_id)
+        if on and "openable" in target.cls.affordances and target.flags["isOpen"]:
+            return ActionResult(False, f"close {target.object_id} before turning it on", target.object_id)
+        target.flags["isToggled"] = on
+        target.materials.set_lit(on)
+        if target.light is not None:
+            target.light.color = list(LAMP_LIGHT) if on else [0.0, 0.0, 0.0]
+        if target.water is not None:
+            set_visible(target.water, on)
+        if on:
+            self._toggle_on_effects(target)
+        return ActionResult(True, target=target.object_id)
+
+    def _toggle_on_effects(self, target: WorldObject) -> None:
+        name = target.cls.name
+        if name == "Microwave":
+            self._change_temperature(target, "Hot", self.heated)
+        elif name in ("StoveBurner", "Toaster"):
+            self._change_temperature(target, "Hot", None)
+        elif name == "Faucet" and target.host is not None:
+            for obj in self.contents(target.host):
+                if "dirtyable" in obj.cls.affordances:
+                    obj.flags["isDirty"] = False
+                    obj.materials.set_dirty(False)
+                if "canFillWithLiquid" in obj.cls.affordances:
+                    obj.flags["isFilledWithLiquid"] = True
+                self.cleaned.add(obj.object_id)
+        elif name == "CoffeeMachine":
+            for obj in self.contents(target.object_id):
+                if "canFillWithLiquid" in obj.cls.affordances:
+                    obj.flags["isFilledWithLiquid"] = True
+
+    def _change_temperature(self, receptacle: WorldObject, temperature: str, log: set[str] | None) -> None:
+        """Heats or cools everything in a receptacle (and in containers inside it)."""
+        for obj in self.contents(receptacle.object_id):
+            for item in self._carried(obj):
+                item.temperature = temperature
+                if temperature == "Hot" and "cookable" in item.cls.affordances:
+                    item.flags["isCooked"] = True
+                if log is not None:
+                    log.add(item.object_id)
+
+    def slice(self, target: WorldObject) -> ActionResult:
+        held = self.objects.get(self.held) if self.held else None
+        if held is None or "Knife" not in held.cls.name:
+            return ActionResult(False, "slicing needs a knife in hand", target.object_id)
+        if "sliceable" not in target.cls.affordances:
+            return ActionResult(False, f"{target.object_id} is not sliceable", target.object_id)
+        if target.flags["isSliced"] or not target.pieces:
+            return ActionResult(False, f"{target.object_id} is already sliced", target.object_id)
+        origin = target.pose()
+        low, high = np.asarray(load_manifest()[target.cls.name]["bounds"])
+        length = float(high[0] - low[0])
+        count = len(target.pieces)
+        yaw_only = sapien.Pose(q=_yaw_quaternion(origin))
+        for k, piece_id in enumerate(target.pieces):
+            offset = (k - (count - 1) / 2) * max(length / count, 0.03)
+            pose = sapien.Pose(origin.p) * yaw_only * sapien.Pose([offset, 0.0, 0.004])
+            piece = self.objects[piece_id]
+            self.release(piece, pose, target.parent)
+            piece.temperature = target.temperature
+        target.flags["isSliced"] = True
+        target.active = False
+        set_visible(target.entity, False)
+        set_kinematic(target.entity, True)
+        set_collisions(target.entity, False)
+        target.entity.set_pose(sapien.Pose([0, 0, PARK_Z - 1]))
+        return ActionResult(True, target=target.object_id)
+
+
+LAMP_LIGHT = (2.5, 2.3, 1.8)
+"""Point-light colour of a switched-on lamp."""
+
+
+def _yaw_quaternion(pose: sapien.Pose) -> list[float]:
+    """The rotation about z of a pose, as a quaternion (pieces lie flat where the object stood)."""
+    matrix = pose.to_transformation_matrix()
+    yaw = math.atan2(matrix[1, 0], matrix[0, 0])
+    return [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
