@@ -681,7 +681,7 @@ classes:
     receptacle:
       type: surface
       holds: [AlarmClock, Book, Bowl, Box, Candle, CD, CellPhone, Cloth, CreditCard, Cup, KeyChain, Laptop, Mug, Newspaper, Pen, Pencil, Plate, RemoteControl, SprayBottle, Statue, TissueBox, ToiletPaper, Vase, Watch, WineBottle]
-      zones: [{link: body, min: [-0.22, -0.47, 0.86], max: [0.22, 0.47, 1.3]}]
+      zones: [{link: body, min: [-0.22, -0.47, 0.88], max: [0.22, 0.47, 1.3]}]
     parts:
       - {shape: box, size: [0.5, 1.0, 0.78], at: [0, 0, 0.45], color: wood}
       - {shape: box, size: [0.52, 1.02, 0.04], at: [0, 0, 0.86], color: darkwood}
@@ -804,7 +804,7 @@ classes:
     receptacle:
       type: container
       holds: [Apple, AppleSliced, Bread, BreadSliced, CD, Cloth, DishSponge, Egg, EggSliced, Lettuce, LettuceSliced, Newspaper, Pen, Pencil, Potato, PotatoSliced, SoapBar, SprayBottle, TissueBox, ToiletPaper, Tomato, TomatoSliced, WineBottle]
-      zones: [{link: body, min: [-0.1, -0.1, 0.02], max: [0.1, 0.1, 0.38]}]
+      zones: [{link: body, min: [-0.1, -0.1, 0.012], max: [0.1, 0.1, 0.38]}]
     parts:
       - {shape: revolve, size: [0.012], hollow: true, color: steel, profile: [[0.13, 0.0], [0.15, 0.2], [0.16, 0.4]]}
       - {shape: torus, size: [0.16, 0.01], at: [0, 0, 0.4], color: charcoal, collide: false}
@@ -849,7 +849,7 @@ classes:
     receptacle:
       type: container
       holds: [Cloth, DishSponge, SoapBar, Towel]
-      zones: [{link: body, min: [-0.25, -0.65, 0.12], max: [0.25, 0.65, 0.55]}]
+      zones: [{link: body, min: [-0.25, -0.65, 0.1], max: [0.25, 0.65, 0.55]}]
     parts:
       - {shape: box, size: [0.75, 1.6, 0.1], at: [0, 0, 0.05], color: white}
       - {shape: box, size: [0.08, 1.6, 0.5], at: [0.335, 0, 0.3], color: white}
@@ -865,7 +865,7 @@ classes:
     receptacle:
       type: surface
       holds: [Candle, Cloth, DishSponge, Newspaper, SoapBar, SprayBottle, TissueBox, ToiletPaper]
-      zones: [{link: body, min: [-0.33, -0.2, 0.8], max: [-0.19, 0.2, 1.1]}]
+      zones: [{link: body, min: [-0.33, -0.2, 0.815], max: [-0.19, 0.2, 1.1]}]
     parts:
       - {shape: revolve, size: [0.02], hollow: true, color: white, profile: [[0.12, 0.0], [0.14, 0.2], [0.19, 0.4]], at: [0.05, 0, 0]}
       - {shape: torus, size: [0.18, 0.02], at: [0.05, 0, 0.41], color: white, collide: false}
@@ -898,7 +898,7 @@ classes:
     receptacle:
       type: container
       holds: [Apple, AppleSliced, Bowl, Bread, BreadSliced, Cup, Egg, EggSliced, Mug, Plate, Potato, PotatoSliced, Tomato, TomatoSliced]
-      zones: [{link: body, min: [-0.14, -0.17, 0.03], max: [0.14, 0.13, 0.26]}]
+      zones: [{link: body, min: [-0.14, -0.17, 0.02], max: [0.14, 0.13, 0.26]}]
     links:
       body:
         parts:
@@ -925,9 +925,9 @@ classes:
       type: container
       holds: [Apple, AppleSliced, Bowl, Bread, BreadSliced, Cup, Egg, EggSliced, Lettuce, LettuceSliced, Mug, Pan, Plate, Pot, Potato, PotatoSliced, Tomato, TomatoSliced, WineBottle]
       zones:
-        - {link: body, min: [-0.25, -0.28, 0.07], max: [0.25, 0.28, 0.58]}
-        - {link: body, min: [-0.25, -0.28, 0.62], max: [0.25, 0.28, 1.08]}
-        - {link: body, min: [-0.25, -0.28, 1.12], max: [0.25, 0.28, 1.7]}
+        - {link: body, min: [-0.25, -0.28, 0.05], max: [0.25, 0.28, 0.58]}
+        - {link: body, min: [-0.25, -0.28, 0.61], max: [0.25, 0.28, 1.08]}
+        - {link: body, min: [-0.25, -0.28, 1.11], max: [0.25, 0.28, 1.7]}
     links:
       body:
         parts:
@@ -954,8 +954,8 @@ classes:
       type: container
       holds: [Book, Bowl, Box, Candle, CD, Cloth, Cup, DishSponge, Kettle, Mug, Newspaper, Pan, PepperShaker, Plate, Pot, SaltShaker, SoapBar, SprayBottle, TissueBox, ToiletPaper, Vase, WineBottle, Towel]
       zones:
-        - {link: body, min: [-0.2, -0.25, 0.1], max: [0.2, 0.25, 0.42]}
-        - {link: body, min: [-0.2, -0.25, 0.46], max: [0.2, 0.25, 0.78]}
+        - {link: body, min: [-0.2, -0.25, 0.08], max: [0.2, 0.25, 0.42]}
+        - {link: body, min: [-0.2, -0.25, 0.45], max: [0.2, 0.25, 0.78]}
     links:
       body:
         parts:
@@ -978,7 +978,7 @@ classes:
     receptacle:
       type: container
       holds: [Book, ButterKnife, Candle, CD, CellPhone, Cloth, CreditCard, DishSponge, Fork, KeyChain, Knife, Newspaper, Pen, Pencil, PepperShaker, RemoteControl, SaltShaker, SoapBar, Spatula, Spoon, SprayBottle, TissueBox, ToiletPaper, Watch, Towel]
-      zones: [{link: drawer, min: [-0.19, -0.2, 0.05], max: [0.19, 0.2, 0.2]}]
+      zones: [{link: drawer, min: [-0.18, -0.18, 0.4475], max: [0.18, 0.18, 0.6]}]
     links:
       body:
         parts:
@@ -1020,7 +1020,7 @@ classes:
     receptacle:
       type: container
       holds: [BreadSliced]
-      zones: [{link: body, min: [-0.02, -0.08, 0.05], max: [0.02, 0.08, 0.22]}]
+      zones: [{link: body, min: [-0.02, -0.08, 0.03], max: [0.02, 0.08, 0.22]}]
     parts:
       - {shape: box, size: [0.2, 0.3, 0.03], at: [0, 0, 0.015], color: chrome}
       - {shape: box, size: [0.2, 0.03, 0.19], at: [0, 0.135, 0.095], color: chrome}

@@ -40,7 +40,7 @@ from vsgm_bench.envs.floor_plans import WALL_HEIGHT, WALL_THICKNESS, FloorPlan, 
 from vsgm_bench.envs.floor_plans import floor_plan as build_floor_plan
 from vsgm_bench.envs.objects import configure_actor_builder, configure_articulation_builder
 from vsgm_bench.envs.placement import populate
-from vsgm_bench.envs.robot import HORIZON_LIMITS, HouseholdRobot
+from vsgm_bench.envs.robot import EYE_HEIGHT, HORIZON_LIMITS, HouseholdRobot
 from vsgm_bench.envs.world import SETTLE_STEPS, ActionResult, HouseholdWorld, WorldObject, set_visible
 
 POOL_INSTANCES = 2
@@ -212,6 +212,7 @@ class HouseholdSimEnv(BaseEnv):
             host = _object_id(host_placement.cls, host_placement.x, host_placement.y, host_placement.z)
         object_id = _object_id(cls.name, placement.x, placement.y, placement.z)
         obj = self._register(object_id, cls.name, placement.name, entity, materials, True, host)
+        obj.base_pose = pose
         if cls.light:
             obj.light = self.scene.add_point_light((pose * sapien.Pose(cls.light["at"])).p, [0, 0, 0], shadow=False)
         if cls.name == "Faucet":
@@ -382,6 +383,37 @@ class HouseholdSimEnv(BaseEnv):
         point = np.array([(c - intrinsic[0, 2]) * z / intrinsic[0, 0], (r - intrinsic[1, 2]) * z / intrinsic[1, 1], z, 1.0])
         return (cam2world @ point)[:3]
 
+    # ------------------------------------------------------------------ privileged views (experts, tests)
+    def furniture_of(self, obj: WorldObject) -> WorldObject:
+        """The fixed piece of furniture an object rests on, following parents up."""
+        while not obj.fixed and obj.parent is not None:
+            obj = self.world.objects[obj.parent]
+        if obj.host is not None:
+            obj = self.world.objects[obj.host]
+        return obj
+
+    def candidate_views(self, obj: WorldObject) -> list[NavState]:
+        """Grid poses near the object's furniture, turned and tilted towards the object, nearest first."""
+        furniture = self.furniture_of(obj)
+        if not furniture.fixed:
+            return []
+        centre = obj.world_aabb().mean(axis=0)
+        views = []
+        for i, j in self.plan.approach_points(furniture.name):
+            x, y = self.plan.grid_point(i, j)
+            dx, dy = centre[0] - x, centre[1] - y
+            heading = int(round(math.atan2(dy, dx) / (math.pi / 2))) % 4
+            forward = abs(dx) if heading % 2 == 0 else abs(dy)
+            pitch = math.degrees(math.atan2(EYE_HEIGHT - centre[2], max(forward, 0.05)))
+            horizon = float(np.clip(round(pitch / HORIZON_STEP) * HORIZON_STEP, *HORIZON_LIMITS))
+            views.append((math.hypot(dx, dy), NavState(int(i), int(j), heading, horizon)))
+        return [v for _, v in sorted(views, key=lambda item: item[0])]
+
+    def set_nav(self, nav: NavState) -> None:
+        """Teleports the robot to a grid pose (privileged: experts and tests, not agents)."""
+        self.nav = NavState(nav.i, nav.j, nav.heading, nav.horizon)
+        self._apply_nav()
+
     # ------------------------------------------------------------------ evaluation
     def evaluate(self):
         false = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
@@ -468,6 +500,20 @@ class HouseholdEnv(gym.Env):
 
     def close(self):
         self.sim.close()
+
+    def teleport_to_view(self, object_id: str, min_pixels: int = 30) -> dict[str, Any] | None:
+        """Moves the robot to the nearest grid pose from which ``object_id`` is seen within reach and
+        returns the new observation, or None. Privileged (it reads the world state): for experts,
+        samplers and tests, never for agents under evaluation."""
+        obj = self.world.objects[object_id]
+        for view in self.sim.candidate_views(obj):
+            self.sim.set_nav(view)
+            raw = self.sim.get_obs()
+            self.sim._last_obs = raw
+            seen = int((self.sim.instance_segmentation(raw) == obj.instance_id).sum())
+            if seen >= min_pixels and obj.distance_to(self.sim.agent.camera_pose().p) <= INTERACTION_DISTANCE:
+                return self._observation(raw)
+        return None
 
     def _info(self) -> dict[str, Any]:
         result = self.sim.last_result

@@ -3,9 +3,11 @@
 Given a built world and an episode's random generator, ``populate`` parks the whole object pool,
 then brings back a sample of it: each class of the room appears 0-2 times (classes a task needs
 are forced in), every object on or in a receptacle that may hold it (ALFRED's receptacle rules),
-at a free spot. Dirtyable objects are dirty with probability ``DIRTY_PROBABILITY``; some
-objects end up inside closed fridges, cabinets, drawers and microwaves, which start closed.
-Physics then settles everything.
+at a free spot, upright on its support and asleep (so a seed always gives the same scene).
+Dirtyable objects are dirty with probability ``DIRTY_PROBABILITY``; some objects end up inside
+closed fridges, cabinets, drawers and microwaves, which start closed. Physics then runs for
+``settle_steps``: anything that is not at rest falls into place; what stayed put is restored to
+its exact placed pose (see ``_settle``).
 """
 
 from __future__ import annotations
@@ -17,6 +19,9 @@ import numpy as np
 from vsgm_bench.envs.world import HouseholdWorld, WorldObject
 
 DIRTY_PROBABILITY = 0.35
+REST_TOLERANCE = 0.003
+"""An object that moved less than this while settling was at rest where it was put."""
+
 INSTANCE_PROBABILITIES = (0.2, 0.55, 0.25)
 """Probability that a class of the room appears 0, 1 or 2 times."""
 
@@ -50,17 +55,36 @@ def populate(world: HouseholdWorld, rng: np.random.Generator, required: Mapping[
         if "dirtyable" in obj.cls.affordances and rng.random() < DIRTY_PROBABILITY:
             obj.flags["isDirty"] = True
             obj.materials.set_dirty(True)
-    for _ in range(settle_steps):
-        world.scene.step()
+    _settle(world, placed, settle_steps)
     return placed
 
 
+def _settle(world: HouseholdWorld, placed: list[WorldObject], steps: int) -> None:
+    """Runs physics; objects that stayed where they were put (within ``REST_TOLERANCE``) go back
+    to the exact pose and to sleep, so the scene of a seed does not depend on solver noise."""
+    start = {obj.object_id: obj.pose() for obj in placed}
+    for _ in range(steps):
+        world.scene.step()
+    for obj in placed:
+        if np.linalg.norm(obj.pose().p - start[obj.object_id].p) < REST_TOLERANCE:
+            world.release(obj, start[obj.object_id], obj.parent, asleep=True)
+
+
+def _zone_area(receptacle: WorldObject) -> float:
+    return sum((z.max[0] - z.min[0]) * (z.max[1] - z.min[1]) for z in receptacle.cls.receptacle.zones)
+
+
 def _place(world: HouseholdWorld, obj: WorldObject, rng: np.random.Generator) -> bool:
+    """Tries the receptacles that may hold ``obj`` in a random order that favours large ones
+    (a dining table gets more things than a toaster), and rests it at the first free spot."""
     receptacles = _receptacles_for(world, obj)
-    rng.shuffle(receptacles)
-    for receptacle in receptacles:
-        pose = world.find_free_spot(obj, receptacle, rng=rng)
+    if not receptacles:
+        return False
+    areas = np.array([_zone_area(r) for r in receptacles])
+    order = rng.choice(len(receptacles), size=len(receptacles), replace=False, p=areas / areas.sum())
+    for receptacle in (receptacles[k] for k in order):
+        pose = world.find_free_spot(obj, receptacle, rng=rng, gap=0.0)
         if pose is not None:
-            world.release(obj, pose, receptacle.object_id)
+            world.release(obj, pose, receptacle.object_id, asleep=True)
             return True
     return False

@@ -24,6 +24,9 @@ from vsgm_bench.envs.objects import StateMaterials, load_manifest
 PARK_Z = -5.0
 """Height at which objects that are not in the episode wait, hidden and without collisions."""
 
+REST_GAP = 0.001
+"""Height above its support at which an object is put down (it drops that far)."""
+
 SETTLE_STEPS = 25
 """Physics substeps run after an interaction (0.25 s at 100 Hz), so put objects come to rest."""
 
@@ -67,6 +70,8 @@ class WorldObject:
     """The point light of a lamp."""
     water: Any = None
     """The render-only water stream of a faucet."""
+    base_pose: sapien.Pose | None = None
+    """Where fixed furniture stands (from the floor plan): exact, unlike poses read back from PhysX."""
 
     @property
     def articulated(self) -> bool:
@@ -76,6 +81,12 @@ class WorldObject:
         return self.entity.pose.sp
 
     def link_pose(self, link: str) -> sapien.Pose:
+        """World pose of a link. For closed fixed furniture it is computed from the floor plan, so
+        that episode placement does not depend on float noise in poses read back from PhysX."""
+        spec = next(l for l in self.cls.links if l.name == link)
+        closed = not self.articulated or float(self.entity.get_qpos()[0, 0]) == 0.0
+        if self.base_pose is not None and closed:
+            return self.base_pose if spec.joint is None else self.base_pose * sapien.Pose(list(spec.joint.origin))
         if not self.articulated:
             return self.pose()
         return self.entity.links_map[link].pose.sp
@@ -182,8 +193,12 @@ class HouseholdWorld:
         set_visible(obj.entity, False)
         obj.entity.set_pose(sapien.Pose([0.3 * (slot % 30), 0.3 * (slot // 30), PARK_Z]))
 
-    def release(self, obj: WorldObject, pose: sapien.Pose, parent: str | None) -> None:
-        """Puts an object into the scene as a dynamic body at ``pose``, resting on ``parent``."""
+    def release(self, obj: WorldObject, pose: sapien.Pose, parent: str | None, asleep: bool = False) -> None:
+        """Puts an object into the scene as a dynamic body at ``pose``, resting on ``parent``.
+
+        ``asleep`` puts the body to sleep where it stands (episode start): placed upright on its
+        support it is already at rest, and a sleeping body keeps exactly the pose it was given, so
+        a seed always gives the same scene, whatever the physics engine did before."""
         obj.active = True
         obj.parent = parent
         set_visible(obj.entity, True)
@@ -193,6 +208,8 @@ class HouseholdWorld:
         body = _rigid_body(obj.entity)
         body.set_linear_velocity([0.0, 0.0, 0.0])
         body.set_angular_velocity([0.0, 0.0, 0.0])
+        if asleep:
+            body.put_to_sleep()
 
     def zones_world(self, receptacle: WorldObject) -> list[tuple[np.ndarray, np.ndarray, sapien.Pose]]:
         """The receptacle's put zones as (min, max, link pose): min/max in the link frame."""
@@ -209,7 +226,7 @@ class HouseholdWorld:
         return boxes
 
     def find_free_spot(self, obj: WorldObject, receptacle: WorldObject, rng: np.random.Generator | None = None,
-                       near: np.ndarray | None = None, tries: int = 40) -> sapien.Pose | None:
+                       near: np.ndarray | None = None, tries: int = 40, gap: float = REST_GAP) -> sapien.Pose | None:
         """A pose where ``obj`` rests in a zone of ``receptacle`` without touching other objects.
 
         Candidates are upright, turned like the receptacle (0/90/180/270° more when sampled), with
@@ -239,7 +256,7 @@ class HouseholdWorld:
                     points = np.array([[x, y] for x in gx for y in gy])
                 local_q = sapien.Pose(q=[math.cos(quarter * math.pi / 4), 0, 0, math.sin(quarter * math.pi / 4)])
                 for px, py in points:
-                    pose = link_pose * sapien.Pose([px, py, zmin[2] + 0.003]) * local_q
+                    pose = link_pose * sapien.Pose([px, py, zmin[2] + gap]) * local_q
                     candidates.append(pose)
         free = [p for p in candidates if not self._collides(obj, p, occupied)]
         if not free:

@@ -99,3 +99,35 @@ def test_articulated_parts_open_and_close(catalog, name):
             if catalog[name].links[1].joint.type == "revolute":
                 front = (moving.entity_pose * sapien.Pose([0, 0.2, 0])).p
                 assert front[0] > closed_pose.p[0] + 0.1, "opening must swing the door outwards (+x)"
+
+
+def receptacle_zones():
+    catalog = load_catalog()
+    return [(cls.name, index) for cls in catalog if cls.receptacle for index in range(len(cls.receptacle.zones))]
+
+
+@pytest.mark.parametrize("name, index", receptacle_zones())
+def test_zone_floor_is_the_receptacles_support_surface(catalog, name, index):
+    """A put object starts 1 mm above a zone's floor: the floor must be a real surface there."""
+    cls = catalog[name]
+    zone = cls.receptacle.zones[index]
+    scene = make_scene()
+    if cls.articulated:
+        builder = scene.create_articulation_builder()
+        configure_articulation_builder(builder, catalog, name)
+        articulation = builder.build(fix_root_link=True)
+        frame = next(link for link in articulation.links if link.name == zone.link).entity_pose
+    else:
+        builder = scene.create_actor_builder()
+        configure_actor_builder(builder, catalog, name)
+        builder.build_static(name=name)
+        frame = sapien.Pose()
+    centre = (np.asarray(zone.min) + np.asarray(zone.max)) / 2
+    start = frame * sapien.Pose([centre[0], centre[1], zone.min[2] + 0.011])
+    probe_builder = scene.create_actor_builder()
+    probe_builder.add_box_collision(half_size=[0.01, 0.01, 0.01])
+    probe_builder.set_initial_pose(start)
+    probe = probe_builder.build(name="probe")
+    for _ in range(200):
+        scene.step()
+    assert abs(start.p[2] - probe.pose.p[2]) < 4e-3, "the zone floor is not where the receptacle's surface is"
