@@ -8,6 +8,7 @@ import sapien
 
 from vsgm_bench.envs.catalog import load_catalog
 from vsgm_bench.envs.objects import configure_actor_builder, configure_articulation_builder
+from vsgm_bench.runtime import bare_scene
 
 DROP_HEIGHT = 0.03
 SETTLE_STEPS = 300
@@ -15,7 +16,7 @@ TIMESTEP = 1 / 200
 
 
 def make_scene() -> sapien.Scene:
-    scene = sapien.Scene()
+    scene = bare_scene()
     scene.set_timestep(TIMESTEP)
     scene.add_ground(0.0)
     return scene

@@ -19,6 +19,7 @@ from PIL import Image, ImageDraw
 
 from vsgm_bench.envs.catalog import Catalog, load_catalog
 from vsgm_bench.envs.objects import configure_actor_builder, configure_articulation_builder, load_manifest
+from vsgm_bench.runtime import bare_scene
 
 TILE = 256
 """Tile side in pixels."""
@@ -72,7 +73,7 @@ class SheetRenderer:
 
     def __init__(self, catalog: Catalog, tile: int = TILE):
         self.catalog = catalog
-        self.scene = sapien.Scene()
+        self.scene = bare_scene()
         self.scene.set_ambient_light([0.35, 0.35, 0.38])
         self.scene.add_directional_light([-0.4, -0.6, -1.0], [2.2, 2.1, 2.0], shadow=False)
         self.scene.add_directional_light([0.6, 0.3, -0.5], [0.6, 0.6, 0.7], shadow=False)

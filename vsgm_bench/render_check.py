@@ -13,8 +13,10 @@ def find_render_device() -> str:
     """Returns the name of the render device SAPIEN uses, or raises RuntimeError."""
     import sapien
 
+    from vsgm_bench.runtime import RENDER_DEVICE
+
     try:
-        device = sapien.Device("cpu")
+        device = sapien.Device(RENDER_DEVICE)
         sapien.render.RenderSystem(device)
     except RuntimeError as err:
         raise RuntimeError(f"SAPIEN could not create a render system: {err}") from err
