@@ -96,6 +96,69 @@ def assets_sheet(out: Path = typer.Option(Path("docs/contact_sheet.png"), help="
     typer.echo(f"wrote {out}")
 
 
+@app.command("bench")
+def bench(steps: int = typer.Option(200, min=10, help="Actions timed per floor plan (and PickCube steps)."),
+          floor_plans: list[int] = typer.Option([1, 201, 301, 401], "--floor-plan", help="Floor plans to time (repeat)."),
+          width: int = typer.Option(300, min=16), height: int = typer.Option(300, min=16),
+          seed: int = typer.Option(0), out: Optional[Path] = typer.Option(None, help="Write the report as JSON here.")) -> None:
+    """Times the world's steps and resets against ManiSkill's PickCube-v1 in the same run."""
+    import json
+
+    from vsgm_bench.bench import report_table, run_benchmark
+    from vsgm_bench.envs.floor_plans import room_type_of
+    from vsgm_bench.runtime import configure_threads
+
+    for number in floor_plans:
+        try:
+            room_type_of(number)
+        except ValueError as err:
+            fail(str(err))
+    if out is not None:
+        _writable_dir(out.parent)
+    configure_threads()
+    report = run_benchmark(floor_plans, steps, width, height, seed)
+    typer.echo(report_table(report))
+    if out is not None:
+        out.write_text(json.dumps(report, indent=1) + "\n")
+        typer.echo(f"wrote {out}")
+
+
+@app.command("tour")
+def tour(floor_plan: int = typer.Option(1, help="Floor plan to tour."),
+         out: Path = typer.Option(Path("runs/tour"), help="Folder for the frames, tour.gif and tour.png."),
+         rooms: Optional[Path] = typer.Option(None, help="Also write one head/third-person PNG per room type here."),
+         seed: int = typer.Option(0)) -> None:
+    """Renders a tour of a floor plan: every piece of furniture, opened and switched on."""
+    import gymnasium as gym
+    from tqdm import tqdm
+
+    import vsgm_bench  # noqa: F401
+    from vsgm_bench.envs.floor_plans import floor_plan as build_plan
+    from vsgm_bench.runtime import configure_threads
+    from vsgm_bench.tour import render_rooms, tour_frames, write_tour
+
+    try:
+        plan = build_plan(floor_plan)
+    except ValueError as err:
+        fail(str(err))
+    _writable_dir(out)
+    if rooms is not None:
+        _writable_dir(rooms)
+    configure_threads()
+    env = gym.make("VSGM-Household-v0", floor_plan=floor_plan, render_mode="rgb_array").unwrapped
+    try:
+        stops = sum(1 for p in plan.furniture)
+        with tqdm(total=stops, desc=f"touring FloorPlan{floor_plan}", unit="stop") as bar:
+            frames = tour_frames(env, floor_plan, seed, progress=bar.update)
+        written = write_tour(frames, out)
+        typer.echo(f"{len(frames)} frames; {written['gif']}, {written['overview']}")
+        if rooms is not None:
+            for path in render_rooms(env, rooms, seed=seed):
+                typer.echo(f"wrote {path}")
+    finally:
+        env.close()
+
+
 @assets_app.command("list")
 def assets_list() -> None:
     """Lists the catalog's classes by kind, with their affordances."""

@@ -15,6 +15,7 @@ from typing import Iterator
 
 import numpy as np
 import sapien
+from mani_skill.render.shaders import PREBUILT_SHADER_CONFIGS, set_shader_pack
 from PIL import Image, ImageDraw
 
 from vsgm_bench.envs.catalog import Catalog, load_catalog
@@ -79,6 +80,7 @@ class SheetRenderer:
         self.scene.add_directional_light([0.6, 0.3, -0.5], [0.6, 0.6, 0.7], shadow=False)
         floor = sapien.render.RenderMaterial(base_color=[0.78, 0.78, 0.74, 1])
         self.scene.add_ground(0.0, render_material=floor)
+        set_shader_pack(PREBUILT_SHADER_CONFIGS["default"])  # ManiSkill envs in this process may have switched it
         self.camera = self.scene.add_camera("sheet", tile, tile, FOVY, 0.01, 20.0)
         self.lamp = self.scene.add_point_light([0, 0, 0], [0, 0, 0])
 
