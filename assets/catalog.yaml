@@ -954,8 +954,8 @@ classes:
       type: container
       holds: [Book, Bowl, Box, Candle, CD, Cloth, Cup, DishSponge, Kettle, Mug, Newspaper, Pan, PepperShaker, Plate, Pot, SaltShaker, SoapBar, SprayBottle, TissueBox, ToiletPaper, Vase, WineBottle, Towel]
       zones:
-        - {link: body, min: [-0.2, -0.25, 0.08], max: [0.2, 0.25, 0.42]}
-        - {link: body, min: [-0.2, -0.25, 0.45], max: [0.2, 0.25, 0.78]}
+        - {link: body, min: [0.01, -0.25, 0.08], max: [0.2, 0.25, 0.78]}
+        - {link: body, min: [-0.2, -0.25, 0.45], max: [-0.01, 0.25, 0.78]}
     links:
       body:
         parts:
@@ -964,7 +964,7 @@ classes:
           - {shape: box, size: [0.03, 0.6, 0.8], at: [-0.235, 0, 0.42], color: lightwood}
           - {shape: box, size: [0.47, 0.03, 0.8], at: [0.015, 0.285, 0.42], color: lightwood}
           - {shape: box, size: [0.47, 0.03, 0.8], at: [0.015, -0.285, 0.42], color: lightwood}
-          - {shape: box, size: [0.44, 0.54, 0.02], at: [0.0, 0, 0.44], color: lightwood}
+          - {shape: box, size: [0.22, 0.54, 0.02], at: [-0.11, 0, 0.44], color: lightwood}
       door:
         parent: body
         joint: {type: revolute, axis: [0, 0, -1], origin: [0.25, -0.3, 0.0], limits: [0.0, 1.75]}

@@ -55,6 +55,9 @@ STRUCTURE_CLASSES = ("Floor", "Wall", "Robot")
 HEAD_FOV = math.radians(90)
 """Vertical field of view of the head camera (AI2-THOR's default)."""
 
+MIN_VISIBLE_PIXELS = 10
+"""ALFRED's MIN_VISIBLE_PIXELS: fewer pixels in the frame and an object does not count as seen."""
+
 NAV_SETTLE_STEPS = 5
 """Physics substeps after a navigation action (objects still falling keep falling)."""
 
@@ -310,6 +313,7 @@ class HouseholdSimEnv(BaseEnv):
         steps = SETTLE_STEPS if Action(int(act)).interactive else NAV_SETTLE_STEPS
         for _ in range(steps):
             self.scene.step()
+        self.world.finish_settling()
         self.world.follow_hand(self.agent.hand_pose())
         return None
 
@@ -354,6 +358,15 @@ class HouseholdSimEnv(BaseEnv):
         obs = self._last_obs if obs is None else obs
         raw = obs["sensor_data"]["head_camera"]["segmentation"][0, ..., 0].cpu().numpy()
         return self.segmentation_lookup[np.clip(raw, 0, len(self.segmentation_lookup) - 1)]
+
+    def update_visibility(self, obs) -> None:
+        """AI2-THOR's ``visible`` flag: in the frame (``MIN_VISIBLE_PIXELS``) and within reach."""
+        ids, counts = np.unique(self.instance_segmentation(obs), return_counts=True)
+        seen = {int(i) for i, c in zip(ids, counts) if c >= MIN_VISIBLE_PIXELS}
+        camera = self.agent.camera_pose().p
+        for obj in self.world.objects.values():
+            obj.flags["visible"] = (obj.instance_id in seen and obj.active
+                                    and obj.distance_to(camera) <= INTERACTION_DISTANCE)
 
     def resolve_mask(self, mask: np.ndarray) -> WorldObject | ActionResult:
         """ALFRED's va_interact: the best-IoU interactable object under the mask, within reach."""
@@ -485,11 +498,13 @@ class HouseholdEnv(gym.Env):
         if "floor_plan" in options and self.sim.set_floor_plan(int(options.pop("floor_plan"))):
             options["reconfigure"] = True
         raw, _ = self.sim.reset(seed=seed, options=options)
+        self.sim.update_visibility(raw)
         return self._observation(raw), self._info()
 
     def step(self, action):
         act, mask = validate_action(action, self.mask_shape)
         raw, _, _, _, _ = self.sim.step({"action": act, "mask": mask})
+        self.sim.update_visibility(raw)
         terminated = act == Action.Stop
         return self._observation(raw), 0.0, terminated, False, self._info()
 

@@ -7,7 +7,7 @@ at a free spot, upright on its support and asleep (so a seed always gives the sa
 Dirtyable objects are dirty with probability ``DIRTY_PROBABILITY``; some objects end up inside
 closed fridges, cabinets, drawers and microwaves, which start closed. Physics then runs for
 ``settle_steps``: anything that is not at rest falls into place; what stayed put is restored to
-its exact placed pose (see ``_settle``).
+its exact placed pose (``HouseholdWorld.finish_settling``).
 """
 
 from __future__ import annotations
@@ -19,9 +19,6 @@ import numpy as np
 from vsgm_bench.envs.world import HouseholdWorld, WorldObject
 
 DIRTY_PROBABILITY = 0.35
-REST_TOLERANCE = 0.003
-"""An object that moved less than this while settling was at rest where it was put."""
-
 INSTANCE_PROBABILITIES = (0.2, 0.55, 0.25)
 """Probability that a class of the room appears 0, 1 or 2 times."""
 
@@ -55,19 +52,15 @@ def populate(world: HouseholdWorld, rng: np.random.Generator, required: Mapping[
         if "dirtyable" in obj.cls.affordances and rng.random() < DIRTY_PROBABILITY:
             obj.flags["isDirty"] = True
             obj.materials.set_dirty(True)
-    _settle(world, placed, settle_steps)
+    _settle(world, settle_steps)
     return placed
 
 
-def _settle(world: HouseholdWorld, placed: list[WorldObject], steps: int) -> None:
-    """Runs physics; objects that stayed where they were put (within ``REST_TOLERANCE``) go back
-    to the exact pose and to sleep, so the scene of a seed does not depend on solver noise."""
-    start = {obj.object_id: obj.pose() for obj in placed}
+def _settle(world: HouseholdWorld, steps: int) -> None:
+    """Runs physics, then restores what stayed put (``HouseholdWorld.finish_settling``)."""
     for _ in range(steps):
         world.scene.step()
-    for obj in placed:
-        if np.linalg.norm(obj.pose().p - start[obj.object_id].p) < REST_TOLERANCE:
-            world.release(obj, start[obj.object_id], obj.parent, asleep=True)
+    world.finish_settling()
 
 
 def _zone_area(receptacle: WorldObject) -> float:
@@ -83,7 +76,7 @@ def _place(world: HouseholdWorld, obj: WorldObject, rng: np.random.Generator) ->
     areas = np.array([_zone_area(r) for r in receptacles])
     order = rng.choice(len(receptacles), size=len(receptacles), replace=False, p=areas / areas.sum())
     for receptacle in (receptacles[k] for k in order):
-        pose = world.find_free_spot(obj, receptacle, rng=rng, gap=0.0)
+        pose = world.find_free_spot(obj, receptacle, rng=rng)
         if pose is not None:
             world.release(obj, pose, receptacle.object_id, asleep=True)
             return True

@@ -24,8 +24,8 @@ from vsgm_bench.envs.objects import StateMaterials, load_manifest
 PARK_Z = -5.0
 """Height at which objects that are not in the episode wait, hidden and without collisions."""
 
-REST_GAP = 0.001
-"""Height above its support at which an object is put down (it drops that far)."""
+REST_TOLERANCE = 0.003
+"""An object that moved less than this while settling was at rest where it was put."""
 
 SETTLE_STEPS = 25
 """Physics substeps run after an interaction (0.25 s at 100 Hz), so put objects come to rest."""
@@ -147,6 +147,7 @@ class HouseholdWorld:
         self.cooled: set[str] = set()
         self.cleaned: set[str] = set()
         self._held_offsets: dict[str, sapien.Pose] = {}
+        self._settling: dict[str, sapien.Pose] = {}
 
     # ------------------------------------------------------------------ registry
     def add(self, obj: WorldObject) -> WorldObject:
@@ -167,6 +168,7 @@ class HouseholdWorld:
         """Clears per-episode state; object poses are set by the episode's placement."""
         self.held = None
         self._held_offsets.clear()
+        self._settling.clear()
         self.heated.clear()
         self.cooled.clear()
         self.cleaned.clear()
@@ -210,6 +212,22 @@ class HouseholdWorld:
         body.set_angular_velocity([0.0, 0.0, 0.0])
         if asleep:
             body.put_to_sleep()
+        self._settling[obj.object_id] = pose
+
+    def finish_settling(self) -> None:
+        """Called after physics ran following releases: every released object that stayed within
+        ``REST_TOLERANCE`` of where it was put goes back to that exact pose and to sleep, so the
+        same actions from the same seed give the same scene, whatever the solver did before.
+        Objects that really moved (fell, tipped) keep the pose physics gave them."""
+        for object_id, pose in self._settling.items():
+            obj = self.objects[object_id]
+            if obj.active and object_id not in self._held_offsets and np.linalg.norm(obj.pose().p - pose.p) < REST_TOLERANCE:
+                obj.entity.set_pose(pose)
+                body = _rigid_body(obj.entity)
+                body.set_linear_velocity([0.0, 0.0, 0.0])
+                body.set_angular_velocity([0.0, 0.0, 0.0])
+                body.put_to_sleep()
+        self._settling.clear()
 
     def zones_world(self, receptacle: WorldObject) -> list[tuple[np.ndarray, np.ndarray, sapien.Pose]]:
         """The receptacle's put zones as (min, max, link pose): min/max in the link frame."""
@@ -226,11 +244,12 @@ class HouseholdWorld:
         return boxes
 
     def find_free_spot(self, obj: WorldObject, receptacle: WorldObject, rng: np.random.Generator | None = None,
-                       near: np.ndarray | None = None, tries: int = 40, gap: float = REST_GAP) -> sapien.Pose | None:
+                       near: np.ndarray | None = None, tries: int = 40) -> sapien.Pose | None:
         """A pose where ``obj`` rests in a zone of ``receptacle`` without touching other objects.
 
-        Candidates are upright, turned like the receptacle (0/90/180/270° more when sampled), with
-        the object's footprint inside the zone and its top below the zone's top. Free means its
+        Candidates are upright on the zone's floor (at rest), turned like the receptacle
+        (0/90/180/270° more when sampled), with the object's footprint inside the zone and its top
+        below the zone's top. Free means its
         box overlaps no other object's box. Without ``rng`` the candidates are a grid and the one
         nearest ``near`` wins (a put lands where the robot is looking).
         """
@@ -256,7 +275,7 @@ class HouseholdWorld:
                     points = np.array([[x, y] for x in gx for y in gy])
                 local_q = sapien.Pose(q=[math.cos(quarter * math.pi / 4), 0, 0, math.sin(quarter * math.pi / 4)])
                 for px, py in points:
-                    pose = link_pose * sapien.Pose([px, py, zmin[2] + gap]) * local_q
+                    pose = link_pose * sapien.Pose([px, py, zmin[2]]) * local_q
                     candidates.append(pose)
         free = [p for p in candidates if not self._collides(obj, p, occupied)]
         if not free:

@@ -1,0 +1,253 @@
+"""The planning expert: PDDL plan -> ALFRED subgoals -> low-level actions with interaction masks.
+
+``ExpertRunner.run`` plans an episode with Fast Downward (``tasks.planner``), turns the high-level
+plan into ALFRED's subgoals (GotoLocation, PickupObject, PutObject, HeatObject, CoolObject,
+CleanObject, SliceObject, ToggleObject; Open/Close steps join the neighbouring subgoal as in
+ALFRED's data), and executes them through the environment's real actions:
+
+* GotoLocation: A* on the grid to the nearest pose from which the next subgoal's target is seen
+  within reach (checked with a privileged preview render), then LookUp/LookDown to its horizon;
+* interactions: the mask is the target's instance segment in the current frame;
+* HeatObject / CoolObject / CleanObject expand to ALFRED's most frequent low-level sequences
+  (open, put, close, switch on/off, open, pick up, close; faucet on/off for cleaning).
+
+The recorded trajectory (actions + masks, subgoal index per action) is the reference for path
+length weighting and for behaviour cloning, and replays exactly from the same seed.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from vsgm_bench.envs.actions import Action, NavState
+from vsgm_bench.envs.world import WorldObject
+from vsgm_bench.tasks.definitions import TaskParams, goal_satisfied
+from vsgm_bench.tasks.navigation import shortest_path
+from vsgm_bench.tasks.planner import HighLevelAction, plan_episode
+
+ALL_SUBGOALS = ("GotoLocation", "PickupObject", "PutObject", "CoolObject", "HeatObject", "CleanObject",
+                "SliceObject", "ToggleObject")
+"""ALFRED's subgoal types (``eval_subgoals.py``)."""
+
+EXPANSIONS = {
+    "HeatObject": [(Action.OpenObject, "m"), (Action.PutObject, "m"), (Action.CloseObject, "m"),
+                   (Action.ToggleObjectOn, "m"), (Action.ToggleObjectOff, "m"), (Action.OpenObject, "m"),
+                   (Action.PickupObject, "o"), (Action.CloseObject, "m")],
+    "CoolObject": [(Action.OpenObject, "m"), (Action.PutObject, "m"), (Action.CloseObject, "m"),
+                   (Action.OpenObject, "m"), (Action.PickupObject, "o"), (Action.CloseObject, "m")],
+    "CleanObject": [(Action.PutObject, "m"), (Action.ToggleObjectOn, "faucet"), (Action.ToggleObjectOff, "faucet"),
+                    (Action.PickupObject, "o")],
+}
+"""ALFRED's most frequent low-level expansion of each state-change subgoal."""
+
+MAX_VIEW_CANDIDATES = 12
+
+
+class ExpertFailed(RuntimeError):
+    """The expert could not execute its plan (the episode is not solvable as sampled)."""
+
+
+@dataclass
+class Subgoal:
+    """One ALFRED subgoal: its type, its target objects, and the low-level interactions it expands to."""
+
+    kind: str
+    target: str
+    """Object id the subgoal is about (GotoLocation: what it goes to look at)."""
+    receptacle: str | None = None
+    interactions: list[tuple[Action, str]] = field(default_factory=list)
+    goal_pose: NavState | None = None
+    """GotoLocation: the grid pose the expert reached (ALFRED's subgoal evaluation compares to it)."""
+
+    def to_dict(self) -> dict:
+        pose = None if self.goal_pose is None else [self.goal_pose.i, self.goal_pose.j, self.goal_pose.heading,
+                                                     self.goal_pose.horizon]
+        return {"kind": self.kind, "target": self.target, "receptacle": self.receptacle,
+                "interactions": [[int(a), t] for a, t in self.interactions], "goal_pose": pose}
+
+
+@dataclass
+class ExpertStep:
+    action: Action
+    high_idx: int
+    target: str | None = None
+    mask: np.ndarray | None = None
+
+
+@dataclass
+class ExpertTrajectory:
+    params: TaskParams
+    high_level: list[HighLevelAction]
+    subgoals: list[Subgoal]
+    steps: list[ExpertStep]
+    success: bool
+
+    @property
+    def length(self) -> int:
+        """ALFRED's L*: the number of low-level actions (Stop not counted)."""
+        return len(self.steps)
+
+
+def merge_gotos(plan: list[HighLevelAction]) -> list[HighLevelAction]:
+    """Drops a GotoLocation directly followed by another (ALFRED's planner handler does the same)."""
+    return [a for k, a in enumerate(plan) if not (a.name == "GotoLocation" and k + 1 < len(plan)
+                                                 and plan[k + 1].name == "GotoLocation")]
+
+
+def _primary(action: HighLevelAction) -> str:
+    """The object an action is about (what the robot must look at)."""
+    index = {"OpenObject": 1, "CloseObject": 1, "PickupObject": 1, "PutObject": 2, "ToggleObject": 1,
+             "SliceObject": 1}.get(action.name, -1)
+    return action.args[index]
+
+
+def to_subgoals(plan: list[HighLevelAction], faucets: dict[str, str]) -> list[Subgoal]:
+    """ALFRED subgoals from a high-level plan; Open joins the next subgoal, Close the previous one."""
+    plan = merge_gotos(plan)
+    subgoals: list[Subgoal] = []
+    pending: list[tuple[Action, str]] = []
+    for k, action in enumerate(plan):
+        args = action.args
+        if action.name == "OpenObject":
+            pending.append((Action.OpenObject, args[1]))
+            continue
+        if action.name == "CloseObject":
+            (subgoals[-1].interactions if subgoals else pending).append((Action.CloseObject, args[1]))
+            continue
+        if action.name == "GotoLocation":
+            following = next((a for a in plan[k + 1:] if a.name != "GotoLocation"), None)
+            if following is None:
+                continue
+            subgoals.append(Subgoal("GotoLocation", _primary(following)))
+            continue
+        if action.name == "PickupObject":
+            subgoal = Subgoal("PickupObject", args[1], args[2], [(Action.PickupObject, args[1])])
+        elif action.name == "PutObject":
+            subgoal = Subgoal("PutObject", args[1], args[2], [(Action.PutObject, args[2])])
+        elif action.name == "ToggleObject":
+            subgoal = Subgoal("ToggleObject", args[1], None, [(Action.ToggleObjectOn, args[1])])
+        elif action.name == "SliceObject":
+            subgoal = Subgoal("SliceObject", args[1], args[2], [(Action.SliceObject, args[1])])
+        else:
+            roles = {"o": args[1], "m": args[2], "faucet": faucets.get(args[2], "")}
+            subgoal = Subgoal(action.name, args[1], args[2], [(a, roles[r]) for a, r in EXPANSIONS[action.name]])
+        subgoal.interactions = pending + subgoal.interactions
+        pending = []
+        subgoals.append(subgoal)
+    return subgoals
+
+
+class ExpertRunner:
+    """Executes an expert plan in a ``VSGM-Household-v0`` (or task) env through its real actions."""
+
+    def __init__(self, env):
+        self.env = env
+        self.sim = env.sim
+        self.steps: list[ExpertStep] = []
+        self.alias: dict[str, str] = {}
+
+    # ------------------------------------------------------------------ planning
+    def plan(self, params: TaskParams) -> tuple[list[HighLevelAction], list[Subgoal]]:
+        world = self.sim.world
+        start = (self.sim.nav.i, self.sim.nav.j)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            high_level = plan_episode(world, self.sim.plan, params, start)
+        faucets = {o.host: o.object_id for o in world.active() if o.cls.name == "Faucet" and o.host}
+        return high_level, to_subgoals(high_level, faucets)
+
+    # ------------------------------------------------------------------ execution
+    def _step(self, action: Action, high_idx: int, target: WorldObject | None = None):
+        mask = None
+        if target is not None:
+            mask = self.sim.instance_segmentation() == target.instance_id
+        obs, _, terminated, truncated, info = self.env.step({"action": int(action), "mask": mask})
+        self.steps.append(ExpertStep(action, high_idx, None if target is None else target.object_id, mask))
+        return info
+
+    def _object(self, object_id: str) -> WorldObject:
+        return self.sim.world.objects[self.alias.get(object_id, object_id)]
+
+    def _visible_sibling(self, obj: WorldObject) -> WorldObject:
+        """A slice the plan named may be hidden behind its siblings: any visible piece will do."""
+        if obj.cls.kind != "slice" or self._seen(obj):
+            return obj
+        parent_id = obj.object_id.rsplit("|", 1)[0]
+        for piece_id in self.sim.world.objects[parent_id].pieces:
+            piece = self.sim.world.objects[piece_id]
+            if piece.active and self._seen(piece):
+                return piece
+        return obj
+
+    def _seen(self, obj: WorldObject) -> bool:
+        pixels = int((self.sim.instance_segmentation() == obj.instance_id).sum())
+        return pixels >= 10 and obj.distance_to(self.sim.agent.camera_pose().p) <= 1.5
+
+    def _view_for(self, obj: WorldObject) -> NavState | None:
+        """The nearest (by A* steps) grid pose from which ``obj`` is seen within reach."""
+        here = self.sim.nav
+        start = (here.i, here.j, here.heading)
+        scored = []
+        for view in self.sim.candidate_views(obj):
+            path = shortest_path(self.sim.plan, start, (view.i, view.j, view.heading))
+            if path is not None:
+                scored.append((len(path) + abs(view.horizon - here.horizon) / 15.0, view))
+        scored.sort(key=lambda item: item[0])
+        found = None
+        original = NavState(here.i, here.j, here.heading, here.horizon)
+        for _, view in scored[:MAX_VIEW_CANDIDATES]:
+            self.sim.set_nav(view)
+            self.sim._last_obs = self.sim.get_obs()
+            if self._seen(obj):
+                found = view
+                break
+        self.sim.set_nav(original)
+        self.sim._last_obs = self.sim.get_obs()
+        return found
+
+    def goto(self, obj: WorldObject, high_idx: int) -> NavState:
+        view = self._view_for(obj)
+        if view is None:
+            raise ExpertFailed(f"no pose sees {obj.object_id}")
+        here = self.sim.nav
+        for action in shortest_path(self.sim.plan, (here.i, here.j, here.heading), (view.i, view.j, view.heading)):
+            info = self._step(action, high_idx)
+            if not info["last_action_success"]:
+                raise ExpertFailed(f"navigation failed: {info['error']}")
+        while self.sim.nav.horizon != view.horizon:
+            look = Action.LookDown if self.sim.nav.horizon < view.horizon else Action.LookUp
+            self._step(look, high_idx)
+        return view
+
+    def interact(self, action: Action, object_id: str, high_idx: int) -> None:
+        obj = self._visible_sibling(self._object(object_id))
+        if obj.object_id != object_id:
+            self.alias[object_id] = obj.object_id
+        if not self._seen(obj):
+            self.goto(obj, high_idx)  # e.g. a mug that only shows once its cabinet is open
+            obj = self._visible_sibling(obj)
+        if not self._seen(obj):
+            raise ExpertFailed(f"{action.name}: {obj.object_id} is not in view")
+        if action == Action.OpenObject and obj.flags["isOpen"]:
+            return
+        info = self._step(action, high_idx, obj)
+        if not info["last_action_success"]:
+            raise ExpertFailed(f"{action.name} {obj.object_id}: {info['error']}")
+
+    def execute(self, params: TaskParams, subgoals: list[Subgoal]) -> bool:
+        for high_idx, subgoal in enumerate(subgoals):
+            if subgoal.kind == "GotoLocation":
+                subgoal.goal_pose = self.goto(self._object(subgoal.target), high_idx)
+                continue
+            for action, object_id in subgoal.interactions:
+                self.interact(action, object_id, high_idx)
+        return goal_satisfied(self.sim.world, params)
+
+    def run(self, params: TaskParams) -> ExpertTrajectory:
+        """Plans and executes the episode from the env's current state (call right after reset)."""
+        high_level, subgoals = self.plan(params)
+        success = self.execute(params, subgoals)
+        return ExpertTrajectory(params, high_level, subgoals, self.steps, success)

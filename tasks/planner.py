@@ -1,0 +1,311 @@
+"""The expert's high-level planner: a PDDL domain of ALFRED's high-level actions, solved by Fast
+Downward through unified-planning.
+
+The domain mirrors ALFRED's ``PutTaskExtended_domain.pddl``: GotoLocation between furniture
+locations (cost = grid steps, so plans are short walks), OpenObject, CloseObject, PickupObject,
+PutObject, ToggleObject, SliceObject (a knife in hand; the object is replaced by a slice), and the
+macro actions HeatObject (microwave), CoolObject (fridge), CleanObject (sink basin). The problem
+is built from the world state; goals are the task type's conditions over classes, plus ALFRED's
+clause that every receptacle is closed at the end. No plan is scripted per task type.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+import unified_planning as up
+from unified_planning.shortcuts import (And, BoolType, Equals, Exists, Fluent, Forall, InstantaneousAction, IntType,
+                                        MinimizeActionCosts, Not, Object, OneshotPlanner, Or, Problem, UserType,
+                                        Variable)
+
+from vsgm_bench.envs.floor_plans import FloorPlan
+from vsgm_bench.envs.world import HouseholdWorld, WorldObject
+from vsgm_bench.tasks.definitions import TaskParams
+
+PLANNER = "fast-downward"
+PLAN_TIMEOUT = 60.0
+"""Seconds the planner may take before an episode is declared unsolvable."""
+
+START = "start"
+"""The location name of the robot's start pose."""
+
+
+@dataclass(frozen=True)
+class HighLevelAction:
+    """One step of the expert's plan: ALFRED's ``planner_action`` with object ids as arguments."""
+
+    name: str
+    args: tuple[str, ...]
+
+
+class PlanningFailed(RuntimeError):
+    """The planner found no plan (or timed out) for an episode."""
+
+
+def _location(furniture: WorldObject) -> str:
+    return f"loc_{furniture.name}"
+
+
+def _token(text: str) -> str:
+    """A PDDL-safe name for an object id."""
+    return "o_" + "".join(ch if ch.isalnum() else "_" for ch in text)
+
+
+def grid_distances(plan: FloorPlan, sources: list[tuple[int, int]]) -> np.ndarray:
+    """Breadth-first grid steps from any of ``sources`` to every reachable cell (inf elsewhere)."""
+    dist = np.full(plan.reachable.shape, np.inf)
+    queue = deque()
+    for cell in sources:
+        dist[cell] = 0
+        queue.append(cell)
+    while queue:
+        i, j = queue.popleft()
+        for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+            n = (i + di, j + dj)
+            if plan.is_reachable(*n) and dist[n] == np.inf:
+                dist[n] = dist[i, j] + 1
+                queue.append(n)
+    return dist
+
+
+class _Domain:
+    """The PDDL types, fluents and actions (one instance per problem: unified-planning objects)."""
+
+    def __init__(self):
+        self.Thing, self.Location, self.Klass = UserType("Thing"), UserType("Location"), UserType("Klass")
+        T, L, K = self.Thing, self.Location, self.Klass
+        boolean = BoolType()
+        self.at = Fluent("atLocation", boolean, l=L)
+        self.at_loc = Fluent("objectAtLocation", boolean, t=T, l=L)
+        self.inside = Fluent("inReceptacle", boolean, t=T, r=T)
+        self.of_class = Fluent("objectType", boolean, t=T, k=K)
+        self.can_hold = Fluent("canContain", boolean, r=T, t=T)
+        self.flags = {name: Fluent(name, boolean, t=T) for name in (
+            "pickupable", "openable", "toggleable", "sliceable", "knife", "microwave", "fridge", "sink",
+            "holds", "opened", "isToggled", "isSliced", "present", "isHot", "isCool", "isClean")}
+        self.hand_empty = Fluent("handEmpty", boolean)
+        self.slice_of = Fluent("sliceOf", boolean, p=T, o=T)
+        self.distance = Fluent("distance", IntType(0, 10000), a=L, b=L)
+        self.actions = self._actions()
+
+    def fluents(self):
+        return [self.at, self.at_loc, self.inside, self.of_class, self.can_hold, self.hand_empty, self.slice_of,
+                *self.flags.values()]
+
+    def _accessible(self, r):
+        f = self.flags
+        return Or(f["opened"](r), Not(f["openable"](r)))
+
+    def _actions(self) -> dict[str, InstantaneousAction]:
+        T, L = self.Thing, self.Location
+        f, at, at_loc, inside = self.flags, self.at, self.at_loc, self.inside
+        goto = InstantaneousAction("GotoLocation", a=L, b=L)
+        a, b = goto.parameters
+        goto.add_precondition(at(a))
+        goto.add_precondition(Not(Equals(a, b)))
+        goto.add_effect(at(a), False)
+        goto.add_effect(at(b), True)
+
+        open_ = InstantaneousAction("OpenObject", l=L, r=T)
+        l, r = open_.parameters
+        for c in (at(l), at_loc(r, l), f["openable"](r), Not(f["opened"](r))):
+            open_.add_precondition(c)
+        open_.add_effect(f["opened"](r), True)
+
+        close = InstantaneousAction("CloseObject", l=L, r=T)
+        l, r = close.parameters
+        for c in (at(l), at_loc(r, l), f["opened"](r)):
+            close.add_precondition(c)
+        close.add_effect(f["opened"](r), False)
+
+        pickup = InstantaneousAction("PickupObject", l=L, o=T, r=T)
+        l, o, r = pickup.parameters
+        for c in (at(l), at_loc(o, l), inside(o, r), f["pickupable"](o), f["present"](o), self.hand_empty(),
+                  self._accessible(r)):
+            pickup.add_precondition(c)
+        for eff, value in ((f["holds"](o), True), (self.hand_empty(), False), (inside(o, r), False), (at_loc(o, l), False)):
+            pickup.add_effect(eff, value)
+
+        put = InstantaneousAction("PutObject", l=L, o=T, r=T)
+        l, o, r = put.parameters
+        for c in (at(l), at_loc(r, l), f["holds"](o), self.can_hold(r, o), self._accessible(r), Not(f["holds"](r))):
+            put.add_precondition(c)
+        for eff, value in ((inside(o, r), True), (at_loc(o, l), True), (self.hand_empty(), True), (f["holds"](o), False)):
+            put.add_effect(eff, value)
+
+        toggle = InstantaneousAction("ToggleObject", l=L, t=T)
+        l, t = toggle.parameters
+        for c in (at(l), at_loc(t, l), f["toggleable"](t), Not(f["isToggled"](t))):
+            toggle.add_precondition(c)
+        toggle.add_effect(f["isToggled"](t), True)
+
+        slice_ = InstantaneousAction("SliceObject", l=L, o=T, r=T, k=T, p=T)
+        l, o, r, k, p = slice_.parameters
+        for c in (at(l), at_loc(o, l), inside(o, r), f["sliceable"](o), f["present"](o), f["holds"](k),
+                  f["knife"](k), self.slice_of(p, o), self._accessible(r)):
+            slice_.add_precondition(c)
+        for eff, value in ((f["isSliced"](o), True), (f["present"](o), False), (inside(o, r), False),
+                           (at_loc(o, l), False), (f["present"](p), True), (inside(p, r), True), (at_loc(p, l), True)):
+            slice_.add_effect(eff, value)
+
+        actions = {"GotoLocation": goto, "OpenObject": open_, "CloseObject": close, "PickupObject": pickup,
+                   "PutObject": put, "ToggleObject": toggle, "SliceObject": slice_}
+        for name, appliance, result in (("HeatObject", "microwave", "isHot"), ("CoolObject", "fridge", "isCool"),
+                                        ("CleanObject", "sink", "isClean")):
+            change = InstantaneousAction(name, l=L, o=T, m=T)
+            l, o, m = change.parameters
+            for c in (at(l), at_loc(m, l), f[appliance](m), f["holds"](o), self.can_hold(m, o)):
+                change.add_precondition(c)
+            change.add_effect(f[result](o), True)
+            actions[name] = change
+        return actions
+
+
+def _relevant(world: HouseholdWorld, params: TaskParams) -> list[WorldObject]:
+    """The objects the problem needs: furniture, and small objects of the classes the task names."""
+    classes = {params.object_target, params.parent_target, params.toggle_target, params.mrecep_target} - {None}
+    needs_knife = params.object_sliced
+    chosen = []
+    for obj in world.active():
+        if obj.fixed:
+            if obj.interactable:
+                chosen.append(obj)
+        elif obj.cls.name in classes or (needs_knife and "Knife" in obj.cls.name):
+            chosen.append(obj)
+    return chosen
+
+
+def _goal(d: _Domain, params: TaskParams, classes: dict[str, Object]):
+    """The task type's goal over classes (ALFRED's goal_library), as a unified-planning formula."""
+    T, L = d.Thing, d.Location
+    o, o2, r, m, t, l = (Variable(n, T) if n != "l" else Variable(n, L) for n in ("o", "o2", "r", "m", "t", "l"))
+    target, parent = classes[params.object_class], classes.get(params.parent_target)
+    kind = params.task_type
+    if kind == "pick_and_place_simple":
+        return Exists(And(d.of_class(o, target), d.of_class(r, parent), d.inside(o, r)), o, r)
+    if kind == "pick_two_obj_and_place":
+        return Exists(And(d.of_class(o, target), d.of_class(o2, target), Not(Equals(o, o2)), d.of_class(r, parent),
+                          d.inside(o, r), d.inside(o2, r)), o, o2, r)
+    if kind == "look_at_obj_in_light":
+        lamp = classes[params.toggle_target]
+        return Exists(And(d.of_class(o, target), d.flags["holds"](o), d.of_class(t, lamp), d.flags["isToggled"](t),
+                          d.at_loc(t, l), d.at(l)), o, t, l)
+    if kind == "pick_and_place_with_movable_recep":
+        holder = classes[params.mrecep_target]
+        return Exists(And(d.of_class(o, target), d.of_class(m, holder), d.of_class(r, parent), d.inside(o, m),
+                          d.inside(m, r)), o, m, r)
+    result = {"pick_heat_then_place_in_recep": "isHot", "pick_cool_then_place_in_recep": "isCool",
+              "pick_clean_then_place_in_recep": "isClean"}[kind]
+    return Exists(And(d.of_class(o, target), d.flags[result](o), d.of_class(r, parent), d.inside(o, r)), o, r)
+
+
+def build_problem(world: HouseholdWorld, plan: FloorPlan, params: TaskParams, start_cell: tuple[int, int]):
+    """The PDDL problem of an episode from the world state; returns (problem, domain, names)."""
+    d = _Domain()
+    problem = Problem(f"{params.task_type}_{plan.number}")
+    for fluent in d.fluents():
+        problem.add_fluent(fluent, default_initial_value=False)
+    problem.add_fluent(d.distance, default_initial_value=10000)
+    problem.add_actions(d.actions.values())
+    things = _relevant(world, params)
+    pieces = []
+    for obj in things:
+        if obj.cls.slices_into and params.object_sliced and obj.pieces:
+            pieces.append((world.objects[obj.pieces[0]], obj))
+    names: dict[str, str] = {}
+    pddl: dict[str, Object] = {}
+    for obj in things + [p for p, _ in pieces]:
+        pddl[obj.object_id] = Object(_token(obj.object_id), d.Thing)
+        names[pddl[obj.object_id].name] = obj.object_id
+    class_names = sorted({o.cls.name for o in things} | {p.cls.name for p, _ in pieces}
+                         | {params.object_class, params.parent_target or "", params.toggle_target or "",
+                            params.mrecep_target or ""} - {""})
+    classes = {c: Object(f"k_{c}", d.Klass) for c in class_names}
+    furniture = [o for o in things if o.fixed and plan.approach_points(o.name)]
+    locations = {o.object_id: Object(_location(o), d.Location) for o in furniture}
+    start = Object(START, d.Location)
+    problem.add_objects(list(pddl.values()) + list(classes.values()) + list(locations.values()) + [start])
+    for loc in locations.values():
+        names[loc.name] = loc.name
+    names[START] = START
+    init = problem.set_initial_value
+    init(d.at(start), True)
+    init(d.hand_empty(), world.held is None)
+    all_objects = things + [p for p, _ in pieces]
+    for obj in all_objects:
+        x = pddl[obj.object_id]
+        init(d.of_class(x, classes[obj.cls.name]), True)
+        aff = obj.cls.affordances
+        for flag, value in (("pickupable", obj.cls.pickupable), ("openable", "openable" in aff),
+                            ("toggleable", "toggleable" in aff), ("sliceable", "sliceable" in aff and bool(obj.pieces)),
+                            ("knife", "Knife" in obj.cls.name), ("microwave", obj.cls.name == "Microwave"),
+                            ("fridge", obj.cls.name == "Fridge"), ("sink", obj.cls.name == "SinkBasin"),
+                            ("opened", obj.flags["isOpen"]), ("isToggled", obj.flags["isToggled"]),
+                            ("present", obj.active and not obj.flags["isSliced"]),
+                            ("holds", world.held == obj.object_id)):
+            if value:
+                init(d.flags[flag](x), True)
+        if obj.object_id in locations:
+            init(d.at_loc(x, locations[obj.object_id]), True)
+    furniture_of = {}
+    for obj in all_objects:
+        if obj.fixed or obj.object_id == world.held:
+            continue
+        holder = obj
+        while holder is not None and not holder.fixed:
+            holder = world.objects.get(holder.parent) if holder.parent else None
+        if holder is not None and holder.object_id in locations and obj.active:
+            furniture_of[obj.object_id] = holder
+            init(d.at_loc(pddl[obj.object_id], locations[holder.object_id]), True)
+        if obj.parent in pddl and obj.active:
+            init(d.inside(pddl[obj.object_id], pddl[obj.parent]), True)
+    for receptacle in all_objects:
+        if receptacle.cls.receptacle is None:
+            continue
+        for obj in all_objects:
+            if obj is not receptacle and receptacle.cls.can_hold(obj.cls.name):
+                init(d.can_hold(pddl[receptacle.object_id], pddl[obj.object_id]), True)
+    for piece, whole in pieces:
+        init(d.slice_of(pddl[piece.object_id], pddl[whole.object_id]), True)
+    _set_distances(problem, d, plan, furniture, locations, start, start_cell)
+    goal = _goal(d, params, classes)
+    x = Variable("x", d.Thing)
+    problem.add_goal(And(goal, Forall(Not(d.flags["opened"](x)), x)))
+    problem.add_quality_metric(MinimizeActionCosts({d.actions["GotoLocation"]: d.distance(*d.actions["GotoLocation"].parameters)},
+                                                   default=1))
+    return problem, d, names
+
+
+def _set_distances(problem, d: _Domain, plan: FloorPlan, furniture, locations, start, start_cell) -> None:
+    """GotoLocation costs: grid steps between the furniture's approach cells (and from the start)."""
+    approach = {o.object_id: plan.approach_points(o.name) for o in furniture}
+    fields = {key: grid_distances(plan, cells) for key, cells in approach.items()}
+    fields[START] = grid_distances(plan, [start_cell])
+    objects = {**{k: locations[k] for k in approach}, START: start}
+    for a, field in fields.items():
+        for b, cells in approach.items():
+            if a == b:
+                continue
+            steps = min(field[c] for c in cells)
+            if np.isfinite(steps):
+                problem.set_initial_value(d.distance(objects[a], objects[b]), int(steps) + 1)
+
+
+def solve(problem, names: dict[str, str]) -> list[HighLevelAction]:
+    """Runs Fast Downward; the plan's arguments are mapped back to object ids / location names."""
+    up.shortcuts.get_environment().credits_stream = None
+    with OneshotPlanner(name=PLANNER) as planner:
+        result = planner.solve(problem, timeout=PLAN_TIMEOUT)
+    if result.plan is None:
+        raise PlanningFailed(f"no plan ({result.status.name}) for {problem.name}")
+    return [HighLevelAction(step.action.name, tuple(names[str(arg)] for arg in step.actual_parameters))
+            for step in result.plan.actions]
+
+
+def plan_episode(world: HouseholdWorld, plan: FloorPlan, params: TaskParams,
+                 start_cell: tuple[int, int]) -> list[HighLevelAction]:
+    """Builds and solves the episode's PDDL problem."""
+    problem, _, names = build_problem(world, plan, params, start_cell)
+    return solve(problem, names)
