@@ -216,7 +216,7 @@ classes:
     receptacle:
       type: container
       holds: [ButterKnife, Fork, Knife, Pen, Pencil, Spoon, KeyChain, Watch]
-      zones: [{link: body, min: [-0.03, -0.03, 0.008], max: [0.03, 0.03, 0.1]}]
+      zones: [{link: body, min: [-0.03, -0.03, 0.008], max: [0.03, 0.03, 0.2]}]
     parts:
       - {shape: revolve, size: [0.006], hollow: true, color: blue, profile: [[0.04, 0.0], [0.041, 0.05], [0.042, 0.1]]}
       - {shape: torus, size: [0.028, 0.007], at: [0.046, 0, 0.052], rpy: [90, 0, 0], color: blue}
@@ -231,7 +231,7 @@ classes:
     receptacle:
       type: container
       holds: [ButterKnife, Fork, Spoon]
-      zones: [{link: body, min: [-0.025, -0.025, 0.008], max: [0.025, 0.025, 0.12]}]
+      zones: [{link: body, min: [-0.025, -0.025, 0.008], max: [0.025, 0.025, 0.2]}]
     parts:
       - {shape: revolve, size: [0.005], hollow: true, color: glass, profile: [[0.03, 0.0], [0.036, 0.06], [0.042, 0.12]]}
       - {shape: cylinder, size: [0.028, 0.002], at: [0, 0, 0.006], color: stain, role: stain}
@@ -245,7 +245,7 @@ classes:
     receptacle:
       type: container
       holds: [Apple, AppleSliced, ButterKnife, DishSponge, Egg, Fork, Knife, Lettuce, LettuceSliced, Potato, PotatoSliced, Spatula, Spoon, Tomato, TomatoSliced, Candle, CD, CellPhone, Cloth, CreditCard, KeyChain, Mug, Pen, Pencil, RemoteControl, Watch]
-      zones: [{link: body, min: [-0.045, -0.045, 0.008], max: [0.045, 0.045, 0.08]}]
+      zones: [{link: body, min: [-0.045, -0.045, 0.008], max: [0.045, 0.045, 0.2]}]
     parts:
       - {shape: revolve, size: [0.006], hollow: true, color: white, profile: [[0.04, 0.0], [0.065, 0.03], [0.08, 0.07]]}
       - {shape: cylinder, size: [0.05, 0.002], at: [0, 0, 0.007], color: stain, role: stain}
@@ -258,7 +258,7 @@ classes:
     receptacle:
       type: surface
       holds: [Apple, AppleSliced, ButterKnife, DishSponge, Egg, Fork, Knife, Lettuce, LettuceSliced, Mug, Potato, PotatoSliced, Spatula, Spoon, Tomato, TomatoSliced, AlarmClock, Book, Candle, CD, CellPhone, Cloth, CreditCard, KeyChain, Pen, Pencil, TissueBox, Watch]
-      zones: [{link: body, min: [-0.07, -0.07, 0.006], max: [0.07, 0.07, 0.12]}]
+      zones: [{link: body, min: [-0.07, -0.07, 0.006], max: [0.07, 0.07, 0.25]}]
     parts:
       - {shape: revolve, size: [0.006], hollow: true, color: white, profile: [[0.08, 0.0], [0.1, 0.012], [0.12, 0.022]]}
       - {shape: cylinder, size: [0.06, 0.002], at: [0, 0, 0.007], color: stain, role: stain}
@@ -271,7 +271,7 @@ classes:
     receptacle:
       type: container
       holds: [Apple, AppleSliced, ButterKnife, DishSponge, Egg, Fork, Knife, Lettuce, LettuceSliced, Potato, PotatoSliced, Spatula, Spoon, Tomato, TomatoSliced]
-      zones: [{link: body, min: [-0.08, -0.08, 0.006], max: [0.08, 0.08, 0.1]}]
+      zones: [{link: body, min: [-0.08, -0.08, 0.006], max: [0.08, 0.08, 0.25]}]
     parts:
       - {shape: revolve, size: [0.006], hollow: true, color: charcoal, profile: [[0.1, 0.0], [0.11, 0.02], [0.115, 0.045]]}
       - {shape: cylinder, size: [0.012, 0.2], at: [0.21, 0, 0.04], rpy: [0, 80, 0], color: black}
@@ -285,7 +285,7 @@ classes:
     receptacle:
       type: container
       holds: [Apple, AppleSliced, ButterKnife, DishSponge, Egg, Fork, Knife, Lettuce, LettuceSliced, Potato, PotatoSliced, Spatula, Spoon, Tomato, TomatoSliced]
-      zones: [{link: body, min: [-0.07, -0.07, 0.008], max: [0.07, 0.07, 0.14]}]
+      zones: [{link: body, min: [-0.07, -0.07, 0.008], max: [0.07, 0.07, 0.3]}]
     parts:
       - {shape: revolve, size: [0.007], hollow: true, color: steel, profile: [[0.1, 0.0], [0.1, 0.07], [0.1, 0.14]]}
       - {shape: box, size: [0.05, 0.02, 0.012], at: [0.12, 0, 0.12], color: black}
@@ -590,7 +590,7 @@ classes:
     receptacle:
       type: container
       holds: [AlarmClock, Book, Candle, CD, CellPhone, Cloth, CreditCard, DishSponge, KeyChain, Mug, Pen, Pencil, RemoteControl, Statue, TissueBox, Vase, Watch]
-      zones: [{link: body, min: [-0.15, -0.19, 0.006], max: [0.15, 0.19, 0.2]}]
+      zones: [{link: body, min: [-0.15, -0.19, 0.006], max: [0.15, 0.19, 0.35]}]
     parts:
       - {shape: box, size: [0.34, 0.42, 0.006], at: [0, 0, 0.003], color: cardboard}
       - {shape: box, size: [0.006, 0.42, 0.2], at: [0.167, 0, 0.1], color: cardboard}

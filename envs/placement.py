@@ -29,7 +29,8 @@ def _receptacles_for(world: HouseholdWorld, obj: WorldObject) -> list[WorldObjec
 
 def populate(world: HouseholdWorld, rng: np.random.Generator, required: Mapping[str, int] | None = None,
              settle_steps: int = 60) -> list[WorldObject]:
-    """Places this episode's objects; returns those placed. ``required``: class -> minimum count."""
+    """Places this episode's objects; returns those placed. ``required``: class -> minimum count
+    to try to place (a task sampler checks afterwards that they all found room)."""
     required = dict(required or {})
     pool = [o for o in world.objects.values() if o.cls.kind in ("object", "slice")]
     for slot, obj in enumerate(pool):
@@ -46,8 +47,6 @@ def populate(world: HouseholdWorld, rng: np.random.Generator, required: Mapping[
         for obj in instances[:count]:
             if _place(world, obj, rng):
                 placed.append(obj)
-            elif required.get(cls_name, 0) > sum(p.cls.name == cls_name for p in placed):
-                raise RuntimeError(f"no receptacle had room for a required {cls_name}")
     for obj in placed:
         if "dirtyable" in obj.cls.affordances and rng.random() < DIRTY_PROBABILITY:
             obj.flags["isDirty"] = True

@@ -72,6 +72,10 @@ class WorldObject:
     """The render-only water stream of a faucet."""
     base_pose: sapien.Pose | None = None
     """Where fixed furniture stands (from the floor plan): exact, unlike poses read back from PhysX."""
+    joint_value: float = 0.0
+    """The value the world last set on an articulated object's joint (0 = closed)."""
+    rest_pose: sapien.Pose | None = None
+    """Where a free object last came to rest (see ``HouseholdWorld.finish_settling``)."""
 
     @property
     def articulated(self) -> bool:
@@ -81,15 +85,21 @@ class WorldObject:
         return self.entity.pose.sp
 
     def link_pose(self, link: str) -> sapien.Pose:
-        """World pose of a link. For closed fixed furniture it is computed from the floor plan, so
-        that episode placement does not depend on float noise in poses read back from PhysX."""
+        """World pose of a link. For fixed furniture it is computed from the floor plan and the
+        joint value the world set, so that placements do not pick up float noise from PhysX."""
+        if self.base_pose is None:
+            return self.pose() if not self.articulated else self.entity.links_map[link].pose.sp
         spec = next(l for l in self.cls.links if l.name == link)
-        closed = not self.articulated or float(self.entity.get_qpos()[0, 0]) == 0.0
-        if self.base_pose is not None and closed:
-            return self.base_pose if spec.joint is None else self.base_pose * sapien.Pose(list(spec.joint.origin))
-        if not self.articulated:
-            return self.pose()
-        return self.entity.links_map[link].pose.sp
+        if spec.joint is None:
+            return self.base_pose
+        joint = spec.joint
+        q = self.joint_value
+        axis = np.asarray(joint.axis, dtype=float)
+        if joint.type == "prismatic":
+            motion = sapien.Pose(list(axis * q))
+        else:
+            motion = sapien.Pose(q=[math.cos(q / 2), *(axis * math.sin(q / 2))])
+        return self.base_pose * sapien.Pose(list(joint.origin)) * motion
 
     def world_aabb(self) -> np.ndarray:
         """(2, 3) world bounds of the object's visuals in its current pose (joints closed)."""
@@ -147,7 +157,6 @@ class HouseholdWorld:
         self.cooled: set[str] = set()
         self.cleaned: set[str] = set()
         self._held_offsets: dict[str, sapien.Pose] = {}
-        self._settling: dict[str, sapien.Pose] = {}
 
     # ------------------------------------------------------------------ registry
     def add(self, obj: WorldObject) -> WorldObject:
@@ -168,7 +177,6 @@ class HouseholdWorld:
         """Clears per-episode state; object poses are set by the episode's placement."""
         self.held = None
         self._held_offsets.clear()
-        self._settling.clear()
         self.heated.clear()
         self.cooled.clear()
         self.cleaned.clear()
@@ -176,6 +184,7 @@ class HouseholdWorld:
             obj.flags = {f: False for f in FLAGS}
             obj.temperature = "RoomTemp"
             obj.parent = None
+            obj.rest_pose = None
             obj.materials.set_dirty(False)
             obj.materials.set_lit(False)
             if obj.light is not None:
@@ -183,6 +192,7 @@ class HouseholdWorld:
             if obj.water is not None:
                 set_visible(obj.water, False)
             if obj.articulated:
+                obj.joint_value = 0.0
                 obj.entity.set_qpos(np.zeros((1, obj.entity.max_dof), dtype=np.float32))
 
     # ------------------------------------------------------------------ placement
@@ -212,22 +222,26 @@ class HouseholdWorld:
         body.set_angular_velocity([0.0, 0.0, 0.0])
         if asleep:
             body.put_to_sleep()
-        self._settling[obj.object_id] = pose
+        obj.rest_pose = pose
 
     def finish_settling(self) -> None:
-        """Called after physics ran following releases: every released object that stayed within
-        ``REST_TOLERANCE`` of where it was put goes back to that exact pose and to sleep, so the
-        same actions from the same seed give the same scene, whatever the solver did before.
-        Objects that really moved (fell, tipped) keep the pose physics gave them."""
-        for object_id, pose in self._settling.items():
-            obj = self.objects[object_id]
-            if obj.active and object_id not in self._held_offsets and np.linalg.norm(obj.pose().p - pose.p) < REST_TOLERANCE:
-                obj.entity.set_pose(pose)
-                body = _rigid_body(obj.entity)
-                body.set_linear_velocity([0.0, 0.0, 0.0])
-                body.set_angular_velocity([0.0, 0.0, 0.0])
-                body.put_to_sleep()
-        self._settling.clear()
+        """Called after every burst of physics: a free object that stayed within
+        ``REST_TOLERANCE`` of its resting pose goes back to exactly that pose and to sleep (a door
+        swinging next to it wakes it for nothing), so the same actions from the same seed give the
+        same scene whatever the solver did before. An object that really moved and stopped rests
+        at its new pose from then on."""
+        for obj in self.objects.values():
+            if not obj.active or obj.fixed or obj.object_id in self._held_offsets or obj.rest_pose is None:
+                continue
+            body = _rigid_body(obj.entity)
+            if np.linalg.norm(obj.pose().p - obj.rest_pose.p) < REST_TOLERANCE:
+                if not body.is_sleeping:
+                    obj.entity.set_pose(obj.rest_pose)
+                    body.set_linear_velocity([0.0, 0.0, 0.0])
+                    body.set_angular_velocity([0.0, 0.0, 0.0])
+                    body.put_to_sleep()
+            elif np.linalg.norm(body.linear_velocity) < 1e-3:
+                obj.rest_pose = obj.pose()
 
     def zones_world(self, receptacle: WorldObject) -> list[tuple[np.ndarray, np.ndarray, sapien.Pose]]:
         """The receptacle's put zones as (min, max, link pose): min/max in the link frame."""
@@ -249,7 +263,8 @@ class HouseholdWorld:
 
         Candidates are upright on the zone's floor (at rest), turned like the receptacle
         (0/90/180/270° more when sampled), with the object's footprint inside the zone and its top
-        below the zone's top. Free means its
+        below the zone's top. Objects that do not fit (a spatula in a mug) are not put: leaning on
+        a rim is an unstable rest that physics resolves differently from run to run. Free means its
         box overlaps no other object's box. Without ``rng`` the candidates are a grid and the one
         nearest ``near`` wins (a put lands where the robot is looking).
         """
@@ -375,7 +390,8 @@ class HouseholdWorld:
         moving = target.cls.links[1].name
         before = target.link_pose(moving)
         upper = target.cls.links[1].joint.limits[1]
-        target.entity.set_qpos(np.array([[upper if opening else 0.0]], dtype=np.float32))
+        target.joint_value = upper if opening else 0.0
+        target.entity.set_qpos(np.array([[target.joint_value]], dtype=np.float32))
         target.entity.set_qvel(np.zeros((1, 1), dtype=np.float32))
         self._hold_joint(target, upper if opening else 0.0)
         after = target.link_pose(moving)

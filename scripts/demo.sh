@@ -1,9 +1,8 @@
 #!/usr/bin/env bash
-# The main job. Until the benchmark runner exists, it checks the asset library and renders a tour
-# of a floor plan: every piece of furniture seen by the robot's head camera and a third-person
-# camera, opened and switched on (frames, tour.gif and tour.png under runs/tour).
+# The main job: the benchmark on its default episodes (the first valid_seen episode of each of the
+# seven task types) with the default agent (the expert until a trained VSGM checkpoint ships),
+# printing the paper-style table and writing runs/demo/results.json.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export OMP_NUM_THREADS=1
-.venv/bin/vsgm-bench assets check
-.venv/bin/vsgm-bench tour --floor-plan "${FLOOR_PLAN:-1}" --out "${OUT:-runs/tour}"
+.venv/bin/vsgm-bench run --agent "${AGENT:-expert}" --tasks all --split valid_seen --episodes 1 --out "${OUT:-runs/demo}"

@@ -20,6 +20,8 @@ from unified_planning.shortcuts import (And, BoolType, Equals, Exists, Fluent, F
                                         MinimizeActionCosts, Not, Object, OneshotPlanner, Or, Problem, UserType,
                                         Variable)
 
+from unified_planning.exceptions import UPException
+
 from vsgm_bench.envs.floor_plans import FloorPlan
 from vsgm_bench.envs.world import HouseholdWorld, WorldObject
 from vsgm_bench.tasks.definitions import TaskParams
@@ -44,13 +46,9 @@ class PlanningFailed(RuntimeError):
     """The planner found no plan (or timed out) for an episode."""
 
 
-def _location(furniture: WorldObject) -> str:
-    return f"loc_{furniture.name}"
-
-
-def _token(text: str) -> str:
-    """A PDDL-safe name for an object id."""
-    return "o_" + "".join(ch if ch.isalnum() else "_" for ch in text)
+def _token(prefix: str, index: int, text: str) -> str:
+    """A PDDL name: lower case (Fast Downward lowercases what it prints), unique by its index."""
+    return f"{prefix}{index}_" + "".join(ch if ch.isalnum() else "_" for ch in text.lower())
 
 
 def grid_distances(plan: FloorPlan, sources: list[tuple[int, int]]) -> np.ndarray:
@@ -216,15 +214,15 @@ def build_problem(world: HouseholdWorld, plan: FloorPlan, params: TaskParams, st
             pieces.append((world.objects[obj.pieces[0]], obj))
     names: dict[str, str] = {}
     pddl: dict[str, Object] = {}
-    for obj in things + [p for p, _ in pieces]:
-        pddl[obj.object_id] = Object(_token(obj.object_id), d.Thing)
+    for index, obj in enumerate(things + [p for p, _ in pieces]):
+        pddl[obj.object_id] = Object(_token("t", index, obj.object_id), d.Thing)
         names[pddl[obj.object_id].name] = obj.object_id
     class_names = sorted({o.cls.name for o in things} | {p.cls.name for p, _ in pieces}
                          | {params.object_class, params.parent_target or "", params.toggle_target or "",
                             params.mrecep_target or ""} - {""})
-    classes = {c: Object(f"k_{c}", d.Klass) for c in class_names}
+    classes = {c: Object(_token("k", k, c), d.Klass) for k, c in enumerate(class_names)}
     furniture = [o for o in things if o.fixed and plan.approach_points(o.name)]
-    locations = {o.object_id: Object(_location(o), d.Location) for o in furniture}
+    locations = {o.object_id: Object(_token("l", k, o.name), d.Location) for k, o in enumerate(furniture)}
     start = Object(START, d.Location)
     problem.add_objects(list(pddl.values()) + list(classes.values()) + list(locations.values()) + [start])
     for loc in locations.values():
@@ -296,8 +294,11 @@ def _set_distances(problem, d: _Domain, plan: FloorPlan, furniture, locations, s
 def solve(problem, names: dict[str, str]) -> list[HighLevelAction]:
     """Runs Fast Downward; the plan's arguments are mapped back to object ids / location names."""
     up.shortcuts.get_environment().credits_stream = None
-    with OneshotPlanner(name=PLANNER) as planner:
-        result = planner.solve(problem, timeout=PLAN_TIMEOUT)
+    try:
+        with OneshotPlanner(name=PLANNER) as planner:
+            result = planner.solve(problem, timeout=PLAN_TIMEOUT)
+    except UPException as err:
+        raise PlanningFailed(f"{problem.name}: {err}") from err
     if result.plan is None:
         raise PlanningFailed(f"no plan ({result.status.name}) for {problem.name}")
     return [HighLevelAction(step.action.name, tuple(names[str(arg)] for arg in step.actual_parameters))

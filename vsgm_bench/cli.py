@@ -159,6 +159,165 @@ def tour(floor_plan: int = typer.Option(1, help="Floor plan to tour."),
         env.close()
 
 
+@app.command("list")
+def list_everything() -> None:
+    """Task types, splits with their floor plans and episode counts, and the registered agents."""
+    from vsgm_bench.agents import AGENTS
+    from vsgm_bench.envs.floor_plans import SPLITS, split_floor_plans
+    from vsgm_bench.tasks.definitions import TASK_TYPES
+    from vsgm_bench.tasks.episodes import load_episodes
+
+    typer.echo("task types:")
+    for name, kind in TASK_TYPES.items():
+        typer.echo(f"  {kind.env_id:22s} {name:36s} rooms: {', '.join(sorted(kind.rooms))}")
+    typer.echo("splits:")
+    for split in SPLITS:
+        plans = split_floor_plans(split)
+        try:
+            count = len(load_episodes(split))
+        except FileNotFoundError:
+            count = 0
+        shown = ", ".join(map(str, plans)) if len(plans) <= 8 else f"{len(plans)} floor plans"
+        typer.echo(f"  {split:13s} {count:4d} episodes  {shown}")
+    typer.echo(f"agents: {', '.join(sorted(AGENTS))}")
+
+
+@app.command("run")
+def run(agent: str = typer.Option("expert", help="Registered agent name."),
+        checkpoint: Optional[Path] = typer.Option(None, help="Agent checkpoint (learned agents)."),
+        tasks: list[str] = typer.Option(["all"], "--tasks", help="Task types (ALFRED names or env ids), or all."),
+        split: str = typer.Option("valid_seen"), episodes: Optional[int] = typer.Option(None, min=1, help="Episodes per task type (default: all listed)."),
+        workers: int = typer.Option(1, min=1), out: Path = typer.Option(Path("runs/latest")),
+        subgoals: bool = typer.Option(False, "--subgoals", help="Also run ALFRED's subgoal evaluation.")) -> None:
+    """Evaluates an agent on a split's fixed episodes; writes results.json and episodes.csv."""
+    from tqdm import tqdm
+
+    from vsgm_bench.agents import AGENTS
+    from vsgm_bench.runner import run_jobs, select_jobs, table, write_results
+    from vsgm_bench.runtime import configure_threads
+    from vsgm_bench.tasks.definitions import TASK_TYPES
+
+    _check_split(split)
+    if agent not in AGENTS:
+        fail(f"unknown agent {agent!r}; registered agents: {', '.join(sorted(AGENTS))}")
+    if checkpoint is not None and not checkpoint.exists():
+        fail(f"checkpoint {checkpoint} does not exist")
+    by_id = {t.env_id: name for name, t in TASK_TYPES.items()}
+    chosen = []
+    for name in tasks:
+        if name == "all":
+            chosen.extend(TASK_TYPES)
+        elif name in TASK_TYPES or name in by_id:
+            chosen.append(by_id.get(name, name))
+        else:
+            fail(f"unknown task {name!r}; choose ALFRED names or env ids: {', '.join(by_id)}")
+    _writable_dir(out)
+    configure_threads()
+    jobs = select_jobs(list(dict.fromkeys(chosen)), split, episodes, agent, str(checkpoint) if checkpoint else None, subgoals)
+    done = []
+    with tqdm(total=len(jobs), desc=f"{agent} on {split}", unit="episode") as bar:
+        def progress(result):
+            done.append(result)
+            bar.update()
+            bar.set_postfix(SR=f"{sum(r.success for r in done) / len(done):.2f}",
+                            GC=f"{sum(r.conditions_met for r in done) / sum(r.conditions_total for r in done):.2f}")
+        results = run_jobs(jobs, workers, progress)
+    config = {"agent": agent, "checkpoint": str(checkpoint) if checkpoint else None, "split": split,
+              "tasks": list(dict.fromkeys(chosen)), "episodes_per_type": episodes, "workers": workers, "subgoals": subgoals}
+    report = write_results(out, config, results)
+    typer.echo(table(report))
+    typer.echo(f"wrote {out / 'results.json'} and {out / 'episodes.csv'}")
+
+
+episodes_app = typer.Typer(help="Build and show the splits' fixed episode lists.", no_args_is_help=True)
+app.add_typer(episodes_app, name="episodes")
+
+
+def _check_split(split: str) -> None:
+    from vsgm_bench.envs.floor_plans import SPLITS
+
+    if split not in SPLITS:
+        fail(f"unknown split {split!r}; choose from {', '.join(SPLITS)}")
+
+
+@episodes_app.command("generate")
+def episodes_generate(split: str = typer.Option(..., help="train, valid_seen, valid_unseen, tests_seen, tests_unseen."),
+                      per_type: int = typer.Option(10, min=1, help="Expert-solved episodes per task type."),
+                      seed: int = typer.Option(0), out: Optional[Path] = typer.Option(None, help="List file (default: the shipped one).")) -> None:
+    """(Re)builds a split's episode list deterministically; resumes an interrupted run."""
+    from tqdm import tqdm
+
+    from vsgm_bench.runtime import configure_threads
+    from vsgm_bench.tasks.definitions import TASK_TYPES
+    from vsgm_bench.tasks.episodes import episodes_path, generate_split
+
+    _check_split(split)
+    path = out or episodes_path(split)
+    _writable_dir(path.parent)
+    configure_threads()
+    with tqdm(total=per_type * len(TASK_TYPES), desc=f"{split} episodes", unit="episode") as bar:
+        episodes = generate_split(split, per_type, seed, out=path, progress=lambda e: bar.update())
+    typer.echo(f"{len(episodes)} episodes in {path}")
+
+
+@episodes_app.command("strips")
+def episodes_strips(split: str = typer.Option("valid_seen"), out: Path = typer.Option(Path("docs/episodes")),
+                    tile: int = typer.Option(200, min=64, max=600)) -> None:
+    """Renders one expert demonstration per task type as a PNG strip (a frame per subgoal)."""
+    from vsgm_bench.runtime import configure_threads
+    from vsgm_bench.strips import write_strips
+
+    _check_split(split)
+    _writable_dir(out)
+    configure_threads()
+    for path in write_strips(split, out, tile):
+        typer.echo(f"wrote {path}")
+
+
+@episodes_app.command("verify")
+def episodes_verify(split: list[str] = typer.Option(["valid_seen"], "--split", help="Splits to verify (repeat).")) -> None:
+    """Replays every listed expert demonstration and checks that it solves its episode."""
+    import gymnasium as gym
+    from tqdm import tqdm
+
+    import vsgm_bench  # noqa: F401
+    from vsgm_bench.runtime import configure_threads
+    from vsgm_bench.tasks.episodes import load_episodes, verify
+
+    for name in split:
+        _check_split(name)
+    configure_threads()
+    env = gym.make("VSGM-Household-v0").unwrapped
+    try:
+        for name in split:
+            episodes = list(load_episodes(name))
+            with tqdm(total=len(episodes), desc=f"verify {name}", unit="episode") as bar:
+                failed = verify(env, episodes, progress=lambda e, ok: bar.update())
+            typer.echo(f"{name}: {len(episodes) - len(failed)}/{len(episodes)} solved by the expert replay")
+            if failed:
+                fail(f"{len(failed)} {name} episodes are not solved: {', '.join(failed[:5])}")
+    finally:
+        env.close()
+
+
+@episodes_app.command("list")
+def episodes_list(split: str = typer.Option("valid_seen")) -> None:
+    """Counts a split's listed episodes per task type, sliced or not."""
+    from collections import Counter
+
+    from vsgm_bench.tasks.episodes import load_episodes
+
+    _check_split(split)
+    try:
+        episodes = load_episodes(split)
+    except FileNotFoundError as err:
+        fail(str(err))
+    counts = Counter((e.params.task_type, e.params.object_sliced) for e in episodes)
+    for (kind, sliced), count in sorted(counts.items()):
+        typer.echo(f"{kind:38s} {'sliced' if sliced else 'whole ':6s} {count}")
+    typer.echo(f"{len(episodes)} episodes, mean expert length {sum(e.expert_length for e in episodes) / len(episodes):.1f}")
+
+
 @assets_app.command("list")
 def assets_list() -> None:
     """Lists the catalog's classes by kind, with their affordances."""

@@ -1,0 +1,193 @@
+"""Fixed, versioned episode lists per split, and their deterministic generation.
+
+A list (``assets/episodes/<split>.json``) holds, per episode: the task parameters, floor plan and
+reset seed, the objects the room must contain, the expert's subgoals and low-level actions (its
+length is ALFRED's L*), and the language. Every run of the benchmark evaluates the same episodes.
+``generate_split`` rebuilds a list from its split name and a seed: episodes are sampled
+(``tasks.sampler``), placed, checked (goal not met at the start) and solved by the expert; only
+solved ones are listed. Generation is resumable: the file is rewritten atomically after each
+accepted episode, and a rerun continues from what is there.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import warnings
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from vsgm_bench.envs.catalog import assets_dir
+from vsgm_bench.envs.floor_plans import SPLITS
+from vsgm_bench.tasks.definitions import TASK_TYPES, TaskParams
+from vsgm_bench.tasks.expert import ExpertFailed, ExpertRunner
+from vsgm_bench.tasks.language import Describer
+from vsgm_bench.tasks.planner import PlanningFailed
+from vsgm_bench.tasks.sampler import SampledTask, TaskSampler, accept
+
+LIST_VERSION = 1
+EPISODES_DIR = "episodes"
+
+
+@dataclass(frozen=True)
+class Episode:
+    """One listed episode."""
+
+    id: str
+    split: str
+    floor_plan: int
+    seed: int
+    params: TaskParams
+    required_objects: dict[str, int]
+    expert_actions: tuple[tuple[int, str | None, int], ...]
+    """(action id, target object id or None, subgoal index) per low-level step."""
+    subgoals: tuple[dict[str, Any], ...]
+    goal: str
+    instructions: tuple[str, ...]
+
+    @property
+    def expert_length(self) -> int:
+        return len(self.expert_actions)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"id": self.id, "split": self.split, "floor_plan": self.floor_plan, "seed": self.seed,
+                "params": self.params.to_dict(), "required_objects": self.required_objects,
+                "expert_actions": [list(a) for a in self.expert_actions], "subgoals": list(self.subgoals),
+                "goal": self.goal, "instructions": list(self.instructions)}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "Episode":
+        return cls(id=data["id"], split=data["split"], floor_plan=int(data["floor_plan"]), seed=int(data["seed"]),
+                   params=TaskParams(**data["params"]), required_objects=dict(data["required_objects"]),
+                   expert_actions=tuple(tuple(a) for a in data["expert_actions"]),
+                   subgoals=tuple(data["subgoals"]), goal=data["goal"], instructions=tuple(data["instructions"]))
+
+
+def episodes_path(split: str, folder: Path | None = None) -> Path:
+    return (folder or assets_dir() / EPISODES_DIR) / f"{split}.json"
+
+
+def _read(path: Path) -> list[Episode]:
+    if not path.exists():
+        return []
+    data = json.loads(path.read_text())
+    if data.get("version") != LIST_VERSION:
+        raise ValueError(f"{path} is episode-list version {data.get('version')}, expected {LIST_VERSION}")
+    return [Episode.from_dict(e) for e in data["episodes"]]
+
+
+@lru_cache(maxsize=16)
+def load_episodes(split: str) -> tuple[Episode, ...]:
+    """The shipped episode list of a split."""
+    if split not in SPLITS:
+        raise ValueError(f"unknown split {split!r}; choose from {', '.join(SPLITS)}")
+    path = episodes_path(split)
+    episodes = _read(path)
+    if not episodes:
+        raise FileNotFoundError(f"no episode list for {split} at {path}; run `vsgm-bench episodes --split {split}`")
+    return tuple(episodes)
+
+
+def _write_atomic(path: Path, episodes: list[Episode], meta: dict[str, Any]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    payload = {"version": LIST_VERSION, **meta, "episodes": [e.to_dict() for e in episodes]}
+    handle, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    with os.fdopen(handle, "w") as out:
+        json.dump(payload, out, indent=None, separators=(",", ":"))
+    os.chmod(tmp, 0o644)
+    os.replace(tmp, path)
+
+
+def solve_episode(env, split: str, task, seed: int, index: int) -> Episode | None:
+    """Places a sampled task, checks it and runs the expert; the listed episode, or None."""
+    env.reset(seed=seed, options={"floor_plan": task.floor_plan, "required_objects": task.required_objects})
+    if not accept(env.world, task):
+        return None
+    describer = Describer(env.world, seed, split)
+    runner = ExpertRunner(env)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            trajectory = runner.run(task.params)
+    except (ExpertFailed, PlanningFailed):
+        return None
+    if not trajectory.success:
+        return None
+    p = task.params
+    episode_id = (f"{split}/{p.task_type}-{p.object_class}-{p.mrecep_target}-{p.parent_target or p.toggle_target}"
+                  f"-{task.floor_plan}/{index}")
+    return Episode(episode_id, split, task.floor_plan, seed, p, task.required_objects,
+                   tuple((int(s.action), s.target, s.high_idx) for s in trajectory.steps),
+                   tuple(sg.to_dict() for sg in trajectory.subgoals),
+                   describer.goal(p), tuple(describer.instructions(trajectory.subgoals)))
+
+
+def generate_split(split: str, per_type: int, seed: int = 0, out: Path | None = None,
+                   progress: Callable[[Episode], None] | None = None, max_tries: int = 40) -> list[Episode]:
+    """Builds (or completes) a split's list: ``per_type`` solved episodes of each task type."""
+    import gymnasium as gym
+
+    path = out or episodes_path(split)
+    episodes = _read(path)
+    sampler = TaskSampler(split)
+    for episode in episodes:
+        sampler.record(SampledTask(episode.floor_plan, episode.params, episode.required_objects))
+    env = gym.make("VSGM-Household-v0").unwrapped
+    try:
+        for type_index, task_type in enumerate(TASK_TYPES):
+            count = sum(e.params.task_type == task_type for e in episodes)
+            tries = 0
+            rng = None
+            while count < per_type and tries < max_tries * per_type:
+                if rng is None:  # one stream per listed slot, so an interrupted run resumes exactly
+                    rng = np.random.default_rng([seed, SPLITS.index(split), type_index, count])
+                tries += 1
+                task = sampler.sample(task_type, rng)
+                if task is None:
+                    continue
+                episode = solve_episode(env, split, task, int(rng.integers(2**31)), count)
+                if episode is None:
+                    continue
+                sampler.record(task)
+                episodes.append(episode)
+                count += 1
+                rng = None
+                _write_atomic(path, episodes, {"split": split, "seed": seed, "per_type": per_type})
+                if progress is not None:
+                    progress(episode)
+    finally:
+        env.close()
+    return episodes
+
+
+def verify(env, episodes: list[Episode], progress: Callable[[Episode, bool], None] | None = None) -> list[str]:
+    """Replays every episode's expert actions; returns the ids of those that do not end solved."""
+    from vsgm_bench.tasks.definitions import goal_satisfied
+
+    failed = []
+    for episode in episodes:
+        replay(env, episode)
+        solved = goal_satisfied(env.world, episode.params)
+        if not solved:
+            failed.append(episode.id)
+        if progress is not None:
+            progress(episode, solved)
+    return failed
+
+
+def replay(env, episode: Episode):
+    """Replays an episode's expert actions (masks from the current segmentation); returns the last info."""
+    env.reset(seed=episode.seed, options={"floor_plan": episode.floor_plan,
+                                          "required_objects": episode.required_objects})
+    info = {}
+    for action, target, _ in episode.expert_actions:
+        mask = None
+        if target is not None:
+            mask = env.sim.instance_segmentation() == env.world.objects[target].instance_id
+        _, _, _, _, info = env.step({"action": action, "mask": mask})
+    return info

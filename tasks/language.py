@@ -1,0 +1,230 @@
+"""Goal descriptions and step-by-step instructions, ALFRED-style, from a small grammar.
+
+Per episode: one goal (ALFRED's ``task_desc``) and one instruction per subgoal (``high_descs``,
+aligned by index). Each task type and subgoal type has several paraphrases, each class several
+names, and a target that has another instance of its class in the room is named with a relation
+to a landmark ("the apple on the dining table", "the mug next to the bread", "the knife left of
+the sink"). Everything is drawn from ``numpy.random.default_rng(seed)``, so an episode's text is
+fixed by its seed. The last ``HELD_OUT`` paraphrases of every list are held out of the seen
+splits: only the unseen splits use them.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+
+import numpy as np
+
+from vsgm_bench.envs.world import HouseholdWorld
+from vsgm_bench.tasks.definitions import TaskParams
+
+HELD_OUT = 1
+"""Paraphrases per list reserved for the unseen splits."""
+
+UNSEEN_SPLITS = ("valid_unseen", "tests_unseen")
+
+NAMES = {
+    "AppleSliced": ["apple slice", "slice of apple", "piece of apple"],
+    "TomatoSliced": ["tomato slice", "slice of tomato", "piece of tomato"],
+    "PotatoSliced": ["potato slice", "slice of potato", "piece of potato"],
+    "BreadSliced": ["bread slice", "slice of bread", "piece of bread"],
+    "LettuceSliced": ["lettuce slice", "piece of lettuce", "lettuce leaf"],
+    "EggSliced": ["egg half", "piece of egg", "cracked egg"],
+    "CounterTop": ["counter", "countertop", "kitchen counter"],
+    "DiningTable": ["dining table", "table", "kitchen table"],
+    "CoffeeTable": ["coffee table", "low table", "living room table"],
+    "SideTable": ["side table", "end table", "night stand"],
+    "SinkBasin": ["sink", "sink basin", "basin"],
+    "BathtubBasin": ["bathtub", "tub", "bath"],
+    "GarbageCan": ["garbage can", "trash can", "bin"],
+    "Fridge": ["fridge", "refrigerator", "icebox"],
+    "StoveBurner": ["stove", "burner", "stove top"],
+    "CoffeeMachine": ["coffee machine", "coffee maker", "espresso machine"],
+    "DeskLamp": ["desk lamp", "lamp", "table lamp"],
+    "FloorLamp": ["floor lamp", "lamp", "standing lamp"],
+    "TVStand": ["TV stand", "television stand", "TV table"],
+    "ArmChair": ["arm chair", "chair", "armchair"],
+    "Sofa": ["sofa", "couch", "settee"],
+    "Mug": ["mug", "coffee mug", "cup"],
+    "Cup": ["cup", "glass", "drinking glass"],
+    "Knife": ["knife", "kitchen knife", "sharp knife"],
+    "ButterKnife": ["butter knife", "knife", "dull knife"],
+    "CellPhone": ["cell phone", "phone", "mobile phone"],
+    "RemoteControl": ["remote control", "remote", "TV remote"],
+    "KeyChain": ["key chain", "keys", "set of keys"],
+    "CreditCard": ["credit card", "card", "bank card"],
+    "TissueBox": ["tissue box", "box of tissues", "tissues"],
+    "ToiletPaper": ["toilet paper", "roll of toilet paper", "toilet roll"],
+    "SprayBottle": ["spray bottle", "bottle of spray", "sprayer"],
+    "DishSponge": ["dish sponge", "sponge", "scrubber"],
+    "SoapBar": ["bar of soap", "soap bar", "cake of soap"],
+    "WineBottle": ["wine bottle", "bottle of wine", "bottle"],
+    "AlarmClock": ["alarm clock", "clock", "alarm"],
+    "Laptop": ["laptop", "computer", "notebook computer"],
+}
+"""Names of the classes a person would use; other classes are named by splitting their CamelCase."""
+
+GOALS = {
+    "pick_and_place_simple": ["Put {a} {obj} {prep} the {recep}.", "Place {a} {obj} {prep} the {recep}.",
+                              "Move {a} {obj} to the {recep}.", "Take {a} {obj} and leave it {prep} the {recep}."],
+    "pick_two_obj_and_place": ["Put two {objs} {prep} the {recep}.", "Place a pair of {objs} {prep} the {recep}.",
+                               "Move two {objs} to the {recep}.", "Leave two {objs} {prep} the {recep}."],
+    "look_at_obj_in_light": ["Examine {a} {obj} under the {lamp}.", "Look at {a} {obj} in the light of the {lamp}.",
+                             "Pick up {a} {obj} and turn on the {lamp}.", "Study {a} {obj} by the {lamp}."],
+    "pick_heat_then_place_in_recep": ["Put a heated {obj} {prep} the {recep}.", "Warm {a} {obj} and place it {prep} the {recep}.",
+                                      "Heat {a} {obj} in the microwave, then put it {prep} the {recep}.",
+                                      "Cook {a} {obj} and set it {prep} the {recep}."],
+    "pick_cool_then_place_in_recep": ["Put a chilled {obj} {prep} the {recep}.", "Cool {a} {obj} and place it {prep} the {recep}.",
+                                      "Chill {a} {obj} in the fridge, then put it {prep} the {recep}.",
+                                      "Refrigerate {a} {obj} and leave it {prep} the {recep}."],
+    "pick_clean_then_place_in_recep": ["Put a clean {obj} {prep} the {recep}.", "Wash {a} {obj} and place it {prep} the {recep}.",
+                                       "Rinse {a} {obj} in the sink, then put it {prep} the {recep}.",
+                                       "Clean {a} {obj} and leave it {prep} the {recep}."],
+    "pick_and_place_with_movable_recep": ["Put {a} {mrecep} with {a2} {obj} in it {prep} the {recep}.",
+                                          "Place {a} {obj} in {a3} {mrecep} and move it to the {recep}.",
+                                          "Move {a} {obj} in {a3} {mrecep} to the {recep}.",
+                                          "Carry {a} {obj} inside {a3} {mrecep} over to the {recep}."],
+}
+
+STEPS = {
+    "GotoLocation": ["Go to the {target}.", "Walk over to the {target}.", "Turn and head to the {target}.",
+                     "Make your way to the {target}."],
+    "PickupObject": ["Pick up the {obj}.", "Take the {obj} {from_recep}.", "Grab the {obj}.", "Lift the {obj} {from_recep}."],
+    "PutObject": ["Put the {obj} {prep} the {recep}.", "Place the {obj} {prep} the {recep}.",
+                  "Set the {obj} down {prep} the {recep}.", "Leave the {obj} {prep} the {recep}."],
+    "HeatObject": ["Heat the {obj} in the microwave and take it out.", "Warm the {obj} in the microwave.",
+                   "Microwave the {obj}, then take it back.", "Cook the {obj} in the microwave."],
+    "CoolObject": ["Cool the {obj} in the fridge and take it out.", "Chill the {obj} in the refrigerator.",
+                   "Put the {obj} in the fridge for a moment, then take it back.", "Refrigerate the {obj}."],
+    "CleanObject": ["Rinse the {obj} in the sink and pick it up.", "Wash the {obj} under the faucet.",
+                    "Clean the {obj} in the sink, then take it.", "Run water over the {obj} in the basin."],
+    "SliceObject": ["Slice the {obj}.", "Cut the {obj} into slices.", "Use the knife to slice the {obj}.",
+                    "Chop the {obj} into pieces."],
+    "ToggleObject": ["Turn on the {obj}.", "Switch on the {obj}.", "Switch the {obj} on.", "Light the {obj}."],
+}
+
+
+def class_name(cls: str) -> str:
+    """CamelCase -> words, lower case (``SaltShaker`` -> ``salt shaker``)."""
+    return re.sub(r"(?<!^)(?=[A-Z])", " ", cls).lower()
+
+
+@dataclass
+class Phrasing:
+    """Draws paraphrases and names for one episode; held-out entries only for unseen splits."""
+
+    rng: np.random.Generator
+    unseen: bool
+
+    def pick(self, options: list[str]) -> str:
+        pool = options if self.unseen or len(options) <= HELD_OUT else options[:-HELD_OUT]
+        return pool[int(self.rng.integers(len(pool)))]
+
+    def name(self, cls: str) -> str:
+        return self.pick(NAMES.get(cls, [class_name(cls)]))
+
+
+def _article(word: str) -> str:
+    return "an" if word[:1].lower() in "aeiou" else "a"
+
+
+def _prep(world: HouseholdWorld, receptacle_cls: str | None) -> str:
+    if receptacle_cls is None:
+        return "on"
+    rule = world.catalog[receptacle_cls].receptacle
+    return "in" if rule is not None and rule.type == "container" else "on"
+
+
+def _plural(noun: str) -> str:
+    head, _, rest = noun.partition(" of ")
+    if rest:
+        return f"{_plural(head)} of {rest}"
+    if noun.endswith(("s", "sh", "ch", "x")):
+        return noun + "es"
+    return noun[:-1] + "ies" if noun.endswith("y") and noun[-2:-1] not in "aeiou" else noun + "s"
+
+
+class Describer:
+    """Writes an episode's goal and instructions from its parameters, subgoals and start state."""
+
+    def __init__(self, world: HouseholdWorld, seed: int, split: str):
+        self.world = world
+        self.phrasing = Phrasing(np.random.default_rng(seed), split in UNSEEN_SPLITS)
+        self.start_parent = {o.object_id: o.parent for o in world.active()}
+        self.start_position = {o.object_id: o.pose().p.copy() for o in world.active()}
+
+    def goal(self, params: TaskParams) -> str:
+        p = self.phrasing
+        obj = p.name(params.object_class)
+        template = p.pick(GOALS[params.task_type])
+        words = {"obj": obj, "objs": _plural(obj), "a": _article(obj), "recep": p.name(params.parent_target or "CounterTop"),
+                 "prep": _prep(self.world, params.parent_target), "lamp": p.name(params.toggle_target or "DeskLamp")}
+        if params.mrecep_target:
+            mrecep = p.name(params.mrecep_target)
+            words.update(mrecep=mrecep, a2=_article(obj), a3=_article(mrecep))
+        text = template.format(**words)
+        return text[0].upper() + text[1:]
+
+    def refer(self, object_id: str, view_yaw: float | None = None) -> str:
+        """A noun phrase for an object; with a relation when its class has several instances."""
+        obj = self.world.objects[object_id]
+        noun = self.phrasing.name(obj.cls.name)
+        twins = [o for o in self.world.active() if o.cls.name == obj.cls.name and o.object_id != object_id]
+        if not twins or obj.fixed:
+            return noun
+        relations = []
+        parent = self.start_parent.get(object_id)
+        if parent:
+            parent_cls = self.world.objects[parent].cls.name
+            relations.append(f"{_prep(self.world, parent_cls)} the {self.phrasing.name(parent_cls)}")
+        here = self.start_position.get(object_id)
+        neighbours = [(np.linalg.norm(self.start_position[o][:2] - here[:2]), o) for o in self.start_position
+                      if o != object_id and not self.world.objects[o].fixed
+                      and self.world.objects[o].cls.name != obj.cls.name] if here is not None else []
+        if neighbours:
+            distance, other = min(neighbours)
+            if distance < 0.35:
+                other_name = self.phrasing.name(self.world.objects[other].cls.name)
+                relations.append(f"next to the {other_name}")
+                if view_yaw is not None:
+                    side = self._side(here, self.start_position[other], view_yaw)
+                    relations.append(f"{side} of the {other_name}")
+        if not relations:
+            return noun
+        return f"{noun} {self.phrasing.pick(relations)}"
+
+    @staticmethod
+    def _side(point: np.ndarray, landmark: np.ndarray, yaw: float) -> str:
+        """'left' or 'right' of a landmark, seen by a robot facing ``yaw``."""
+        forward = np.array([math.cos(yaw), math.sin(yaw)])
+        offset = point[:2] - landmark[:2]
+        return "left" if forward[0] * offset[1] - forward[1] * offset[0] > 0 else "right"
+
+    def instructions(self, subgoals) -> list[str]:
+        """One instruction per subgoal, aligned with the subgoal indices."""
+        out = []
+        for k, sg in enumerate(subgoals):
+            yaw = None
+            if k > 0 and subgoals[k - 1].goal_pose is not None:
+                yaw = subgoals[k - 1].goal_pose.heading * math.pi / 2
+            template = self.phrasing.pick(STEPS[sg.kind])
+            target = self.world.objects[sg.target]
+            recep_cls = self.world.objects[sg.receptacle].cls.name if sg.receptacle in self.world.objects else None
+            obj_phrase = self.refer(sg.target, yaw)
+            located = " on the " in obj_phrase or " in the " in obj_phrase
+            words = {"obj": obj_phrase, "target": self.phrasing.name(self._place_of(target)),
+                     "recep": self.phrasing.name(recep_cls) if recep_cls else "",
+                     "prep": _prep(self.world, recep_cls),
+                     "from_recep": f"from the {self.phrasing.name(recep_cls)}" if recep_cls and not located else ""}
+            text = " ".join(template.format(**words).split())
+            out.append(text[0].upper() + text[1:])
+        return out
+
+    def _place_of(self, obj) -> str:
+        """Where a GotoLocation leads: the furniture an object lies on, or the furniture itself."""
+        parent = self.start_parent.get(obj.object_id)
+        while parent is not None and not self.world.objects[parent].fixed:
+            parent = self.start_parent.get(parent)
+        return self.world.objects[parent].cls.name if parent else obj.cls.name

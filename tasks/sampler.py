@@ -1,0 +1,157 @@
+"""Task sampling with ALFRED's constraints and inverse-frequency weighting.
+
+``TaskSampler.sample(task_type, rng)`` draws a floor plan of the split whose room type the task
+allows (``GOALS_VALID``), then the parameters: the object (Heatable / Coolable / Cleanable for
+the state-change tasks, sliceable for sliced variants), a parent receptacle class present in the
+room that may hold it (never Microwave/Fridge/SinkBasin for heat/cool/clean, as ALFRED), a lamp
+for look-at, a movable receptacle for stack-place. Each choice is weighted ``1 / (1 + count +
+noise)`` over what was chosen before (ALFRED's ``generate_trajectories``), which spreads a split's
+episodes over classes, rooms and receptacles. ``accept`` rejects episodes whose goal is already
+(partly) met at the start; the episode generator also rejects those the expert cannot solve.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from vsgm_bench.envs.catalog import Catalog, load_catalog
+from vsgm_bench.envs.floor_plans import floor_plan, room_type_of, split_floor_plans
+from vsgm_bench.envs.objects import load_manifest
+from vsgm_bench.envs.world import HouseholdWorld
+from vsgm_bench.tasks.definitions import SLICED_FREQUENCIES, TASK_TYPES, TaskParams, goal_conditions_met
+
+ROLE_FOR = {"pick_heat_then_place_in_recep": "Heatable", "pick_cool_then_place_in_recep": "Coolable",
+            "pick_clean_then_place_in_recep": "Cleanable"}
+INVALID_PARENTS = {"pick_heat_then_place_in_recep": {"Microwave"}, "pick_cool_then_place_in_recep": {"Fridge"},
+                   "pick_clean_then_place_in_recep": {"SinkBasin"},
+                   "pick_two_obj_and_place": {"CoffeeMachine", "Toaster"}}
+MOVABLE_RECEPTACLES = ("Bowl", "Box", "Cup", "Mug", "Plate", "Pan", "Pot")
+LAMPS = ("DeskLamp", "FloorLamp")
+INJECT_NOISE = 10
+"""ALFRED's noise on the inverse-frequency counts."""
+
+
+@dataclass
+class SampledTask:
+    """A sampled episode: where, what, and the objects the room must contain."""
+
+    floor_plan: int
+    params: TaskParams
+    required_objects: dict[str, int]
+
+
+@dataclass
+class TaskSampler:
+    """Draws task parameters for one split, keeping the counts for inverse-frequency weights."""
+
+    split: str
+    catalog: Catalog = field(default_factory=load_catalog)
+    counts: Counter = field(default_factory=Counter)
+
+    def _weighted(self, key: str, options: list, rng: np.random.Generator):
+        if not options:
+            return None
+        weights = np.array([1.0 / (1 + self.counts[(key, o)] + rng.integers(0, INJECT_NOISE + 1)) for o in options])
+        choice = options[int(rng.choice(len(options), p=weights / weights.sum()))]
+        return choice
+
+    def record(self, task: SampledTask) -> None:
+        """Counts an accepted episode's choices, so later draws favour the rarer ones."""
+        p = task.params
+        for key, value in (("plan", task.floor_plan), ("object", p.object_class), ("parent", p.parent_target),
+                           ("mrecep", p.mrecep_target), ("toggle", p.toggle_target)):
+            self.counts[(f"{p.task_type}:{key}", value)] += 1
+
+    def _objects(self, task_type: str, room: str, sliced: bool) -> list[str]:
+        role = ROLE_FOR.get(task_type)
+        out = []
+        for cls in self.catalog:
+            if cls.kind != "object" or room not in cls.rooms:
+                continue
+            if sliced:
+                if "sliceable" not in cls.affordances:
+                    continue
+                target = self.catalog[cls.slices_into[0]]
+            else:
+                target = cls
+            if role and role not in target.alfred:
+                continue
+            if task_type == "pick_and_place_with_movable_recep" and cls.name in MOVABLE_RECEPTACLES:
+                continue
+            out.append(cls.name)
+        return sorted(out)
+
+    def sample(self, task_type: str, rng: np.random.Generator, sliced: bool | None = None,
+               number: int | None = None) -> SampledTask | None:
+        """One candidate episode (None when the drawn room offers no valid parameters)."""
+        kind = TASK_TYPES[task_type]
+        plans = [n for n in split_floor_plans(self.split) if room_type_of(n) in kind.rooms]
+        number = number if number is not None else self._weighted(f"{task_type}:plan", plans, rng)
+        room = room_type_of(number)
+        furniture = {p.cls for p in floor_plan(number).furniture}
+        if sliced is None:
+            sliced = kind.sliceable and bool(rng.random() < SLICED_FREQUENCIES[task_type]) and "Knife" in self._present(room)
+        objects = self._objects(task_type, room, sliced)
+        obj = self._weighted(f"{task_type}:object", objects, rng)
+        if obj is None:
+            return None
+        target_cls = self.catalog[obj].slices_into[0] if sliced else obj
+        required = {obj: 2 if task_type == "pick_two_obj_and_place" else 1}
+        if sliced:
+            required["Knife"] = 1
+        toggle = mrecep = parent = None
+        if task_type == "look_at_obj_in_light":
+            toggle = self._weighted(f"{task_type}:toggle", sorted(furniture & set(LAMPS)), rng)
+            if toggle is None:
+                return None
+        else:
+            holder = target_cls
+            if task_type == "pick_and_place_with_movable_recep":
+                options = [m for m in MOVABLE_RECEPTACLES if room in self.catalog[m].rooms
+                           and self.catalog[m].can_hold(target_cls) and fits(self.catalog, target_cls, m)]
+                mrecep = self._weighted(f"{task_type}:mrecep", options, rng)
+                if mrecep is None:
+                    return None
+                required[mrecep] = 1
+                holder = mrecep
+            parents = sorted(c for c in furniture if self.catalog[c].can_hold(holder) and fits(self.catalog, holder, c)
+                             and c not in INVALID_PARENTS.get(task_type, set()) and self.catalog[c].kind != "object")
+            parent = self._weighted(f"{task_type}:parent", parents, rng)
+            if parent is None:
+                return None
+        params = TaskParams(task_type, obj, parent, toggle, mrecep, bool(sliced))
+        return SampledTask(number, params, required)
+
+    def _present(self, room: str) -> set[str]:
+        return {c.name for c in self.catalog if c.kind == "object" and room in c.rooms}
+
+
+def fits(catalog: Catalog, obj: str, receptacle: str) -> bool:
+    """Whether ``obj`` can stand in some zone of ``receptacle`` (either way round)."""
+    cls = catalog[receptacle]
+    low, high = np.asarray(load_manifest()[obj]["bounds"])
+    size = high - low
+    for zone in cls.receptacle.zones:
+        room = np.asarray(zone.max) - np.asarray(zone.min)
+        flat = (size[0] <= room[0] and size[1] <= room[1]) or (size[1] <= room[0] and size[0] <= room[1])
+        if flat and size[2] <= room[2]:
+            return True
+    return False
+
+
+def accept(world: HouseholdWorld, task: SampledTask) -> bool:
+    """ALFRED-style sanity of a placed episode: nothing of the goal holds yet, the objects exist,
+    and no target object already sits in a receptacle of the parent class."""
+    params = task.params
+    s, _ = goal_conditions_met(world, params)
+    if s > 0:
+        return False
+    for cls, count in task.required_objects.items():
+        if len(world.by_class(cls)) < count:
+            return False
+    parents = {o.object_id for o in world.active() if o.cls.name == params.parent_target}
+    blockers = {params.object_target, params.mrecep_target} - {None}
+    return not any(o.parent in parents for o in world.active() if o.cls.name in blockers)

@@ -1,0 +1,62 @@
+"""Running agents on episodes: ALFRED's task evaluation and subgoal evaluation.
+
+``evaluate_episode`` follows ``eval_task.py``: the agent acts until it stops (Stop is not
+counted as a step), 1000 steps pass or 10 actions have failed; the result is scored against the
+goal conditions. ``evaluate_subgoal`` follows ``eval_subgoals.py``: the expert's actions are
+replayed for every subgoal before ``index`` (teacher forcing), then the agent acts until the
+subgoal tracker reports subgoal ``index`` complete, the agent stops, or the limits hit.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from vsgm_bench.envs.actions import Action
+from vsgm_bench.metrics import EpisodeResult, SubgoalResult
+
+
+def _task(env, obs: dict[str, Any], start_step: int = 0) -> dict[str, Any]:
+    return {"goal": obs["goal"], "instructions": obs["instructions"],
+            "camera_intrinsics": obs.get("camera_intrinsics"), "env": env, "start_step": start_step}
+
+
+def evaluate_episode(env, agent, episode: int, seed: int = 0) -> EpisodeResult:
+    """Runs ``agent`` on the env's episode ``episode``; ``env`` is a task env (unwrapped)."""
+    obs, info = env.reset(seed=seed, options={"episode": episode})
+    agent.reset(_task(env, obs))
+    steps = 0
+    while True:
+        action = agent.act(obs)
+        if int(action["action"]) == Action.Stop:
+            break
+        obs, _, terminated, truncated, info = env.step(action)
+        steps += 1
+        if terminated or truncated or steps >= env.max_steps:
+            break
+    s, ts = info["goal_conditions"]
+    return EpisodeResult(env.episode.id, env.params.task_type, s == ts, s, ts, env.episode.expert_length, steps)
+
+
+def evaluate_subgoal(env, agent, episode: int, index: int, seed: int = 0) -> SubgoalResult:
+    """ALFRED's subgoal evaluation of subgoal ``index`` of episode ``episode``."""
+    obs, info = env.reset(seed=seed, options={"episode": episode})
+    expert = env.episode.expert_actions
+    prefix = [k for k, (_, _, high_idx) in enumerate(expert) if high_idx < index]
+    for k in prefix:
+        obs, _, _, _, info = env.step(env.expert_action(k))
+    agent.reset(_task(env, obs, start_step=len(prefix)))
+    subgoal = env.episode.subgoals[index]
+    expert_length = sum(1 for _, _, high_idx in expert if high_idx == index)
+    steps, success = 0, False
+    while steps < env.max_steps:
+        action = agent.act(obs)
+        if int(action["action"]) == Action.Stop:
+            break
+        obs, _, terminated, truncated, info = env.step(action)
+        steps += 1
+        if info["subgoal_index"] > index:
+            success = True
+            break
+        if terminated or truncated:
+            break
+    return SubgoalResult(env.episode.id, index, subgoal["kind"], success, expert_length, steps)
