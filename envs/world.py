@@ -84,6 +84,12 @@ class WorldObject:
     def pose(self) -> sapien.Pose:
         return self.entity.pose.sp
 
+    def exact_pose(self) -> sapien.Pose:
+        """The pose the world last gave a resting object (bit-exact), else the simulated one.
+        Reading a pose back from PhysX can differ in the last bits from what was set, depending
+        on the body's history; decisions and offsets computed from it would too."""
+        return self.rest_pose if self.rest_pose is not None else self.pose()
+
     def link_pose(self, link: str) -> sapien.Pose:
         """World pose of a link. For fixed furniture it is computed from the floor plan and the
         joint value the world set, so that placements do not pick up float noise from PhysX."""
@@ -213,13 +219,13 @@ class HouseholdWorld:
         a seed always gives the same scene, whatever the physics engine did before."""
         obj.active = True
         obj.parent = parent
-        set_visible(obj.entity, True)
-        set_collisions(obj.entity, True)
-        obj.entity.set_pose(pose)
-        set_kinematic(obj.entity, False)
+        set_kinematic(obj.entity, False)  # dynamic first: a pose set on a dynamic body reads back alike
         body = _rigid_body(obj.entity)
+        obj.entity.set_pose(pose)
         body.set_linear_velocity([0.0, 0.0, 0.0])
         body.set_angular_velocity([0.0, 0.0, 0.0])
+        set_collisions(obj.entity, True)
+        set_visible(obj.entity, True)
         if asleep:
             body.put_to_sleep()
         obj.rest_pose = pose
@@ -234,8 +240,10 @@ class HouseholdWorld:
             if not obj.active or obj.fixed or obj.object_id in self._held_offsets or obj.rest_pose is None:
                 continue
             body = _rigid_body(obj.entity)
-            if np.linalg.norm(obj.pose().p - obj.rest_pose.p) < REST_TOLERANCE:
-                if not body.is_sleeping:
+            pose = obj.pose()
+            drift = max(float(np.abs(pose.p - obj.rest_pose.p).max()), float(np.abs(pose.q - obj.rest_pose.q).max()))
+            if np.linalg.norm(pose.p - obj.rest_pose.p) < REST_TOLERANCE:
+                if not body.is_sleeping or drift > 1e-7:
                     obj.entity.set_pose(obj.rest_pose)
                     body.set_linear_velocity([0.0, 0.0, 0.0])
                     body.set_angular_velocity([0.0, 0.0, 0.0])
@@ -333,11 +341,12 @@ class HouseholdWorld:
         if self._inside_closed(target):
             return ActionResult(False, f"{target.object_id} is inside a closed receptacle", target.object_id)
         carried = self._carried(target)
-        grip = sapien.Pose(q=(hand.inv() * target.pose()).q)
+        origin = target.exact_pose()
+        grip = sapien.Pose(q=(hand.inv() * origin).q)
         base = grip * sapien.Pose(-self._hold_point(target))
         for obj in carried:
-            offset = base * (target.pose().inv() * obj.pose())
-            self._held_offsets[obj.object_id] = offset
+            self._held_offsets[obj.object_id] = base * (origin.inv() * obj.exact_pose())
+            obj.rest_pose = None
             set_kinematic(obj.entity, True)
             set_collisions(obj.entity, False)
         target.parent = None
@@ -371,8 +380,9 @@ class HouseholdWorld:
         if pose is None:
             return ActionResult(False, f"no free space for {held.cls.name} in/on {receptacle.object_id}", receptacle.object_id)
         carried = self._carried(held)
+        held_offset = self._held_offsets[held.object_id]
         for obj in carried:
-            relative = held.pose().inv() * obj.pose()
+            relative = held_offset.inv() * self._held_offsets[obj.object_id]
             self.release(obj, pose * relative, obj.parent if obj is not held else receptacle.object_id)
         held.flags["isPickedUp"] = False
         self.held = None
@@ -415,7 +425,10 @@ class HouseholdWorld:
         delta = after * before.inv()
         for obj in self.contents(target.object_id):
             for carried in self._carried(obj):
-                carried.entity.set_pose(delta * carried.pose())
+                moved = delta * carried.exact_pose()
+                carried.entity.set_pose(moved)
+                if carried.rest_pose is not None:
+                    carried.rest_pose = moved
 
     def toggle(self, target: WorldObject, on: bool) -> ActionResult:
         if "toggleable" not in target.cls.affordances:
@@ -471,7 +484,7 @@ class HouseholdWorld:
             return ActionResult(False, f"{target.object_id} is not sliceable", target.object_id)
         if target.flags["isSliced"] or not target.pieces:
             return ActionResult(False, f"{target.object_id} is already sliced", target.object_id)
-        origin = target.pose()
+        origin = target.exact_pose()
         low, high = np.asarray(load_manifest()[target.cls.name]["bounds"])
         length = float(high[0] - low[0])
         count = len(target.pieces)

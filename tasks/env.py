@@ -62,7 +62,10 @@ class SubgoalTracker:
         if kind == "SliceObject":
             return any(o.cls.name == target and o.flags["isSliced"] for o in world.objects.values())
         log = {"HeatObject": world.heated, "CoolObject": world.cooled, "CleanObject": world.cleaned}[kind]
-        return any(world.objects[i].cls.name == target for i in log if i in world.objects)
+        changed = [i for i in log if i in world.objects and world.objects[i].cls.name == target]
+        if kind == "CoolObject":  # ALFRED's three-stage cool reward: done once the cold object is held again
+            return world.held in changed
+        return bool(changed)
 
     def update(self, nav: NavState, plan) -> int:
         while self.index < len(self.subgoals) and self.done(self.subgoals[self.index], nav, plan):

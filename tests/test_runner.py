@@ -50,3 +50,20 @@ def test_two_workers_match_the_serial_run():
     serial = [r for r, _ in run_jobs(jobs, workers=1)]
     parallel = [r for r, _ in run_jobs(jobs, workers=2)]
     assert serial == parallel
+
+
+def test_report_merges_runs_into_a_table_and_a_plot(tmp_path):
+    for agent in ("expert", "random"):
+        result = runner.invoke(app, ["run", "--agent", agent, "--tasks", "VSGM-Examine-v0", "--episodes", "1",
+                                     "--out", str(tmp_path / agent)])
+        assert result.exit_code == 0, result.output
+    result = runner.invoke(app, ["report", str(tmp_path / "expert"), str(tmp_path / "random" / "results.json"),
+                                 "--out", str(tmp_path / "report")])
+    assert result.exit_code == 0, result.output
+    text = (tmp_path / "report" / "report.md").read_text()
+    assert "expert (valid_seen)" in text and "random (valid_seen)" in text and "100.0 (100.0)" in text
+    assert (tmp_path / "report" / "report.png").stat().st_size > 1000
+    bad = tmp_path / "bad.json"
+    bad.write_text("{}")
+    result = runner.invoke(app, ["report", str(bad)])
+    assert result.exit_code == 2 and "not a vsgm-bench results.json" in result.output

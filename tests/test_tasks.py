@@ -200,7 +200,7 @@ def test_expert_solves_a_listed_episode_and_replays_exactly(world_env, task_type
     second = {o.object_id: (o.parent, o.pose().p.copy()) for o in world_env.world.active()}
     assert first.keys() == second.keys()
     for key, (parent, position) in first.items():
-        # same containment; positions agree to PhysX's float noise (a fresh process is bit-exact)
+        # same containment; objects physics really moved agree to its float noise (< 1e-5 m)
         assert second[key][0] == parent and np.allclose(second[key][1], position, atol=1e-5), key
 
 
@@ -228,7 +228,10 @@ def test_subgoal_evaluation_with_the_expert(task_envs):
     kinds = [s["kind"] for s in env.episode.subgoals]
     index = kinds.index("HeatObject")
     result = evaluate_subgoal(env, make_agent("expert"), episode=0, index=index)
-    assert result.success and result.kind == "HeatObject" and result.steps == result.expert_length
+    # ALFRED counts HeatObject done once the object is heated: before the expert takes it out again
+    assert result.success and result.kind == "HeatObject" and 0 < result.steps < result.expert_length
+    goto = evaluate_subgoal(env, make_agent("expert"), episode=0, index=0)
+    assert goto.success and goto.kind == "GotoLocation" and goto.steps <= goto.expert_length
 
 
 # ---------------------------------------------------------------------------------------------- language

@@ -229,6 +229,34 @@ def run(agent: str = typer.Option("expert", help="Registered agent name."),
     typer.echo(f"wrote {out / 'results.json'} and {out / 'episodes.csv'}")
 
 
+@app.command("report")
+def report(results: list[Path] = typer.Argument(..., help="results.json files (or run folders) to merge."),
+           out: Path = typer.Option(Path("docs/report"), help="Folder for report.md and report.png.")) -> None:
+    """Merges several runs into one markdown table and a PNG bar plot."""
+    import json
+
+    from vsgm_bench.runner import merge_reports, plot_reports
+
+    reports, labels = [], []
+    for path in results:
+        file = path / "results.json" if path.is_dir() else path
+        if not file.exists():
+            fail(f"{file} does not exist")
+        try:
+            data = json.loads(file.read_text())
+            data["aggregates"]["all"]
+        except (json.JSONDecodeError, KeyError):
+            fail(f"{file} is not a vsgm-bench results.json")
+        reports.append(data)
+        labels.append(f"{data['config']['agent']} ({data['config']['split']})")
+    _writable_dir(out)
+    table_text = merge_reports(reports, labels)
+    (out / "report.md").write_text(table_text)
+    plot_reports(reports, labels, out / "report.png")
+    typer.echo(table_text)
+    typer.echo(f"wrote {out / 'report.md'} and {out / 'report.png'}")
+
+
 episodes_app = typer.Typer(help="Build and show the splits' fixed episode lists.", no_args_is_help=True)
 app.add_typer(episodes_app, name="episodes")
 

@@ -150,3 +150,43 @@ def table(report: dict) -> str:
         cells = [f"{100 * report['subgoals'][c]['plw_sr']:.1f}" if c in report["subgoals"] else "-" for c in SUBGOAL_COLUMNS]
         lines.append("| PLW | " + " | ".join(cells) + f" | {100 * report['subgoals']['all']['plw_sr']:.1f} |")
     return "\n".join(lines)
+
+
+def merge_reports(reports: list[dict], labels: list[str]) -> str:
+    """One markdown table of several runs: a row per run, SR (GC) and PLW per task type."""
+    kinds = sorted({k for r in reports for k in r["aggregates"] if k != "all"}) + ["all"]
+    header = "| run | " + " | ".join(kinds) + " |"
+    lines = [header, "|---" * (len(kinds) + 1) + "|"]
+    for label, report in zip(labels, reports):
+        cells = []
+        for kind in kinds:
+            row = report["aggregates"].get(kind)
+            cells.append("-" if row is None else f"{100 * row['sr']:.1f} ({100 * row['gc']:.1f}) / {100 * row['plw_sr']:.1f}")
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n\ncells: Task SR (GC) / PLW SR, in %\n"
+
+
+def plot_reports(reports: list[dict], labels: list[str], out: Path) -> Path:
+    """A grouped bar plot of SR and GC per run (PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    metrics = ("sr", "gc", "plw_sr", "plw_gc")
+    x = np.arange(len(metrics))
+    width = 0.8 / max(len(reports), 1)
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    for k, (label, report) in enumerate(zip(labels, reports)):
+        overall = report["aggregates"]["all"]
+        ax.bar(x + k * width, [100 * overall[m] for m in metrics], width, label=label)
+    ax.set_xticks(x + width * (len(reports) - 1) / 2, ["Task SR", "GC", "PLW SR", "PLW GC"])
+    ax.set_ylabel("%")
+    ax.set_ylim(0, 105)
+    ax.legend()
+    ax.set_title(f"{reports[0]['config']['split']}: all task types")
+    fig.tight_layout()
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out
