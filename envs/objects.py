@@ -147,8 +147,8 @@ def configure_actor_builder(builder, catalog: Catalog, name: str) -> StateMateri
 def configure_articulation_builder(builder, catalog: Catalog, name: str) -> StateMaterials:
     """Fills an articulation builder with a class's links and joints; returns its state materials.
 
-    Link names are ``<class>_<link>`` is left to the caller's articulation name; here links keep
-    the catalog's names (``body``, ``door``, ``drawer``). Joints are named ``<link>_joint``.
+    Links keep the catalog's names (``body``, ``door``, ``drawer``; the caller names the
+    articulation), joints are named ``<link>_joint``.
     """
     cls = catalog[name]
     materials = _state_materials(catalog, cls)

@@ -192,7 +192,7 @@ def test_pickup_and_put(env, room):
     obs, _ = start(env, room)
     held, obs = pick_any(env)
     assert env.world.held == held.object_id and held.flags["isPickedUp"]
-    obs, _ = env.step({"action": int(Action.RotateLeft)})[0], None
+    obs = env.step({"action": int(Action.RotateLeft)})[0]
     assert obs["held"] == held.instance_id
     other = next(o for o in objects(env, lambda o: o.cls.pickupable and o is not held))
     seen = env.teleport_to_view(other.object_id)
