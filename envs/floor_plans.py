@@ -26,7 +26,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from vsgm_bench.envs.catalog import ROOM_TYPES, load_catalog
+from vsgm_bench.envs.catalog import load_catalog
 from vsgm_bench.envs.objects import load_manifest
 
 GRID = 0.25
@@ -378,6 +378,3 @@ def floor_plan(number: int) -> FloorPlan:
             return plan
     raise RuntimeError(f"could not lay out floor plan {number} in 200 attempts")
 
-
-def floor_plans_by_room() -> dict[str, list[int]]:
-    return {room: list(ROOM_NUMBERS[room]) for room in ROOM_TYPES}

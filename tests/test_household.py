@@ -241,6 +241,8 @@ def test_open_close_and_put_into_closed(env, room):
     assert not info["last_action_success"] and "already closed" in info["error"]
     obs, info = act(env, Action.OpenObject, obs, target)
     assert info["last_action_success"] and target.flags["isOpen"]
+    order = list(env.world.catalog.attribute_order)
+    assert target.attributes(env.world.catalog)[order.index("isOpen")] == 1, "the 23-d vector follows the state"
     assert float(target.entity.get_qpos()[0, 0]) > closed_q + 0.2, "the joint did not move"
     obs, info = act(env, Action.OpenObject, obs, target)
     assert not info["last_action_success"] and "already open" in info["error"]
