@@ -359,6 +359,18 @@ class HouseholdSimEnv(BaseEnv):
         raw = obs["sensor_data"]["head_camera"]["segmentation"][0, ..., 0].cpu().numpy()
         return self.segmentation_lookup[np.clip(raw, 0, len(self.segmentation_lookup) - 1)]
 
+    def sees(self, obj: WorldObject, obs=None, min_pixels: int = MIN_VISIBLE_PIXELS) -> bool:
+        """Whether ``obj`` shows in a frame (default: the last one) with at least ``min_pixels``
+        pixels and is within reach of the camera."""
+        pixels = int((self.instance_segmentation(obs) == obj.instance_id).sum())
+        return pixels >= min_pixels and obj.distance_to(self.agent.camera_pose().p) <= INTERACTION_DISTANCE
+
+    def preview(self, nav: NavState):
+        """Teleports to ``nav`` and captures the frame there, as the new last frame (privileged)."""
+        self.set_nav(nav)
+        self._last_obs = self.get_obs()
+        return self._last_obs
+
     def update_visibility(self, obs) -> None:
         """AI2-THOR's ``visible`` flag: in the frame (``MIN_VISIBLE_PIXELS``) and within reach."""
         ids, counts = np.unique(self.instance_segmentation(obs), return_counts=True)
@@ -522,11 +534,8 @@ class HouseholdEnv(gym.Env):
         samplers and tests, never for agents under evaluation."""
         obj = self.world.objects[object_id]
         for view in self.sim.candidate_views(obj):
-            self.sim.set_nav(view)
-            raw = self.sim.get_obs()
-            self.sim._last_obs = raw
-            seen = int((self.sim.instance_segmentation(raw) == obj.instance_id).sum())
-            if seen >= min_pixels and obj.distance_to(self.sim.agent.camera_pose().p) <= INTERACTION_DISTANCE:
+            raw = self.sim.preview(view)
+            if self.sim.sees(obj, raw, min_pixels):
                 return self._observation(raw)
         return None
 

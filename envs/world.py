@@ -109,11 +109,7 @@ class WorldObject:
 
     def world_aabb(self) -> np.ndarray:
         """(2, 3) world bounds of the object's visuals in its current pose (joints closed)."""
-        low, high = np.asarray(load_manifest()[self.cls.name]["bounds"])
-        corners = np.array([[x, y, z] for x in (low[0], high[0]) for y in (low[1], high[1]) for z in (low[2], high[2])])
-        matrix = self.pose().to_transformation_matrix()
-        world = corners @ matrix[:3, :3].T + matrix[:3, 3]
-        return np.stack([world.min(axis=0), world.max(axis=0)])
+        return box_at(self.cls.name, self.pose())
 
     def distance_to(self, point: np.ndarray) -> float:
         box = self.world_aabb()
@@ -127,6 +123,15 @@ class WorldObject:
     def attributes(self, catalog: Catalog) -> np.ndarray:
         """The VSGM paper's 23-d attribute vector of this object now."""
         return catalog.attribute_vector(self.cls.name, self.flags)
+
+
+def box_at(cls_name: str, pose: sapien.Pose) -> np.ndarray:
+    """(2, 3) world axis-aligned bounds of a class's closed visuals placed at ``pose``."""
+    low, high = np.asarray(load_manifest()[cls_name]["bounds"])
+    corners = np.array([[x, y, z] for x in (low[0], high[0]) for y in (low[1], high[1]) for z in (low[2], high[2])])
+    matrix = pose.to_transformation_matrix()
+    world = corners @ matrix[:3, :3].T + matrix[:3, 3]
+    return np.stack([world.min(axis=0), world.max(axis=0)])
 
 
 def _rigid_body(entity) -> sapien.physx.PhysxRigidBodyComponent:
@@ -308,11 +313,7 @@ class HouseholdWorld:
         return min(free, key=lambda p: float(np.linalg.norm(p.p - near)))
 
     def _collides(self, obj: WorldObject, pose: sapien.Pose, occupied: list[np.ndarray]) -> bool:
-        low, high = np.asarray(load_manifest()[obj.cls.name]["bounds"])
-        corners = np.array([[x, y, z] for x in (low[0], high[0]) for y in (low[1], high[1]) for z in (low[2], high[2])])
-        matrix = pose.to_transformation_matrix()
-        world = corners @ matrix[:3, :3].T + matrix[:3, 3]
-        box = np.stack([world.min(axis=0), world.max(axis=0)])
+        box = box_at(obj.cls.name, pose)
         return any(np.all(box[0] < other[1] + 0.01) and np.all(other[0] < box[1] + 0.01) for other in occupied)
 
     # ------------------------------------------------------------------ holding

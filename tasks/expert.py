@@ -173,18 +173,14 @@ class ExpertRunner:
 
     def _visible_sibling(self, obj: WorldObject) -> WorldObject:
         """A slice the plan named may be hidden behind its siblings: any visible piece will do."""
-        if obj.cls.kind != "slice" or self._seen(obj):
+        if obj.cls.kind != "slice" or self.sim.sees(obj):
             return obj
         parent_id = obj.object_id.rsplit("|", 1)[0]
         for piece_id in self.sim.world.objects[parent_id].pieces:
             piece = self.sim.world.objects[piece_id]
-            if piece.active and self._seen(piece):
+            if piece.active and self.sim.sees(piece):
                 return piece
         return obj
-
-    def _seen(self, obj: WorldObject) -> bool:
-        pixels = int((self.sim.instance_segmentation() == obj.instance_id).sum())
-        return pixels >= 10 and obj.distance_to(self.sim.agent.camera_pose().p) <= 1.5
 
     def _view_for(self, obj: WorldObject) -> NavState | None:
         """The nearest (by A* steps) grid pose from which ``obj`` is seen within reach."""
@@ -199,13 +195,10 @@ class ExpertRunner:
         found = None
         original = NavState(here.i, here.j, here.heading, here.horizon)
         for _, view in scored[:MAX_VIEW_CANDIDATES]:
-            self.sim.set_nav(view)
-            self.sim._last_obs = self.sim.get_obs()
-            if self._seen(obj):
+            if self.sim.sees(obj, self.sim.preview(view)):
                 found = view
                 break
-        self.sim.set_nav(original)
-        self.sim._last_obs = self.sim.get_obs()
+        self.sim.preview(original)
         return found
 
     def goto(self, obj: WorldObject, high_idx: int) -> NavState:
@@ -226,10 +219,10 @@ class ExpertRunner:
         obj = self._visible_sibling(self._object(object_id))
         if obj.object_id != object_id:
             self.alias[object_id] = obj.object_id
-        if not self._seen(obj):
+        if not self.sim.sees(obj):
             self.goto(obj, high_idx)  # e.g. a mug that only shows once its cabinet is open
             obj = self._visible_sibling(obj)
-        if not self._seen(obj):
+        if not self.sim.sees(obj):
             raise ExpertFailed(f"{action.name}: {obj.object_id} is not in view")
         if action == Action.OpenObject and obj.flags["isOpen"]:
             return
