@@ -88,3 +88,25 @@ class ExpertAgent:
 
     def debug_state(self) -> dict[str, Any]:
         return {"expert_step": self.step}
+
+
+LEARNED_AGENTS = ("seq2seq", "moca", "vsgm")
+"""The behaviour-cloned agents (``agents/learned.py``)."""
+
+
+def _learned_factory(name: str) -> Callable[..., Agent]:
+    def make(**kwargs) -> Agent:
+        from vsgm_bench.agents import learned
+
+        return {cls.name: cls for cls in (learned.Seq2SeqAgent, learned.MocaAgent, learned.VsgmAgent)}[name](**kwargs)
+
+    make.__doc__ = f"The {name!r} agent from a checkpoint (its networks load only when it is made)."
+    return make
+
+
+def register_learned_agents() -> None:
+    """Registers the learned agents by name without importing their networks (PyG, the backbone)
+    until one is made, so that listing agents stays fast."""
+    for name in LEARNED_AGENTS:
+        if name not in AGENTS:
+            AGENTS[name] = _learned_factory(name)

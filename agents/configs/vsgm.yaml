@@ -1,0 +1,10 @@
+# VSGM (Table 2 last row): all three semantic graphs and the spatial semantic map.
+agent: vsgm
+policy: {arch: moca, graphs: [prior, current, global, map]}
+epochs: 20
+batch_size: 4
+lr: 0.001
+lr_decay_epoch: 10
+aux_weight: 0.2
+seed: 123
+threads: 1

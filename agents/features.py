@@ -1,0 +1,195 @@
+"""What a learned agent computes from observations before its policy: frame features and graphs.
+
+``AgentMemory`` is the VSGM agent's per-episode pipeline — perception (the paper's SGG), the
+Semantic Current Graph (Algorithm 1), the Semantic Global Graph (Algorithm 2) and the Spatial
+Semantic Map (Algorithm 3); the Semantic Prior Graph is static. The same code runs while acting
+and while turning demonstrations into the training feature cache, so that a policy is trained on
+exactly the inputs it will see.
+
+The cache holds one ``TrajectoryFeatures`` file per demonstration (``<trajectory>.pt``), written
+atomically and skipped when present, so building it resumes after an interruption.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable
+
+import torch
+from torch_geometric.data import Data
+
+from vsgm_bench.agents.memory.current_graph import build_current_graph
+from vsgm_bench.agents.memory.global_graph import SemanticGlobalGraph
+from vsgm_bench.agents.memory.prior_graph import SemanticPriorGraph
+from vsgm_bench.agents.memory.spatial_map import SpatialSemanticMap
+from vsgm_bench.agents.perception import Percept, SceneGraphPerception, class_vocabulary, word_vectors
+
+MEMORY_GRAPHS = ("current", "global", "map")
+"""The graphs built along an episode (the prior graph is fixed)."""
+
+OBSERVATION_KEYS = ("rgb", "depth", "segmentation", "instance_class", "instance_state", "camera_pose",
+                    "camera_intrinsics", "agent_pose")
+"""The observation channels perception and the memory read (the privileged full observation)."""
+
+
+@dataclass(frozen=True)
+class FeatureSettings:
+    """Everything that changes the cached features; stored in caches and checkpoints."""
+
+    backbone_size: int = 224
+    global_threshold: float = 0.7
+    global_method: str = "cosine"
+    map_size: int = 10
+
+    def to_dict(self) -> dict[str, Any]:
+        return dict(self.__dict__)
+
+
+@dataclass
+class StepFeatures:
+    frame: torch.Tensor
+    """(C, h, w) backbone feature map of the RGB frame."""
+    graphs: dict[str, Data]
+    """The requested memory graphs (current, global, map) after this observation."""
+    percept: Percept | None
+    """What perception found (None when only frame features were asked for)."""
+
+
+def empty_graph(dim: int) -> Data:
+    """A graph without nodes (nothing seen yet, or padding)."""
+    return Data(x=torch.zeros(0, dim), edge_index=torch.zeros(2, 0, dtype=torch.long))
+
+
+class AgentMemory:
+    """Perception and the VSGM memory of one episode; ``reset`` at every episode start."""
+
+    def __init__(self, settings: FeatureSettings = FeatureSettings(), perception: SceneGraphPerception | None = None):
+        from vsgm_bench.agents.perception import Backbone
+
+        self.settings = settings
+        self.perception = perception or SceneGraphPerception(Backbone(input_size=settings.backbone_size))
+        self.global_graph = SemanticGlobalGraph(threshold=settings.global_threshold, method=settings.global_method)
+        self.spatial_map = SpatialSemanticMap(size=settings.map_size)
+
+    def reset(self) -> None:
+        self.global_graph.reset()
+        self.spatial_map.reset()
+
+    def observe(self, obs: dict[str, Any], graphs: Iterable[str] = MEMORY_GRAPHS) -> StepFeatures:
+        """Perceives ``obs`` and updates the memory; ``graphs`` names the graphs to return (a
+        policy without graphs needs only the frame features, and the memory is then skipped)."""
+        wanted = [g for g in graphs if g in MEMORY_GRAPHS]
+        if not wanted:
+            return StepFeatures(self.perception.backbone.feature_map(obs["rgb"]), {}, None)
+        percept = self.perception.perceive(obs)
+        self.global_graph.update(percept)
+        self.spatial_map.update(obs, percept)
+        built = {"current": lambda: build_current_graph(percept), "global": self.global_graph.as_data,
+                 "map": self.spatial_map.as_data}
+        return StepFeatures(percept.frame_features, {g: built[g]() for g in wanted}, percept)
+
+
+def prior_graph_data() -> Data:
+    """The Semantic Prior Graph as the policy reads it (node features from the word vectors)."""
+    prior = SemanticPriorGraph()
+    return Data(x=torch.as_tensor(prior.node_features(word_vectors()), dtype=torch.float32),
+                edge_index=prior.edge_index, edge_weight=prior.edge_weight, labels=class_vocabulary())
+
+
+def node_dims(prior: Data, example: StepFeatures | "TrajectoryFeatures") -> dict[str, int]:
+    """Node feature size of every graph, read from real graphs."""
+    graphs = example.graphs
+    first = {name: g if isinstance(g, Data) else g[0] for name, g in graphs.items()}
+    return {"prior": prior.num_features, **{name: first[name].x.shape[1] for name in MEMORY_GRAPHS}}
+
+
+@dataclass
+class TrajectoryFeatures:
+    """One demonstration as the trainer reads it: a row per observation, the last one → Stop."""
+
+    trajectory_id: str
+    goal: str
+    instructions: list[str]
+    frames: torch.Tensor
+    """(S, C, h, w) float16 frame features."""
+    actions: torch.Tensor
+    """(S,) expert action per observation; the last is Stop."""
+    classes: torch.Tensor
+    """(S,) class index of the interaction target at interactive steps, -100 elsewhere."""
+    subgoal_progress: torch.Tensor
+    """(S,) fraction of subgoals completed before the step."""
+    graphs: dict[str, list[Data]] = field(default_factory=dict)
+    """Per memory graph, the graph after each observation (float16 node features)."""
+
+    def save(self, path: Path) -> None:
+        tmp = path.with_name(path.name + ".tmp")
+        torch.save(self.__dict__, tmp)
+        with open(tmp, "rb") as handle:
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+
+    @classmethod
+    def load(cls, path: Path) -> "TrajectoryFeatures":
+        return cls(**torch.load(path, weights_only=False))
+
+
+def policy_graph(graph: Data, dtype: torch.dtype = torch.float32) -> Data:
+    """The part of a memory graph the policy reads: node features and edges."""
+    return Data(x=graph.x.to(dtype), edge_index=graph.edge_index)
+
+
+def featurize_trajectory(memory: AgentMemory, trajectory_id: str, goal: str, instructions: list[str],
+                         observations: Iterable[dict[str, Any]], actions: list[int], classes: list[int],
+                         subgoal_progress: list[float]) -> TrajectoryFeatures:
+    """Runs the memory along a demonstration's observations (len(actions) + 1 of them)."""
+    memory.reset()
+    frames, graphs = [], {name: [] for name in MEMORY_GRAPHS}
+    for obs in observations:
+        step = memory.observe(obs)
+        frames.append(step.frame.half())
+        for name in MEMORY_GRAPHS:
+            graphs[name].append(policy_graph(step.graphs[name], torch.float16))
+    if len(frames) != len(actions) + 1:
+        raise ValueError(f"{trajectory_id}: {len(frames)} observations for {len(actions)} actions (expected one more)")
+    stop = 0
+    return TrajectoryFeatures(trajectory_id, goal, list(instructions), torch.stack(frames),
+                              torch.tensor(list(actions) + [stop]), torch.tensor(list(classes) + [-100]),
+                              torch.tensor(list(subgoal_progress) + [1.0], dtype=torch.float32), graphs)
+
+
+CACHE_SETTINGS = "settings.json"
+"""The feature settings a cache was built with (a cache is never mixed across settings)."""
+
+
+def build_feature_cache(data: Path, cache: Path, settings: FeatureSettings = FeatureSettings(),
+                        progress: bool = True) -> list[Path]:
+    """Featurizes every trajectory of a ``vsgm-bench generate`` folder into ``cache``; trajectories
+    already cached are skipped (resumable). Returns the cache files in dataset order."""
+    import json
+
+    from tqdm import tqdm
+
+    from vsgm_bench.datasets import DemoDataset
+
+    cache.mkdir(parents=True, exist_ok=True)
+    marker = cache / CACHE_SETTINGS
+    if marker.exists() and json.loads(marker.read_text()) != settings.to_dict():
+        raise ValueError(f"{cache} holds features built with other settings ({marker}); use another cache folder")
+    marker.write_text(json.dumps(settings.to_dict()) + "\n")
+    dataset = DemoDataset(data, obs_keys=OBSERVATION_KEYS, masks=False)
+    paths = [cache / f"traj_{entry['episode_id']}.pt" for entry in dataset.episodes]
+    todo = [i for i, path in enumerate(paths) if not path.exists()]
+    memory = AgentMemory(settings) if todo else None
+    for i in tqdm(todo, desc="features", unit="traj", disable=not progress):
+        item = dataset[i]
+        frames = len(item["actions"]) + 1
+        observations = ({key: item[key][s].numpy() for key in OBSERVATION_KEYS} for s in range(frames))
+        subgoals = max(len(item["instructions"]), 1)
+        classes = [int(c) if c >= 0 else -100 for c in item["target_class"]]
+        features = featurize_trajectory(memory, item["id"], item["goal"], item["instructions"], observations,
+                                        item["actions"].tolist(), classes, (item["high_idx"] / subgoals).tolist())
+        features.save(paths[i])
+    dataset.close()
+    return paths

@@ -1,0 +1,133 @@
+"""The VSGM paper's graph networks: the GCN of Eq. 1 and the language-conditioned GraphEmbed of Eq. 2.
+
+Every graph the agent keeps (prior, current, global, spatial map) is read by its own
+``GraphReader`` = ``GraphEncoder`` (Eq. 1, node embeddings that do not depend on language, so
+they are computed once for all the graphs of a batch of trajectories) followed by ``GraphEmbed``
+(Eq. 2, an attention readout queried by the language LSTM's hidden state at every step).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+from torch_geometric.data import Batch
+from torch_geometric.nn import GATConv, GCNConv
+from torch_geometric.utils import scatter, softmax
+
+
+class GraphEncoder(nn.Module):
+    """Eq. 1: ``h^i = softmax(Â · σ(Â · h^{i-1} · W_1) · W_2)``, two graph convolutions.
+
+    The node features (``feat^N`` = feat^V ‖ A ‖ feat^word, 1687-d, or a map cell's features) are
+    first projected to ``hidden`` (as VSGM's code shrinks word and visual features to 8-d each
+    before its GCN), then ``W_1`` (``conv1``), σ = ReLU, ``W_2`` (``conv2``) and a softmax over the
+    output features. ``Â`` is the normalised adjacency with self-loops (``GCNConv``); with
+    ``conv="gat"`` the two layers are graph attention layers instead.
+
+    Args:
+        in_dim: node feature size.
+        hidden: projected and hidden size.
+        out_dim: node embedding size ``h^i``.
+        conv: ``"gcn"`` (the paper) or ``"gat"``.
+        dropout: dropout on the projected features.
+    """
+
+    def __init__(self, in_dim: int, hidden: int = 32, out_dim: int = 32, conv: str = "gcn", dropout: float = 0.1):
+        super().__init__()
+        if conv not in ("gcn", "gat"):
+            raise ValueError(f"unknown graph convolution {conv!r}; choose 'gcn' or 'gat'")
+        self.project = nn.Sequential(nn.Linear(in_dim, hidden), nn.ReLU(), nn.Dropout(dropout))
+        layer = GCNConv if conv == "gcn" else GATConv
+        self.conv1 = layer(hidden, hidden)
+        self.conv2 = layer(hidden, out_dim)
+        self.out_dim = out_dim
+
+    def forward(self, x: torch.Tensor, edge_index: torch.Tensor) -> torch.Tensor:
+        h = self.project(x)
+        h = torch.relu(self.conv1(h, edge_index))
+        return torch.softmax(self.conv2(h, edge_index), dim=-1)
+
+
+class GraphEmbed(nn.Module):
+    """Eq. 2: ``X^GE = σ(Σ_j α_j · W_1 h_j)``, ``α = softmax_j(e_j)``, ``e_j = <W_2 h_j, W_3 H^lang>``.
+
+    ``a`` is the inner product (the paper's suggestion and VSGM's ``WeightedSoftmaxSum``); σ is
+    ReLU. The softmax runs over the nodes of each graph separately; a graph without nodes embeds
+    to zeros and has no attention weights.
+
+    Args:
+        node_dim: size of the node embeddings ``h_j``.
+        query_dim: size of the language hidden state ``H^lang``.
+        out_dim: size of ``X^GE``.
+    """
+
+    def __init__(self, node_dim: int, query_dim: int, out_dim: int = 64):
+        super().__init__()
+        self.value = nn.Linear(node_dim, out_dim)      # W_1
+        self.key = nn.Linear(node_dim, node_dim)       # W_2
+        self.query = nn.Linear(query_dim, node_dim)    # W_3
+        self.out_dim = out_dim
+
+    def forward(self, h: torch.Tensor, graph_of_node: torch.Tensor, lang_hidden: torch.Tensor
+                ) -> tuple[torch.Tensor, torch.Tensor]:
+        """``h`` (N, node_dim), ``graph_of_node`` (N,) in [0, G), ``lang_hidden`` (G, query_dim) ->
+        (``X^GE`` (G, out_dim), attention α (N,))."""
+        graphs = lang_hidden.shape[0]
+        if h.shape[0] == 0:
+            return lang_hidden.new_zeros(graphs, self.out_dim), h.new_zeros(0)
+        scores = (self.key(h) * self.query(lang_hidden)[graph_of_node]).sum(-1)
+        alpha = softmax(scores, graph_of_node, num_nodes=graphs)
+        pooled = scatter(alpha.unsqueeze(-1) * self.value(h), graph_of_node, dim=0, dim_size=graphs, reduce="sum")
+        return torch.relu(pooled), alpha
+
+
+class GraphReader(nn.Module):
+    """One graph type's GCN (Eq. 1) and readout (Eq. 2), over a time-major batch of graphs.
+
+    ``encode`` takes the graphs of ``steps`` time steps × ``batch`` trajectories, ordered
+    time-major (graph ``t * batch + b``), and embeds all their nodes at once; ``read`` then embeds
+    step ``t``'s ``batch`` graphs with the language state of that step.
+    """
+
+    def __init__(self, in_dim: int, query_dim: int, hidden: int = 32, node_dim: int = 32, out_dim: int = 64,
+                 conv: str = "gcn"):
+        super().__init__()
+        self.encoder = GraphEncoder(in_dim, hidden, node_dim, conv)
+        self.embed = GraphEmbed(node_dim, query_dim, out_dim)
+        self.out_dim = out_dim
+
+    def encode(self, graphs: Batch, shared: bool = False) -> "EncodedGraphs":
+        """Embeds every node; ``shared``: ``graphs`` holds one graph that every step and trajectory
+        reads (the prior graph), encoded once instead of once per step."""
+        return EncodedGraphs(self.encoder(graphs.x, graphs.edge_index), graphs.batch, graphs.ptr, shared)
+
+    def read(self, encoded: "EncodedGraphs", step: int, lang_hidden: torch.Tensor
+             ) -> tuple[torch.Tensor, torch.Tensor]:
+        """(``X^GE`` (batch, out_dim), α over the nodes of step ``step``'s graphs; for a shared
+        graph α is (batch, N))."""
+        batch = lang_hidden.shape[0]
+        if encoded.shared:
+            nodes = encoded.h.shape[0]
+            h = encoded.h.repeat(batch, 1)
+            graph_of_node = torch.arange(batch).repeat_interleave(nodes)
+            pooled, alpha = self.embed(h, graph_of_node, lang_hidden)
+            return pooled, alpha.view(batch, nodes)
+        start, stop = int(encoded.ptr[step * batch]), int(encoded.ptr[(step + 1) * batch])
+        graph_of_node = encoded.graph_of_node[start:stop] - step * batch
+        return self.embed(encoded.h[start:stop], graph_of_node, lang_hidden)
+
+
+@dataclass
+class EncodedGraphs:
+    """Node embeddings of a time-major batch of graphs with PyG's node→graph index and offsets."""
+
+    h: torch.Tensor
+    """(N, node_dim) node embeddings of Eq. 1."""
+    graph_of_node: torch.Tensor
+    """(N,) index of each node's graph in the batch."""
+    ptr: torch.Tensor
+    """(graphs + 1,) offsets of each graph's first node."""
+    shared: bool = False
+    """One graph read by every step of every trajectory."""

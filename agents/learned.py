@@ -1,0 +1,163 @@
+"""The behaviour-cloned agents ``seq2seq``, ``moca`` and ``vsgm``: memory → policy → action + mask.
+
+Each step the agent observes (``AgentMemory``: backbone features, and for VSGM the graphs),
+runs one policy step, takes LAPM's most likely action and, for interactions, MOPM's most likely
+class. The interaction mask is an instance of that class from the segmentation channel, chosen as
+MOCA does: when the class differs from the previous interaction's, the largest instance (MOCA
+takes the detector's highest-scoring one; with ground-truth segmentation every instance is
+certain, and the largest is the one an IoU-resolved mask hits most surely), otherwise the
+instance whose centroid is nearest to the previous one. No instance of the class in view gives an
+empty mask, which the environment counts as a failed action, as in MOCA. MOCA's obstruction
+evasion is kept: when the frame did not change after a MoveAhead and the next action is
+MoveAhead again, the more likely rotation is taken instead.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch_geometric.data import Batch
+
+from vsgm_bench.agents.features import AgentMemory, FeatureSettings, policy_graph, prior_graph_data
+from vsgm_bench.agents.policy import PolicyConfig, build_policy
+from vsgm_bench.agents.vocabulary import Vocabulary
+from vsgm_bench.envs.actions import Action
+from vsgm_bench.envs.household import instance_class_names
+
+def shipped_checkpoint(agent: str) -> Path | None:
+    """The checkpoint that ships with the package for ``agent``, if any."""
+    from importlib.resources import files
+
+    path = Path(str(files("vsgm_bench.assets"))) / "checkpoints" / f"{agent}.pt"
+    return path if path.is_file() else None
+
+
+def load_checkpoint(path: str | Path, agent: str) -> dict[str, Any]:
+    """Reads a training checkpoint and checks that it is one for ``agent``."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"checkpoint {path} does not exist")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as err:  # torch raises several kinds for a file that is not a checkpoint
+        raise ValueError(f"{path} is not a vsgm-bench checkpoint ({type(err).__name__})") from err
+    if not isinstance(payload, dict) or "policy_config" not in payload:
+        raise ValueError(f"{path} is not a vsgm-bench checkpoint")
+    if payload["agent"] != agent:
+        raise ValueError(f"{path} was trained for agent {payload['agent']!r}, not {agent!r}")
+    return payload
+
+
+class LearnedAgent:
+    """A trained policy acting through the agent protocol; subclasses name the agent."""
+
+    name = ""
+
+    def __init__(self, checkpoint: str | Path | None = None, memory: AgentMemory | None = None):
+        if checkpoint is None:
+            checkpoint = shipped_checkpoint(self.name)
+            if checkpoint is None:
+                raise ValueError(f"agent {self.name!r} needs --checkpoint (none ships with the package; "
+                                 f"train one with `vsgm-bench train --agent {self.name}`)")
+        payload = load_checkpoint(checkpoint, self.name)
+        self.config = PolicyConfig(**payload["policy_config"])
+        self.policy = build_policy(self.config)
+        self.policy.load_state_dict(payload["state_dict"])
+        self.policy.eval()
+        self.vocab = Vocabulary(tuple(payload["vocab"]))
+        self.memory = memory or AgentMemory(FeatureSettings(**payload["features"]))
+        self.prior_data = prior_graph_data() if "prior" in self.config.graphs else None
+        self.prior = Batch.from_data_list([policy_graph(self.prior_data)]) if self.prior_data is not None else None
+        self.class_names = instance_class_names()
+        self.debug: dict[str, Any] = {}
+
+    def reset(self, task: dict[str, Any]) -> None:
+        goal = self.vocab.goal(task["goal"])[None]
+        instructions = self.vocab.instructions(task["instructions"])[None]
+        with torch.no_grad():
+            self.state = self.policy.start(goal, instructions)
+        self.memory.reset()
+        self.prev_action = self.config.num_actions
+        self.prev_rgb: np.ndarray | None = None
+        self.prev_class: int | None = None
+        self.prev_centroid: np.ndarray | None = None
+        self.debug = {}
+
+    @torch.no_grad()
+    def act(self, obs: dict[str, Any]) -> dict[str, Any]:
+        features = self.memory.observe(obs, graphs=self.config.graphs)
+        graphs = {name: Batch.from_data_list([policy_graph(features.graphs[name])])
+                  for name in self.config.graphs if name != "prior"}
+        if self.prior is not None:
+            graphs["prior"] = self.prior
+        encoded = self.policy.encode_graphs(graphs)
+        out = self.policy.step(self.state, features.frame[None].float(), torch.tensor([self.prev_action]), encoded, 0)
+        logits = out.action_logits[0]
+        action = Action(int(logits.argmax()))
+        if self._obstructed(obs, action):
+            action = max((Action.RotateLeft, Action.RotateRight), key=lambda a: float(logits[a]))
+        mask, predicted = None, int(out.class_logits[0].argmax())
+        if action.interactive:
+            mask = self._instance_mask(obs, predicted)
+        self.prev_action, self.prev_rgb = int(action), obs["rgb"]
+        self.debug = self._debug(features, out.attention, mask, predicted, action)
+        return {"action": int(action), "mask": mask}
+
+    def _obstructed(self, obs: dict[str, Any], action: Action) -> bool:
+        return (action == Action.MoveAhead and self.prev_action == Action.MoveAhead and self.prev_rgb is not None
+                and np.array_equal(self.prev_rgb, obs["rgb"]))
+
+    def _instance_mask(self, obs: dict[str, Any], class_index: int) -> np.ndarray:
+        """MOCA's instance association for the predicted class (see the module docstring)."""
+        segmentation = obs["segmentation"]
+        candidates = [int(i) for i in np.unique(segmentation) if obs["instance_class"][i] == class_index]
+        mask = np.zeros(segmentation.shape, dtype=bool)
+        if not candidates:
+            return mask
+        masks = {i: segmentation == i for i in candidates}
+        centroids = {i: np.argwhere(m).mean(0) for i, m in masks.items()}
+        if class_index != self.prev_class or self.prev_centroid is None:
+            chosen = max(candidates, key=lambda i: int(masks[i].sum()))
+        else:
+            chosen = min(candidates, key=lambda i: float(np.linalg.norm(centroids[i] - self.prev_centroid)))
+        self.prev_class, self.prev_centroid = class_index, centroids[chosen]
+        return masks[chosen]
+
+    def _debug(self, features, attention: dict[str, torch.Tensor], mask, predicted: int, action: Action) -> dict[str, Any]:
+        graphs = {}
+        for name in self.config.graphs:
+            weights = attention[name].reshape(-1).tolist()
+            graph = self.prior_data if name == "prior" else features.graphs[name]
+            graphs[name] = {"labels": list(graph.labels), "edges": graph.edge_index.t().tolist(), "attention": weights}
+        state: dict[str, Any] = {"predicted_class": self.class_names[predicted], "predicted_action": action.name}
+        if graphs:
+            state["graphs"] = graphs
+        if "map" in self.config.graphs:
+            state["spatial_map"] = self.memory.spatial_map.class_grid()
+        if mask is not None:
+            state["mask"] = mask
+        return state
+
+    def debug_state(self) -> dict[str, Any]:
+        return self.debug
+
+
+class Seq2SeqAgent(LearnedAgent):
+    """ALFRED's Seq2Seq+PM (class head instead of the mask decoder)."""
+
+    name = "seq2seq"
+
+
+class MocaAgent(LearnedAgent):
+    """MOCA: factorised action and object-class streams, no graphs."""
+
+    name = "moca"
+
+
+class VsgmAgent(LearnedAgent):
+    """VSGM: MOCA with the semantic graphs and the spatial semantic map."""
+
+    name = "vsgm"

@@ -1,0 +1,254 @@
+"""Behaviour cloning of the learned agents on expert demonstrations (the VSGM paper's Eq. 3).
+
+``L = - Σ_t y^a_t · log p^a_t - Σ_t y^c_t · log p^c_t``: cross-entropy of LAPM against the
+expert's action at every step and of MOPM against the class of the expert's interaction target
+at interactive steps (both averaged over their steps here, which rescales Eq. 3's sums), plus
+optionally MOCA's auxiliary progress terms (MSE, weight ``aux_weight``).
+
+The frozen parts — backbone frame features and every graph the memory builds along a
+demonstration — are computed once per dataset into a feature cache (``agents/features.py``);
+training reads only the cache. Training is seeded, shows a progress bar with the loss, measures
+the validation loss each epoch, checkpoints every epoch atomically (``last.pt``, and
+``best.pt`` by validation loss, as MOCA picks its checkpoints) and resumes from ``last.pt``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterator
+
+import numpy as np
+import torch
+import yaml
+from torch_geometric.data import Batch, Data
+
+from vsgm_bench.agents.features import TrajectoryFeatures, empty_graph, policy_graph
+from vsgm_bench.agents.policy import PolicyBatch, PolicyConfig, PolicyOutput, build_policy
+from vsgm_bench.agents.vocabulary import Vocabulary
+
+IGNORE = -100
+"""Target value of steps without a label (no interaction, padding)."""
+
+CONFIG_DIR = Path(__file__).parent / "configs"
+"""The shipped training configurations: one per agent and per ablation row of Table 4."""
+
+
+@dataclass
+class TrainConfig:
+    """A training run; loaded from ``agents/configs/<name>.yaml`` or a YAML path."""
+
+    agent: str = "moca"
+    """Registered agent name the checkpoint is for (``seq2seq``, ``moca`` or ``vsgm``)."""
+    policy: dict[str, Any] = field(default_factory=dict)
+    """``PolicyConfig`` fields (arch, graphs, sizes)."""
+    epochs: int = 20
+    batch_size: int = 4
+    lr: float = 1e-3
+    lr_decay_epoch: int = 10
+    """Multiply the learning rate by 0.1 every this many epochs (MOCA's ``adjust_lr``)."""
+    aux_weight: float = 0.2
+    seed: int = 123
+    threads: int = 1
+
+    @classmethod
+    def load(cls, name_or_path: str, **overrides: Any) -> "TrainConfig":
+        path = Path(name_or_path)
+        if not path.suffix:
+            path = CONFIG_DIR / f"{name_or_path}.yaml"
+        if not path.is_file():
+            shipped = ", ".join(sorted(p.stem for p in CONFIG_DIR.glob("*.yaml")))
+            raise ValueError(f"no training config {name_or_path!r} (shipped: {shipped}; or give a YAML path)")
+        values = yaml.safe_load(path.read_text()) or {}
+        unknown = set(values) - set(cls.__dataclass_fields__)
+        if unknown:
+            raise ValueError(f"{path}: unknown training config keys {sorted(unknown)}")
+        values.update({k: v for k, v in overrides.items() if v is not None})
+        return cls(**values)
+
+
+def behaviour_cloning_loss(output: PolicyOutput, targets: dict[str, torch.Tensor], aux_weight: float
+                           ) -> tuple[torch.Tensor, dict[str, float]]:
+    """Eq. 3 (+ MOCA's auxiliary progress terms when the heads exist)."""
+    ce = torch.nn.functional.cross_entropy
+    action = ce(output.action_logits.flatten(0, 1), targets["actions"].flatten(), ignore_index=IGNORE)
+    labelled = targets["classes"] != IGNORE
+    obj = ce(output.class_logits[labelled], targets["classes"][labelled]) if labelled.any() else action * 0
+    loss = action + obj
+    parts = {"action": action.item(), "class": obj.item()}
+    if output.progress is not None and aux_weight > 0:
+        valid = targets["actions"] != IGNORE
+        mse = torch.nn.functional.mse_loss
+        aux = (mse(output.subgoal_progress[valid], targets["subgoal_progress"][valid])
+               + mse(output.progress[valid], targets["progress"][valid]))
+        loss = loss + aux_weight * aux
+        parts["aux"] = aux.item()
+    parts["loss"] = loss.item()
+    return loss, parts
+
+
+def collate(trajectories: list[TrajectoryFeatures], vocab: Vocabulary, config: PolicyConfig,
+            prior: Data | None) -> tuple[PolicyBatch, dict[str, torch.Tensor]]:
+    """Pads trajectories into a time-major ``PolicyBatch`` and its targets."""
+    steps = max(len(t.actions) for t in trajectories)
+    batch = len(trajectories)
+    pad = torch.nn.utils.rnn.pad_sequence
+    goal = pad([vocab.goal(t.goal) for t in trajectories], batch_first=True)
+    instructions = pad([vocab.instructions(t.instructions) for t in trajectories], batch_first=True)
+    frames = torch.zeros(steps, batch, *trajectories[0].frames.shape[1:])
+    targets = {"actions": torch.full((steps, batch), IGNORE), "classes": torch.full((steps, batch), IGNORE),
+               "subgoal_progress": torch.zeros(steps, batch), "progress": torch.zeros(steps, batch)}
+    prev_actions = torch.full((steps, batch), config.num_actions)
+    for b, t in enumerate(trajectories):
+        n = len(t.actions)
+        frames[:n, b] = t.frames.float()
+        targets["actions"][:n, b] = t.actions
+        targets["classes"][:n, b] = t.classes
+        targets["subgoal_progress"][:n, b] = t.subgoal_progress
+        targets["progress"][:n, b] = torch.arange(1, n + 1) / n
+        prev_actions[1:n, b] = t.actions[:-1]
+    graphs = {}
+    for name in config.graphs:
+        if name == "prior":
+            graphs[name] = Batch.from_data_list([policy_graph(prior)])
+            continue
+        dim = config.node_dims[name]
+        graphs[name] = Batch.from_data_list([
+            policy_graph(t.graphs[name][s]) if s < len(t.actions) else empty_graph(dim)
+            for s in range(steps) for t in trajectories])
+    return PolicyBatch(goal, instructions, frames, prev_actions, graphs), targets
+
+
+def _batches(items: list[TrajectoryFeatures], size: int, rng: random.Random | None) -> Iterator[list[TrajectoryFeatures]]:
+    order = list(range(len(items)))
+    if rng is not None:
+        rng.shuffle(order)
+    for start in range(0, len(order), size):
+        yield [items[i] for i in order[start:start + size]]
+
+
+def _without_epochs(values: dict[str, Any]) -> dict[str, Any]:
+    """A run's configuration minus its length: resuming may train for more epochs."""
+    return {k: v for k, v in values.items() if k != "epochs"}
+
+
+def _save_atomic(payload: dict[str, Any], path: Path) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(payload, tmp)
+    with open(tmp, "rb") as handle:
+        os.fsync(handle.fileno())
+    os.replace(tmp, path)
+
+
+def train(config: TrainConfig, train_set: list[TrajectoryFeatures], valid_set: list[TrajectoryFeatures],
+          out: Path, prior: Data | None, node_dims: dict[str, int], feature_settings: dict[str, Any],
+          progress: bool = True) -> dict[str, Any]:
+    """Trains (or resumes from ``out/last.pt``) and returns the history; writes ``last.pt``,
+    ``best.pt`` and ``history.json`` in ``out``."""
+    from tqdm import tqdm
+
+    torch.set_num_threads(config.threads)
+    torch.manual_seed(config.seed)
+    vocab = Vocabulary.build([t.goal for t in train_set] + [s for t in train_set for s in t.instructions])
+    frame_shape = tuple(train_set[0].frames.shape[1:])
+    policy_config = PolicyConfig(**{**config.policy, "vocab_size": len(vocab), "frame_channels": frame_shape[0],
+                                    "frame_hw": frame_shape[1:],
+                                    "node_dims": {g: node_dims[g] for g in config.policy.get("graphs", ())}})
+    policy = build_policy(policy_config)
+    optimizer = torch.optim.Adam(policy.parameters(), lr=config.lr)
+    state = {"epoch": 0, "history": [], "best_valid": float("inf"), "seconds": 0.0}
+    out.mkdir(parents=True, exist_ok=True)
+    last = out / "last.pt"
+    if last.exists():
+        saved = torch.load(last, weights_only=False)
+        if _without_epochs(saved["train_config"]) != _without_epochs(config.__dict__):
+            raise ValueError(f"{last} was trained with another configuration; use a new --out or delete it")
+        policy.load_state_dict(saved["state_dict"])
+        optimizer.load_state_dict(saved["optimizer"])
+        state = saved["state"]
+        vocab = Vocabulary(tuple(saved["vocab"]))
+    for epoch in range(state["epoch"], config.epochs):
+        started = time.perf_counter()
+        for group in optimizer.param_groups:
+            group["lr"] = config.lr * 0.1 ** (epoch // config.lr_decay_epoch)
+        policy.train()
+        torch.manual_seed(config.seed * 1000 + epoch)
+        rng = random.Random(config.seed * 1000 + epoch)
+        total, frames = [], 0
+        bar = tqdm(list(_batches(train_set, config.batch_size, rng)), desc=f"epoch {epoch + 1}/{config.epochs}",
+                   disable=not progress, leave=False)
+        for chunk in bar:
+            inputs, targets = collate(chunk, vocab, policy_config, prior)
+            loss, parts = behaviour_cloning_loss(policy(inputs), targets, config.aux_weight)
+            optimizer.zero_grad()
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(policy.parameters(), 5.0)
+            optimizer.step()
+            total.append(parts["loss"])
+            frames += sum(len(t.actions) for t in chunk)
+            bar.set_postfix(loss=f"{np.mean(total):.3f}")
+        seconds = time.perf_counter() - started
+        valid = evaluate_loss(policy, valid_set, vocab, policy_config, prior, config) if valid_set else {}
+        record = {"epoch": epoch + 1, "train_loss": float(np.mean(total)), "seconds": seconds,
+                  "seconds_per_1k_frames": 1000 * seconds / max(frames, 1), **{f"valid_{k}": v for k, v in valid.items()}}
+        state["history"].append(record)
+        state["epoch"], state["seconds"] = epoch + 1, state["seconds"] + seconds
+        payload = {"agent": config.agent, "policy_config": policy_config.to_dict(), "train_config": config.__dict__,
+                   "vocab": list(vocab.words), "features": feature_settings, "state_dict": policy.state_dict(),
+                   "optimizer": optimizer.state_dict(), "state": state, "versions": _versions()}
+        score = valid.get("loss", record["train_loss"])
+        if score < state["best_valid"]:
+            state["best_valid"] = score
+            _save_atomic(payload, out / "best.pt")
+        _save_atomic(payload, last)
+        (out / "history.json").write_text(json.dumps(state["history"], indent=1) + "\n")
+        if progress:
+            tqdm.write(f"epoch {epoch + 1}: train loss {record['train_loss']:.3f}"
+                       + (f", valid loss {valid['loss']:.3f}" if valid else "") + f" ({seconds:.1f} s)")
+    return state
+
+
+@torch.no_grad()
+def evaluate_loss(policy, items: list[TrajectoryFeatures], vocab: Vocabulary, policy_config: PolicyConfig,
+                  prior: Data | None, config: TrainConfig) -> dict[str, float]:
+    """Mean loss terms over ``items`` (the validation loss), with dropout off."""
+    policy.eval()
+    sums: dict[str, float] = {}
+    batches = 0
+    for chunk in _batches(items, config.batch_size, None):
+        inputs, targets = collate(chunk, vocab, policy_config, prior)
+        _, parts = behaviour_cloning_loss(policy(inputs), targets, config.aux_weight)
+        for key, value in parts.items():
+            sums[key] = sums.get(key, 0.0) + value
+        batches += 1
+    policy.train()
+    return {k: v / batches for k, v in sums.items()}
+
+
+def _versions() -> dict[str, str]:
+    from importlib.metadata import version
+
+    return {name: version(name) for name in ("vsgm-bench", "torch", "torch-geometric")}
+
+
+def train_from_demos(config: TrainConfig, data: Path, valid: Path | None, out: Path, cache: Path | None = None,
+                     progress: bool = True) -> dict[str, Any]:
+    """Featurizes the demos (cached, resumable) and trains; the CLI's ``vsgm-bench train``."""
+    from vsgm_bench.agents.features import FeatureSettings, build_feature_cache, node_dims, prior_graph_data
+
+    settings = FeatureSettings()
+    sets = []
+    for folder in (data, valid):
+        if folder is None:
+            sets.append([])
+            continue
+        paths = build_feature_cache(folder, cache / folder.name if cache else folder / "features", settings, progress)
+        sets.append([TrajectoryFeatures.load(p) for p in paths])
+    if not sets[0]:
+        raise ValueError(f"{data} holds no trajectories")
+    prior = prior_graph_data()
+    return train(config, sets[0], sets[1], out, prior, node_dims(prior, sets[0][0]), settings.to_dict(), progress)
