@@ -9,8 +9,9 @@ Two layers, one direction of data:
 * ``HouseholdEnv`` is the gymnasium env users make with ``gymnasium.make("VSGM-Household-v0")``.
   Like ALFRED's ThorEnv it speaks numpy, unbatched: the action is
   ``Dict(action=Discrete(13), mask=MultiBinary((H, W)))`` and the observation holds RGB, depth in
-  metres, instance segmentation with its class table, camera intrinsics and pose, the robot's pose
-  and the held object (or RGB only, ``obs_mode="rgb"``, for leaderboard-style evaluation).
+  metres, instance segmentation with its class table and state flags, camera intrinsics and pose,
+  the robot's pose and the held object (or RGB only, ``obs_mode="rgb"``, for leaderboard-style
+  evaluation).
   Malformed actions raise ``ValueError``; semantically invalid ones fail as in ALFRED, with
   ``info["last_action_success"] = False`` and ``info["error"]``.
 """
@@ -35,7 +36,7 @@ from mani_skill.utils.structs.types import SimConfig
 from vsgm_bench.envs import robot as _robot  # noqa: F401  (registers the agent)
 from vsgm_bench.envs.actions import (ACTIONS, HEADINGS, HORIZON_STEP, INTERACTION_DISTANCE, Action,
                                      NavState, rank_instances, validate_action)
-from vsgm_bench.envs.catalog import load_catalog
+from vsgm_bench.envs.catalog import STATE_FLAGS, load_catalog
 from vsgm_bench.envs.floor_plans import WALL_HEIGHT, WALL_THICKNESS, FloorPlan, Placement, room_type_of
 from vsgm_bench.envs.floor_plans import floor_plan as build_floor_plan
 from vsgm_bench.envs.objects import configure_actor_builder, configure_articulation_builder
@@ -454,6 +455,7 @@ def _observation_space(mode: str, height: int, width: int, num_classes: int) -> 
         depth=spaces.Box(0.0, np.inf, (height, width), np.float32),
         segmentation=spaces.Box(0, MAX_INSTANCES - 1, (height, width), np.int32),
         instance_class=spaces.Box(-1, num_classes - 1, (MAX_INSTANCES,), np.int32),
+        instance_state=spaces.Box(0.0, 1.0, (MAX_INSTANCES, len(STATE_FLAGS)), np.float32),
         camera_intrinsics=spaces.Box(-np.inf, np.inf, (3, 3), np.float32),
         camera_pose=spaces.Box(-np.inf, np.inf, (4, 4), np.float32),
         agent_pose=spaces.Box(-np.inf, np.inf, (4,), np.float32),
@@ -551,6 +553,14 @@ class HouseholdEnv(gym.Env):
         table.update({i: (name, name) for name, i in self.sim.structure_instances.items()})
         return table
 
+    def _instance_state(self) -> np.ndarray:
+        """(MAX_INSTANCES, len(STATE_FLAGS)) float32: each instance's AI2-THOR state flags (catalog
+        ``STATE_FLAGS`` order), the privileged state part of the VSGM attribute vector A."""
+        state = np.zeros((MAX_INSTANCES, len(STATE_FLAGS)), dtype=np.float32)
+        for obj in self.world.objects.values():
+            state[obj.instance_id] = [obj.flags[flag] for flag in STATE_FLAGS]
+        return state
+
     def _observation(self, raw) -> dict[str, Any]:
         camera = raw["sensor_data"]["head_camera"]
         rgb = camera["rgb"][0].cpu().numpy()
@@ -566,6 +576,7 @@ class HouseholdEnv(gym.Env):
             "depth": (camera["depth"][0, ..., 0].cpu().numpy().astype(np.float32) / 1000.0),
             "segmentation": self.sim.instance_segmentation(raw),
             "instance_class": self.sim.instance_class.copy(),
+            "instance_state": self._instance_state(),
             "camera_intrinsics": params["intrinsic_cv"][0].cpu().numpy().astype(np.float32),
             "camera_pose": np.linalg.inv(extrinsic).astype(np.float32),
             "agent_pose": np.array([x, y, nav.heading * 90.0, nav.horizon], dtype=np.float32),
