@@ -24,7 +24,8 @@ from vsgm_bench.agents.memory.current_graph import build_current_graph
 from vsgm_bench.agents.memory.global_graph import SemanticGlobalGraph
 from vsgm_bench.agents.memory.prior_graph import SemanticPriorGraph
 from vsgm_bench.agents.memory.spatial_map import SpatialSemanticMap
-from vsgm_bench.agents.perception import Percept, SceneGraphPerception, class_vocabulary, word_vectors
+from vsgm_bench.agents.perception import (BACKBONE_INPUT_SIZE, Percept, SceneGraphPerception, class_vocabulary,
+                                          word_vectors)
 
 MEMORY_GRAPHS = ("current", "global", "map")
 """The graphs built along an episode (the prior graph is fixed)."""
@@ -38,7 +39,7 @@ OBSERVATION_KEYS = ("rgb", "depth", "segmentation", "instance_class", "instance_
 class FeatureSettings:
     """Everything that changes the cached features; stored in caches and checkpoints."""
 
-    backbone_size: int = 224
+    backbone_size: int = BACKBONE_INPUT_SIZE
     global_threshold: float = 0.7
     global_method: str = "cosine"
     map_size: int = 10

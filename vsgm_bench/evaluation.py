@@ -9,10 +9,13 @@ subgoal tracker reports subgoal ``index`` complete, the agent stops, or the limi
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from vsgm_bench.envs.actions import Action
 from vsgm_bench.metrics import EpisodeResult, SubgoalResult
+
+if TYPE_CHECKING:
+    from vsgm_bench.replay import EpisodeRecorder
 
 
 def _task(env, obs: dict[str, Any], start_step: int = 0) -> dict[str, Any]:
@@ -20,17 +23,25 @@ def _task(env, obs: dict[str, Any], start_step: int = 0) -> dict[str, Any]:
             "camera_intrinsics": obs.get("camera_intrinsics"), "env": env, "start_step": start_step}
 
 
-def evaluate_episode(env, agent, episode: int, seed: int = 0) -> EpisodeResult:
-    """Runs ``agent`` on the env's episode ``episode``; ``env`` is a task env (unwrapped)."""
+def evaluate_episode(env, agent, episode: int, seed: int = 0, recorder: EpisodeRecorder | None = None) -> EpisodeResult:
+    """Runs ``agent`` on the env's episode ``episode``; ``env`` is a task env (unwrapped).
+    ``recorder`` (a ``replay.EpisodeRecorder``) gets the reset, every step with the agent's
+    ``debug_state()``, and the Stop."""
     obs, info = env.reset(seed=seed, options={"episode": episode})
     agent.reset(_task(env, obs))
+    if recorder is not None:
+        recorder.log_reset(obs, info)
     steps = 0
     while True:
         action = agent.act(obs)
         if int(action["action"]) == Action.Stop:
+            if recorder is not None:
+                recorder.log_stop(agent.debug_state())
             break
         obs, _, terminated, truncated, info = env.step(action)
         steps += 1
+        if recorder is not None:
+            recorder.log_step(obs, action, info, agent.debug_state())
         if terminated or truncated or steps >= env.max_steps:
             break
     s, ts = info["goal_conditions"]

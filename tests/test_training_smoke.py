@@ -1,0 +1,112 @@
+"""End to end on real data: expert demos from ``generate_demos`` -> the feature cache -> behaviour
+cloning of each learned agent -> a reloaded checkpoint acting in the household env, and
+``vsgm-bench train``'s errors. Small frames and one short trajectory keep it fast."""
+
+from __future__ import annotations
+
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from typer.testing import CliRunner
+
+from vsgm_bench.agents import make_agent
+from vsgm_bench.agents.base import LEARNED_AGENTS
+from vsgm_bench.agents.features import CACHE_SETTINGS, TrajectoryFeatures, build_feature_cache
+from vsgm_bench.agents.training import TrainConfig, train_from_demos
+from vsgm_bench.cli import app
+from vsgm_bench.datasets import generate_demos, select_episodes
+from vsgm_bench.envs.actions import Action
+from vsgm_bench.tasks.episodes import load_episodes
+
+SIZE = 64
+TASK = "pick_and_place_simple"
+
+
+def _shortest_episode(split: str) -> int:
+    episodes = load_episodes(split)
+    return min(select_episodes(split, [TASK]), key=lambda i: len(episodes[i].expert_actions))
+
+
+@pytest.fixture(scope="module")
+def demos(tmp_path_factory):
+    """The train split's shortest pick & place demos, 64x64 (they also serve as validation set)."""
+    root = tmp_path_factory.mktemp("demos")
+    per_type = select_episodes("train", [TASK]).index(_shortest_episode("train")) + 1
+    generate_demos("train", root / "train", [TASK], per_type, progress=False, width=SIZE, height=SIZE)
+    return root
+
+
+@pytest.fixture(scope="module")
+def env():
+    env = gym.make("VSGM-PickPlace-v0", split="valid_seen", width=SIZE, height=SIZE).unwrapped
+    yield env
+    env.close()
+
+
+@pytest.fixture(scope="module")
+def trained(demos, tmp_path_factory):
+    """Each learned agent trained for a few epochs; agent name -> (run folder, final state)."""
+    runs = {}
+    for agent in LEARNED_AGENTS:
+        out = tmp_path_factory.mktemp(f"run_{agent}")
+        config = TrainConfig.load(agent, epochs=4, lr=3e-3)
+        runs[agent] = out, train_from_demos(config, demos / "train", demos / "train", out, demos / "cache",
+                                            progress=False)
+    return runs
+
+
+def test_feature_cache_matches_the_demos(demos):
+    paths = build_feature_cache(demos / "train", demos / "cache_check", progress=False)
+    index = json.loads((demos / "train" / "trajectories.json").read_text())
+    assert len(paths) == len(index["episodes"])
+    features = TrajectoryFeatures.load(paths[0])
+    steps = index["episodes"][0]["elapsed_steps"]
+    assert features.frames.shape[0] == steps + 1 and features.frames.shape[1] == 1280
+    assert features.actions[-1] == Action.Stop
+    assert features.actions[:-1].tolist() == [a["action_id"] for a in index["episodes"][0]["plan"]["low_actions"]]
+    assert all(len(features.graphs[name]) == steps + 1 for name in ("current", "global", "map"))
+    assert features.graphs["current"][0].x.shape[1] == 1687
+    assert json.loads((demos / "cache_check" / CACHE_SETTINGS).read_text())["map_size"] == 10
+    before = paths[0].stat().st_mtime_ns
+    build_feature_cache(demos / "train", demos / "cache_check", progress=False)
+    assert paths[0].stat().st_mtime_ns == before, "a cached trajectory is featurized again"
+
+
+@pytest.mark.parametrize("agent", LEARNED_AGENTS)
+def test_training_lowers_the_loss_and_the_checkpoint_acts(agent, trained, env):
+    out, state = trained[agent]
+    history = state["history"]
+    assert len(history) == 4 and history[-1]["train_loss"] < history[0]["train_loss"]
+    assert all(np.isfinite(h["valid_loss"]) for h in history)
+    checkpoint = torch.load(out / "best.pt", weights_only=False)
+    assert checkpoint["agent"] == agent and "versions" in checkpoint
+    policy_agent = make_agent(agent, checkpoint=str(out / "best.pt"))
+    obs, _ = env.reset(seed=0, options={"episode": 0})
+    policy_agent.reset({"goal": obs["goal"], "instructions": obs["instructions"]})
+    for _ in range(3):
+        action = policy_agent.act(obs)
+        assert 0 <= action["action"] < len(Action)
+        if Action(action["action"]) == Action.Stop:
+            break
+        obs, *_ = env.step(action)
+    debug = policy_agent.debug_state()
+    assert debug["predicted_action"] in Action.__members__
+    if agent == "vsgm":
+        assert set(debug["graphs"]) == {"prior", "current", "global", "map"}
+        assert debug["spatial_map"].shape == (10, 10)
+        for graph in debug["graphs"].values():
+            assert len(graph["attention"]) == len(graph["labels"])
+
+
+def test_train_cli_rejects_bad_input_in_one_line(demos, tmp_path):
+    runner = CliRunner()
+    cases = [(["--agent", "nope", "--data", str(demos / "train")], "unknown learned agent"),
+             (["--agent", "moca", "--data", str(tmp_path)], "not a demo folder"),
+             (["--agent", "moca", "--data", str(demos / "train"), "--config", "seq2seq"], "trains agent 'seq2seq'")]
+    for args, message in cases:
+        result = runner.invoke(app, ["train", *args, "--out", str(tmp_path / "run")])
+        assert result.exit_code != 0 and message in result.output, result.output
+        assert "Traceback" not in result.output

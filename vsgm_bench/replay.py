@@ -1,0 +1,408 @@
+"""Rerun replays of episodes: one ``.rrd`` per episode, laid out like the VSGM paper's figure 6.
+
+``EpisodeRecorder`` reads only what the evaluation loop sees: the env's observations and infos,
+the actions, and the agent's ``debug_state()``. On the timeline ``step`` (a sequence), step ``t``
+holds observation ``t`` (step 0 is the reset) together with the agent's decision on it: the action
+it chose, that action's outcome, its interaction mask and its internals (graphs, attention,
+spatial map). An episode of ``n`` env steps therefore has ``n + 1`` steps of camera frames.
+
+Entities (every frame is logged on ``step``; ``static`` data once):
+
+* ``camera/rgb`` (JPEG), ``camera/depth`` (metres), ``camera/segmentation`` (class ids, named by
+  the static ``AnnotationContext`` at ``/``), ``camera/mask`` (the interaction mask: the agent's
+  predicted one, or the action's);
+* ``map/room``, ``map/furniture`` (static top-down floor plan), ``map/path`` and ``map/agent``
+  (the robot's path and pose; the map's y axis points up, as the floor plan's);
+* ``log/actions``, ``log/subgoals`` (text logs), ``language`` (goal and instructions, the current
+  one in bold), ``progress/goal_conditions`` and ``progress/subgoals`` (fractions done);
+* when the agent provides them: ``agent/graphs/<prior|current|global>`` (graph nodes and edges,
+  node radius growing with attention), ``agent/attention/<name>`` (bar charts: figure 6(d)) and
+  ``agent/spatial_map`` (class-id image: figure 6(e)).
+
+The default blueprint puts the camera views and the map on top, the agent's graphs and map (only
+when it provides them) in the middle, and language, logs and progress at the bottom.
+"""
+
+from __future__ import annotations
+
+import colorsys
+import re
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from vsgm_bench.envs.actions import ACTIONS, Action
+
+APPLICATION_ID = "vsgm-bench"
+TIMELINE = "step"
+GRAPH_NAMES = ("prior", "current", "global")
+"""The VSGM paper's three semantic graphs, in its order."""
+
+GRAPH_COLORS = {"global": (31, 119, 180), "current": (255, 127, 14), "prior": (44, 160, 44)}
+"""Figure 6(d)'s bar colours: blue for the global, orange for the current, green for the prior graph."""
+
+BAR_WIDTH = 0.28
+"""Width of one attention bar; a node's three bars (one per graph) sit side by side."""
+
+JPEG_QUALITY = 90
+MASK_ID = 1
+"""Class id of masked pixels in ``camera/mask`` (0 is transparent)."""
+
+
+def replay_file_name(episode_id: str) -> str:
+    """A file name for an episode id: ``valid_seen/pick_and_place_simple-Tomato-None-Fridge-13/0``
+    becomes ``valid_seen__pick_and_place_simple-Tomato-None-Fridge-13__0.rrd``."""
+    return re.sub(r"[^A-Za-z0-9._-]", "_", episode_id.replace("/", "__")) + ".rrd"
+
+
+def class_colors(count: int) -> np.ndarray:
+    """(count, 3) uint8 colours, well apart: hues stepped by the golden ratio."""
+    hues = (np.arange(count) * 0.618033988749895) % 1.0
+    return np.array([[round(255 * c) for c in colorsys.hsv_to_rgb(h, 0.65, 0.95)] for h in hues], dtype=np.uint8)
+
+
+def class_annotations(class_names: list[str]) -> rr.AnnotationContext:
+    """Class index -> name and colour, and ``len(class_names)`` for 'none' (no class, empty cell)."""
+    colors = class_colors(len(class_names))
+    infos = [rr.AnnotationInfo(id=i, label=name, color=tuple(int(c) for c in colors[i]))
+             for i, name in enumerate(class_names)]
+    return rr.AnnotationContext(infos + [rr.AnnotationInfo(id=len(class_names), label="none", color=(0, 0, 0))])
+
+
+def base_blueprint(agent_views: dict[str, Any] | None = None,
+                   room_size: tuple[float, float] | None = None) -> rrb.Blueprint:
+    """Figure 6's layout: cameras and map on top, the agent's internals (only the views in
+    ``agent_views``: graph names, ``attention``, ``spatial_map``), then language, logs, progress.
+    ``room_size`` (metres) frames the whole room in the map view."""
+    bounds = None
+    if room_size is not None:
+        margin = 0.3
+        bounds = rrb.VisualBounds2D(x_range=(-margin, room_size[0] + margin), y_range=(-room_size[1] - margin, margin))
+    cameras = rrb.Horizontal(
+        rrb.Spatial2DView(name="RGB, action and interaction mask", origin="/camera",
+                          contents=["/camera/rgb", "/camera/mask", "/camera/action"]),
+        rrb.Spatial2DView(name="Depth", origin="/camera", contents="/camera/depth"),
+        rrb.Spatial2DView(name="Segmentation", origin="/camera", contents="/camera/segmentation"),
+        rrb.Spatial2DView(name="Top-down map and path", origin="/map", visual_bounds=bounds),
+    )
+    text = rrb.Horizontal(
+        rrb.TextDocumentView(name="Language", origin="/language"),
+        rrb.TextLogView(name="Actions and subgoals", origin="/log"),
+        rrb.TimeSeriesView(name="Progress", origin="/progress",
+                           axis_y=rrb.ScalarAxis(range=(0.0, 1.05), zoom_lock=True)),
+        column_shares=[2, 2, 1.5],
+    )
+    rows: list[rrb.Container] = [cameras]
+    internals = []
+    for name in GRAPH_NAMES:
+        if name in (agent_views or {}):
+            internals.append(rrb.GraphView(name=f"Semantic {name} graph", origin=f"/agent/graphs/{name}"))
+    if agent_views and agent_views.get("attention"):
+        internals.append(rrb.BarChartView(name="Attention per node", origin="/agent/attention"))
+    if agent_views and agent_views.get("spatial_map"):
+        internals.append(rrb.Spatial2DView(name="Spatial semantic map", origin="/agent/spatial_map"))
+    if internals:
+        rows.append(rrb.Horizontal(*internals))
+    rows.append(text)
+    shares = [4, 3.5, 3.5] if internals else [4, 3.4]
+    return rrb.Blueprint(rrb.Vertical(*rows, row_shares=shares),
+                         rrb.TimePanel(timeline=TIMELINE, state="collapsed"), collapse_panels=True)
+
+
+def _agent_views(debug: dict[str, Any]) -> dict[str, Any]:
+    graphs = debug.get("graphs") or {}
+    views: dict[str, Any] = {name: True for name in graphs if name in GRAPH_NAMES}
+    views["attention"] = any(g.get("attention") is not None for g in graphs.values())
+    views["spatial_map"] = debug.get("spatial_map") is not None
+    return views
+
+
+class EpisodeRecorder:
+    """Writes one episode to ``path`` as a Rerun recording (see the module docstring for what is
+    logged where). Use as a context manager, or call ``close()``: closing writes the file's footer.
+
+    Args:
+        path: the ``.rrd`` file to write (its folder must exist).
+        episode_id: the recording's id and name in the viewer.
+        class_names: class index -> name of the env's ``instance_class`` table
+            (default: ``vsgm_bench.envs.household.instance_class_names()``).
+    """
+
+    def __init__(self, path: str | Path, episode_id: str, class_names: list[str] | None = None):
+        if class_names is None:
+            from vsgm_bench.envs.household import instance_class_names
+
+            class_names = instance_class_names()
+        self.path = Path(path)
+        self.class_names = list(class_names)
+        self.none_class = len(self.class_names)
+        self.class_dtype = np.uint8 if self.none_class < 256 else np.uint16
+        self.step = 0
+        self.path_points: list[tuple[float, float]] = []
+        self.subgoal_index: int | None = None
+        self.subgoal = ""
+        """The subgoal the agent is on at the current step (the info's after the last observation)."""
+        self.blueprint_sent = False
+        self.image_width = 0
+        self.room_size: tuple[float, float] | None = None
+        self.rec = rr.RecordingStream(APPLICATION_ID, recording_id=episode_id)
+        self.rec.set_log_time_enabled(False)
+        self.rec.save(self.path)
+        self.rec.send_recording_name(episode_id)
+        self._log_static()
+
+    def __enter__(self) -> EpisodeRecorder:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------ the evaluation loop's calls
+    def log_reset(self, obs: dict[str, Any], info: dict[str, Any]) -> None:
+        """Step 0: the first observation, the floor plan and the language."""
+        self._log_floor_plan(int(info["floor_plan"]))
+        self._set_step(0)
+        self._log_observation(obs, info)
+
+    def log_step(self, obs: dict[str, Any], action: dict[str, Any], info: dict[str, Any],
+                 debug: dict[str, Any] | None = None) -> None:
+        """One env step: the decision on the current observation (``action``, its outcome in
+        ``info`` and the agent's ``debug``), then the next observation on the next step."""
+        self._log_decision(action, info, debug or {})
+        self._set_step(self.step + 1)
+        self._log_observation(obs, info)
+
+    def log_stop(self, debug: dict[str, Any] | None = None) -> None:
+        """The agent chose Stop on the current observation: no env step follows."""
+        self._log_decision({"action": int(Action.Stop), "mask": None}, None, debug or {})
+
+    def close(self) -> None:
+        """Finishes the file (footer included); the recording can be read back from then on."""
+        if not self.blueprint_sent:
+            self._send_blueprint({})
+        self.rec.disconnect()
+
+    # ------------------------------------------------------------------ what is logged
+    def _set_step(self, step: int) -> None:
+        self.step = step
+        self.rec.set_time(TIMELINE, sequence=step)
+
+    def _send_blueprint(self, agent_views: dict[str, Any]) -> None:
+        self.rec.send_blueprint(base_blueprint(agent_views, self.room_size), make_active=True, make_default=True)
+        self.blueprint_sent = True
+
+    def _log_static(self) -> None:
+        self.rec.log("/", class_annotations(self.class_names), static=True)
+        self.rec.log("camera/mask", rr.AnnotationContext([
+            rr.AnnotationInfo(id=0, label="", color=(0, 0, 0, 0)),
+            rr.AnnotationInfo(id=MASK_ID, label="interaction mask", color=(255, 0, 255, 150))]), static=True)
+        self.rec.log("progress/goal_conditions", rr.SeriesLines(names="goal conditions (s/ts)", colors=(31, 119, 180)),
+                     static=True)
+        self.rec.log("progress/subgoals", rr.SeriesLines(names="subgoals done", colors=(255, 127, 14)), static=True)
+
+    def _log_floor_plan(self, number: int) -> None:
+        """The plan's room and furniture footprints, static (a recording holds one episode)."""
+        from vsgm_bench.envs.floor_plans import floor_plan
+
+        plan = floor_plan(number)
+        width, depth = self.room_size = plan.size
+        self.rec.log("map/room", rr.Boxes2D(mins=[(0.0, -depth)], sizes=[(width, depth)], colors=(110, 110, 110),
+                                            radii=rr.Radius.ui_points(1.5)), static=True)
+        boxes = np.array([item.footprint() for item in plan.furniture])
+        index = {name: i for i, name in enumerate(self.class_names)}
+        self.rec.log("map/furniture", rr.Boxes2D(
+            mins=np.stack([boxes[:, 0, 0], -boxes[:, 1, 1]], axis=1), sizes=boxes[:, 1] - boxes[:, 0],
+            class_ids=[index.get(item.cls, self.none_class) for item in plan.furniture],
+            labels=["" if item.host else item.cls for item in plan.furniture], show_labels=True,
+            radii=rr.Radius.ui_points(1.0)), static=True)
+
+    def _log_observation(self, obs: dict[str, Any], info: dict[str, Any]) -> None:
+        self.image_width = obs["rgb"].shape[1]
+        self.rec.log("camera/rgb", rr.Image(obs["rgb"]).compress(jpeg_quality=JPEG_QUALITY))
+        if "depth" in obs:
+            self.rec.log("camera/depth", rr.DepthImage(obs["depth"], meter=1.0, depth_range=(0.0, 5.0)))
+        if "segmentation" in obs:
+            self.rec.log("camera/segmentation", rr.SegmentationImage(self._class_image(obs)))
+        if "agent_pose" in obs:
+            self._log_pose(np.asarray(obs["agent_pose"], dtype=float))
+        s, ts = info["goal_conditions"]
+        self.rec.log("progress/goal_conditions", rr.Scalars(s / ts if ts else 1.0))
+        instructions = list(obs.get("instructions", ()))
+        index = int(info["subgoal_index"])
+        self.subgoal = info["subgoal"]
+        self.rec.log("progress/subgoals", rr.Scalars(min(index, len(instructions)) / max(len(instructions), 1)))
+        if index != self.subgoal_index:
+            self.subgoal_index = index
+            self.rec.log("language", rr.TextDocument(_language_markdown(obs.get("goal", ""), instructions, index),
+                                                     media_type=rr.MediaType.MARKDOWN))
+            text = (f"subgoal {index + 1}/{len(instructions)}: {info['subgoal']}" if index < len(instructions)
+                    else "all subgoals done")
+            self.rec.log("log/subgoals", rr.TextLog(text, level=rr.TextLogLevel.INFO))
+
+    def _class_image(self, obs: dict[str, Any]) -> np.ndarray:
+        """Instance ids -> class indices (``none_class`` where the instance has no class)."""
+        classes = np.asarray(obs["instance_class"])[np.asarray(obs["segmentation"])]
+        return np.where(classes < 0, self.none_class, classes).astype(self.class_dtype)
+
+    def _log_pose(self, pose: np.ndarray) -> None:
+        x, y, heading = pose[0], -pose[1], np.radians(pose[2])
+        if not self.path_points:
+            self.rec.log("map/start", rr.Points2D([(x, y)], colors=(40, 200, 80), radii=rr.Radius.ui_points(5.0),
+                                                  labels=["start"], show_labels=True), static=True)
+        if not self.path_points or self.path_points[-1] != (x, y):
+            self.path_points.append((x, y))
+        self.rec.log("map/path", rr.LineStrips2D([self.path_points], colors=(220, 30, 30),
+                                                 radii=rr.Radius.ui_points(2.0)))
+        self.rec.log("map/agent", rr.Arrows2D(origins=[(x, y)], vectors=[(0.4 * np.cos(heading), -0.4 * np.sin(heading))],
+                                              colors=(220, 30, 30), radii=rr.Radius.ui_points(3.0)))
+
+    def _log_decision(self, action: dict[str, Any], info: dict[str, Any] | None, debug: dict[str, Any]) -> None:
+        if not self.blueprint_sent:
+            self._send_blueprint(_agent_views(debug))
+        act = Action(int(action["action"]))
+        text = act.name
+        if debug.get("predicted_class"):
+            text += f" {debug['predicted_class']}"
+        level = rr.TextLogLevel.INFO
+        if info is not None and info["last_action_success"]:
+            text += f": ok{' -> ' + info['target'] if info.get('target') else ''}"
+        elif info is not None:
+            text += f": failed ({info['error']})"
+            level = rr.TextLogLevel.WARN
+        self.rec.log("log/actions", rr.TextLog(f"[{self.subgoal}] {text}", level=level))
+        self.rec.log("camera/action", rr.Points2D([(self.image_width / 2, 14.0)], radii=0.0, labels=[text.split(":")[0]],
+                                                  show_labels=True, colors=(255, 255, 255)))
+        mask = debug.get("mask")
+        if mask is None and act.interactive:
+            mask = action.get("mask")
+        if mask is None:
+            self.rec.log("camera/mask", rr.Clear(recursive=False))
+        else:
+            self.rec.log("camera/mask", rr.SegmentationImage(np.asarray(mask, dtype=np.uint8) * MASK_ID, opacity=0.6))
+        self._log_debug(debug)
+
+    def _log_debug(self, debug: dict[str, Any]) -> None:
+        for name, graph in (debug.get("graphs") or {}).items():
+            labels = list(graph["labels"])
+            attention = graph.get("attention")
+            weights = np.asarray(attention, dtype=float) if attention is not None else np.zeros(len(labels))
+            peak = weights.max() if weights.size and weights.max() > 0 else 1.0
+            ids = [str(i) for i in range(len(labels))]
+            self.rec.log(f"agent/graphs/{name}",
+                         rr.GraphNodes(ids, labels=labels, radii=8.0 + 22.0 * weights / peak,
+                                       colors=GRAPH_COLORS.get(name, (128, 128, 128))),
+                         rr.GraphEdges([(str(a), str(b)) for a, b in graph["edges"]], graph_type="directed"))
+            if attention is not None:
+                # Grouped bars as in figure 6(d): node k's bars of the three graphs side by side around x = k.
+                offset = BAR_WIDTH * (GRAPH_NAMES.index(name) - 1) if name in GRAPH_NAMES else 0.0
+                self.rec.log(f"agent/attention/{name}", rr.BarChart(
+                    weights, abscissa=np.arange(len(weights)) + offset, widths=np.full(len(weights), BAR_WIDTH),
+                    color=GRAPH_COLORS.get(name, (128, 128, 128))))
+        if debug.get("spatial_map") is not None:
+            grid = np.asarray(debug["spatial_map"])
+            self.rec.log("agent/spatial_map",
+                         rr.SegmentationImage(np.where(grid < 0, self.none_class, grid).astype(self.class_dtype)))
+
+
+def _language_markdown(goal: str, instructions: list[str], current: int) -> str:
+    lines = [f"**Goal:** {goal}", ""]
+    for k, step in enumerate(instructions):
+        lines.append(f"{k + 1}. **→ {step}**" if k == current else f"{k + 1}. {step}")
+    return "\n".join(lines) + "\n"
+
+
+def recording_error(path: Path) -> str | None:
+    """Why ``path`` is not a readable episode recording, or None."""
+    from rerun.chunk import RrdReader
+
+    if path.suffix != ".rrd":
+        return f"{path} is not a Rerun recording (.rrd)"
+    if not path.is_file():
+        return f"{path} does not exist"
+    try:
+        if not RrdReader(path).recordings():
+            return f"{path} holds no recording"
+    except (RuntimeError, ValueError) as err:
+        return f"{path} is not a readable Rerun recording: {str(err).splitlines()[0]}"
+    return None
+
+
+def rerun_binary() -> str:
+    """The viewer binary itself, not the ``rerun`` Python wrapper around it: stopping the wrapper
+    would leave the viewer running."""
+    import rerun_cli
+
+    return str(Path(rerun_cli.__file__).with_name("rerun"))
+
+
+def viewer_command(recording: Path, bind: str = "127.0.0.1", web: bool = False) -> list[str]:
+    """The viewer on ``recording``; its servers (gRPC, and the web viewer with ``web``) listen on ``bind``."""
+    return [rerun_binary(), str(recording), "--bind", bind] + (["--web-viewer"] if web else [])
+
+
+def _free_port(host: str) -> int:
+    import socket
+
+    with socket.socket() as probe:
+        probe.bind((host, 0))
+        return probe.getsockname()[1]
+
+
+def screenshot(recording: Path, png: Path, window_size: tuple[int, int] = (1600, 900), step: int | None = None,
+               bind: str = "127.0.0.1", timeout: float = 120.0) -> Path:
+    """Renders the viewer headless on ``recording`` at ``step`` (default: the last) into ``png``.
+
+    ``rerun --headless --screenshot-to`` shoots ten frames after start-up, loaded or not (on a busy
+    CPU the views are often still empty), and always at the last step. So the headless viewer is
+    started as a server on ``bind`` instead and driven through rerun's ``ViewerClient``: wait until
+    the file is loaded, pause at ``step``, and keep the first screenshot that a second one equals
+    (the views still fetching chunks change from frame to frame)."""
+    import os
+    import subprocess
+    import time
+
+    from rerun.experimental import ViewerClient
+
+    port = _free_port(bind)
+    command = [rerun_binary(), "--headless", "--bind", bind, "--port", str(port),
+               "--window-size", f"{window_size[0]}x{window_size[1]}", str(recording)]
+    # RUST_LOG=error: the viewer would show its warnings (software rasterizer) as toasts over the views.
+    viewer = subprocess.Popen(command, env={**os.environ, "RUST_LOG": "error"}, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + timeout
+    try:
+        client, state = None, None
+        while True:
+            if viewer.poll() is not None:
+                lines = viewer.stderr.read().strip().splitlines()
+                raise RuntimeError(f"the headless viewer exited ({viewer.returncode}): {lines[-1] if lines else 'no output'}")
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"the headless viewer did not load {recording} in {timeout:.0f} s")
+            try:
+                client = client or ViewerClient.connect(f"rerun+http://{bind}:{port}/proxy")
+                state = client.get_state()
+            except ConnectionError:  # its server is not up yet
+                state = None
+            if state is not None and state.recordings and not state.loading:
+                break
+            time.sleep(0.2)
+        timeline = next(t for t in state.recordings[0].timelines if t.name == TIMELINE)
+        client.set_time(TIMELINE, sequence=timeline.end if step is None else min(step, timeline.end), play_state="paused")
+        previous = None
+        while (image := client.take_screenshot()) != previous:
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"the headless viewer did not settle on {recording} in {timeout:.0f} s")
+            previous = image
+            time.sleep(0.5)
+        png.write_bytes(image)
+    finally:
+        viewer.terminate()
+        try:
+            viewer.wait(10)
+        except subprocess.TimeoutExpired:
+            viewer.kill()
+            viewer.wait()
+    return png
