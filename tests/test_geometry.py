@@ -70,3 +70,15 @@ def test_manifest_covers_every_link(catalog):
         for entry in manifest[cls.name]["links"].values():
             assert entry["collision"] and entry["collision_volume"] > 0
             assert all((meshes_dir() / v["file"]).exists() for v in entry["visuals"])
+
+
+def test_obj_text_has_no_negative_zeros(tmp_path):
+    """Noise like -1e-17 in a normal differs between numpy builds; the OBJ text must not."""
+    from vsgm_bench.envs.geometry import _export_obj
+
+    mesh = trimesh.Trimesh(vertices=[[-1e-17, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], faces=[[0, 1, 2]])
+    mirrored = trimesh.Trimesh(vertices=[[1e-17, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], faces=[[0, 1, 2]])
+    _export_obj([mesh], tmp_path / "a.obj", normals=True)
+    _export_obj([mirrored], tmp_path / "b.obj", normals=True)
+    text = (tmp_path / "a.obj").read_text()
+    assert "-0.0" not in text and text == (tmp_path / "b.obj").read_text()
