@@ -4,7 +4,9 @@ Measures, with one torch thread and the head camera at the given resolution (RGB
 segmentation): step time of navigation and of interaction actions (median and p95), reset time for
 a new floor plan (a scene rebuild) and for a new episode on the same plan, and ManiSkill's own
 ``PickCube-v1`` stepped with the same camera resolution in the same process, so that the ratios
-compare like with like on a shared, noisy machine. Numbers are written down, never asserted.
+compare like with like on a shared, noisy machine. ``--agent`` adds an agent's ``act()`` time on
+real episode observations; ``--throughput`` adds episodes per minute of the runner (serial, two
+workers, Ray) and demo-generation speed. Numbers are written down, never asserted.
 """
 
 from __future__ import annotations
@@ -155,8 +157,113 @@ def run_benchmark(floor_plans: list[int], steps: int, width: int, height: int, s
     return report
 
 
+class _TimedAgent:
+    """Forwards to an agent and records the seconds each ``act()`` takes, so that the evaluation
+    loop itself (``evaluate_episode``) drives the agent exactly as a benchmark run does."""
+
+    def __init__(self, agent, samples: list[float]):
+        self.agent = agent
+        self.samples = samples
+
+    def reset(self, task: dict) -> None:
+        self.agent.reset(task)
+
+    def act(self, obs: dict) -> dict:
+        begin = time.perf_counter()
+        action = self.agent.act(obs)
+        self.samples.append(time.perf_counter() - begin)
+        return action
+
+    def debug_state(self) -> dict:
+        return self.agent.debug_state()
+
+
+def bench_agent(agent: str, checkpoint: str | None = None, episodes: int = 1, width: int = 300, height: int = 300,
+                progress=None) -> dict:
+    """Times ``agent.act(obs)`` on real observations: the agent runs the first ``episodes``
+    valid_seen pick_and_place_simple episodes through ``evaluate_episode``; the Stop is timed too.
+    A fresh agent per episode, as the runner makes them.
+
+    Raises:
+        ValueError: unknown agent or unusable checkpoint (from ``make_agent``).
+    """
+    import gymnasium as gym
+    import torch
+
+    import vsgm_bench  # noqa: F401
+    from vsgm_bench.agents import make_agent
+    from vsgm_bench.evaluation import evaluate_episode
+    from vsgm_bench.runner import select_jobs
+
+    kwargs = {"checkpoint": checkpoint} if checkpoint else {}
+    jobs = select_jobs(["pick_and_place_simple"], "valid_seen", episodes, agent, checkpoint, False)
+    env = gym.make(jobs[0].env_id, split=jobs[0].split, width=width, height=height).unwrapped
+    samples: list[float] = []
+    results = []
+    try:
+        for job in jobs:
+            results.append(evaluate_episode(env, _TimedAgent(make_agent(agent, **kwargs), samples), job.episode))
+            if progress is not None:
+                progress()
+    finally:
+        env.close()
+    return {"agent": agent, "checkpoint": checkpoint, "episodes": len(results), "resolution": [width, height],
+            "torch_threads": torch.get_num_threads(), "act": _stats(samples),
+            "success_rate": sum(r.success for r in results) / len(results)}
+
+
+def _per_minute(count: int, seconds: float) -> float:
+    return 60.0 * count / seconds if seconds else 0.0
+
+
+def bench_throughput(progress=None) -> dict:
+    """Episodes per minute of ``run_jobs`` with the expert on the default 14 valid_seen episodes
+    (2 per task type) serially, in 2 worker processes and on a one-machine Ray, and demo
+    generation (``demo_throughput``) with 1 and 2 workers. Process, Ray and env start-up count:
+    they are what a user waits for."""
+    from vsgm_bench.datasets import demo_throughput
+    from vsgm_bench.runner import RAY_LOCAL, run_jobs, select_jobs
+    from vsgm_bench.tasks.definitions import TASK_TYPES
+
+    jobs = select_jobs(list(TASK_TYPES), "valid_seen", 2, "expert", None, False)
+    runs = {}
+    for label, workers, address in (("1 worker", 1, None), ("2 workers", 2, None), ("Ray local", 1, RAY_LOCAL)):
+        begin = time.perf_counter()
+        results = run_jobs(jobs, workers, ray_address=address)
+        seconds = time.perf_counter() - begin
+        runs[label] = {"episodes": len(results), "seconds": seconds,
+                       "episodes_per_minute": _per_minute(len(results), seconds),
+                       "success_rate": sum(r.success for r, _ in results) / len(results)}
+        if progress is not None:
+            progress()
+    demos = {}
+    for workers in (1, 2):
+        demos[f"{workers} worker{'s' if workers > 1 else ''}"] = demo_throughput(workers=workers)
+        if progress is not None:
+            progress()
+    return {"runs": runs, "demos": demos}
+
+
+def _agent_lines(bench: dict) -> list[str]:
+    s = bench["act"]
+    return ["", f"| agent act() ({bench['agent']}, {bench['episodes']} episode{'s' * (bench['episodes'] != 1)}) | median | p95 | n |", "|---|---|---|---|",
+            f"| {bench['agent']} act() | {s['median_ms']:.3f} ms | {s['p95_ms']:.3f} ms | {s['n']} |"]
+
+
+def _throughput_lines(throughput: dict) -> list[str]:
+    lines = ["", "| throughput (expert, valid_seen) | episodes | seconds | episodes/min |", "|---|---|---|---|"]
+    for label, run in throughput["runs"].items():
+        lines.append(f"| run_jobs, {label} | {run['episodes']} | {run['seconds']:.1f} | {run['episodes_per_minute']:.1f} |")
+    lines += ["", "| demo generation | trajectories | seconds | frames/s | trajectories/min |", "|---|---|---|---|---|"]
+    for label, demo in throughput["demos"].items():
+        lines.append(f"| {label} | {demo['recorded']} | {demo['seconds']:.1f} | {demo['frames_per_second']:.1f} | "
+                     f"{demo['trajectories_per_minute']:.1f} |")
+    return lines
+
+
 def report_table(report: dict) -> str:
-    """Markdown table of a benchmark report (README / docs)."""
+    """Markdown table of a benchmark report (README / docs), with the agent and throughput
+    sections when the report has them."""
     rows = [("navigation step", "navigation", "ms"), ("interaction step (all)", "interaction", "ms"),
             ("interaction step (succeeded)", "interaction_succeeded", "ms"),
             ("reset, new floor plan", "reset_new_plan", "ms"), ("reset, same floor plan", "reset_same_plan", "ms"),
@@ -167,5 +274,9 @@ def report_table(report: dict) -> str:
         lines.append(f"| {label} | {s['median_ms']:.1f} {unit} | {s['p95_ms']:.1f} {unit} | {s['n']} |")
     lines.append(f"| navigation / PickCube (median) | {report['ratio_navigation_to_pickcube']:.2f}x | | |")
     lines.append(f"| interaction / PickCube (median) | {report['ratio_interaction_to_pickcube']:.2f}x | | |")
+    if "agent" in report:
+        lines += _agent_lines(report["agent"])
+    if "throughput" in report:
+        lines += _throughput_lines(report["throughput"])
     return "\n".join(lines)
 

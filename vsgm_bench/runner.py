@@ -3,15 +3,20 @@
 Jobs are (task env id, episode index) pairs over the selected task types; each is evaluated with
 ``evaluation.evaluate_episode`` (and, with ``subgoals``, every subgoal with ``evaluate_subgoal``).
 ``workers > 1`` runs jobs in spawned processes with one torch thread each; results are ordered
-like the serial run's and equal to it. Outputs: ``results.json`` (config, versions, per-episode
+like the serial run's and equal to it; ``ray_address`` runs them as Ray tasks, one per episode, on
+a cluster or a one-machine Ray listening on 127.0.0.1. Outputs: ``results.json`` (config, versions, per-episode
 rows, aggregates), ``episodes.csv`` and the paper-style table.
 """
 
 from __future__ import annotations
 
 import csv
+import ipaddress
 import json
+import logging
+import os
 import platform
+import socket
 from dataclasses import asdict, dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -32,10 +37,12 @@ class Job:
     agent: str
     checkpoint: str | None
     subgoals: bool
+    replay_dir: str | None = None
+    """Write the episode's Rerun replay (``<episode id>.rrd``) into this folder."""
 
 
 def select_jobs(task_types: list[str], split: str, per_type: int | None, agent: str, checkpoint: str | None,
-                subgoals: bool) -> list[Job]:
+                subgoals: bool, replay_dir: str | None = None) -> list[Job]:
     """The first ``per_type`` listed episodes of each task type (all when None)."""
     from vsgm_bench.tasks.definitions import TASK_TYPES
     from vsgm_bench.tasks.episodes import load_episodes
@@ -45,7 +52,7 @@ def select_jobs(task_types: list[str], split: str, per_type: int | None, agent: 
     for name in task_types:
         count = sum(e.params.task_type == name for e in episodes)
         for index in range(count if per_type is None else min(per_type, count)):
-            jobs.append(Job(TASK_TYPES[name].env_id, split, index, agent, checkpoint, subgoals))
+            jobs.append(Job(TASK_TYPES[name].env_id, split, index, agent, checkpoint, subgoals, replay_dir))
     return jobs
 
 
@@ -67,7 +74,14 @@ class _JobRunner:
             self.envs[key] = gym.make(job.env_id, split=job.split).unwrapped
         env = self.envs[key]
         kwargs = {"checkpoint": job.checkpoint} if job.checkpoint else {}
-        result = evaluate_episode(env, make_agent(job.agent, **kwargs), job.episode)
+        if job.replay_dir is None:
+            result = evaluate_episode(env, make_agent(job.agent, **kwargs), job.episode)
+        else:
+            from vsgm_bench.replay import EpisodeRecorder, replay_file_name
+
+            episode_id = env.episodes[job.episode].id
+            with EpisodeRecorder(Path(job.replay_dir) / replay_file_name(episode_id), episode_id) as recorder:
+                result = evaluate_episode(env, make_agent(job.agent, **kwargs), job.episode, recorder=recorder)
         subgoal_results = []
         if job.subgoals:
             for index in range(len(env.episode.subgoals)):
@@ -91,8 +105,115 @@ def _run_in_worker(job: Job):
     return _process_runner()(job)
 
 
-def run_jobs(jobs: list[Job], workers: int = 1, progress: Callable[[EpisodeResult], None] | None = None):
-    """Evaluates the jobs, serially or in ``workers`` spawned processes; results in job order."""
+RAY_LOCAL = "local"
+"""``--ray local``: start a one-machine Ray inside this process instead of joining a cluster."""
+
+LOOPBACK = "127.0.0.1"
+
+_RAY_SINGLE_MACHINE = {"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0", "RAY_USAGE_STATS_ENABLED": "0"}
+"""Read by Ray when it is imported. The first keeps 127.0.0.1 as the node address: otherwise Ray
+replaces a loopback ``--node-ip-address`` / ``_node_ip_address`` / bootstrap host by the machine's
+network address (``services.resolve_ip_for_localhost``) and its servers listen there. The second
+stops usage-stats reports."""
+
+
+class RayAddressError(RuntimeError):
+    """A ``--ray`` address that is malformed or where no Ray head answers: a user error."""
+
+
+def parse_ray_address(address: str) -> tuple[str, int] | None:
+    """``"local"`` -> None; ``"HOST:PORT"`` (IPv6 as ``[::1]:PORT``) -> (host, port)."""
+    if address == RAY_LOCAL:
+        return None
+    host, colon, port = address.rpartition(":")
+    host = host.removeprefix("[").removesuffix("]")
+    if not colon or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise RayAddressError(f"Ray address {address!r} is neither HOST:PORT nor {RAY_LOCAL!r}")
+    return host, int(port)
+
+
+def is_loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def check_ray_address(address: str, timeout_s: float = 3.0) -> tuple[str, int] | None:
+    """Parses ``address`` and checks that a head accepts connections there: given an unreachable
+    head, ``ray.init`` retries for minutes before it fails."""
+    endpoint = parse_ray_address(address)
+    if endpoint is not None:
+        try:
+            with socket.create_connection(endpoint, timeout=timeout_s):
+                pass
+        except OSError as err:
+            raise RayAddressError(f"no Ray head answers at {address} ({err.strerror or err})") from None
+    return endpoint
+
+
+def connect_ray(address: str):
+    """Starts (``local``) or joins a Ray cluster; returns the ``ray`` module, initialised.
+
+    ``local`` and loopback heads run with node address 127.0.0.1 and no dashboard, so nothing
+    listens on the network. Any other address is a real cluster that this machine has joined
+    (``ray start --address``); there the node address is the one that ``ray start`` chose.
+    """
+    endpoint = check_ray_address(address)
+    single_machine = endpoint is None or is_loopback(endpoint[0])
+    if single_machine:
+        for name, value in _RAY_SINGLE_MACHINE.items():
+            os.environ.setdefault(name, value)
+    import ray
+
+    if single_machine and not is_loopback(ray.util.get_node_ip_address()):
+        raise RayAddressError(f"Ray would listen on {ray.util.get_node_ip_address()}, not {LOOPBACK}: import ray "
+                              f"only after RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0 is set")
+    quiet = {"logging_level": logging.WARNING, "log_to_driver": False}
+    if endpoint is None:
+        ray.init(address=RAY_LOCAL, include_dashboard=False, _node_ip_address=LOOPBACK, **quiet)
+    else:
+        try:
+            ray.init(address=address, **({"_node_ip_address": LOOPBACK} if single_machine else {}), **quiet)
+        except (ConnectionError, RuntimeError, ValueError) as err:
+            raise RayAddressError(f"cannot join the Ray cluster at {address}: {str(err).splitlines()[0]}") from None
+    return ray
+
+
+def _run_in_ray_task(job: Job):
+    """A Ray task: the worker process keeps its runner (and envs) across the tasks it runs."""
+    _init_worker()
+    return _process_runner()(job)
+
+
+def _run_on_ray(jobs: list[Job], address: str, progress: Callable[[EpisodeResult], None] | None):
+    """One Ray task per job; ``progress`` as results arrive, the results in job order."""
+    ray = connect_ray(address)
+    try:
+        task = ray.remote(num_cpus=1)(_run_in_ray_task)
+        index_of = {task.remote(job): index for index, job in enumerate(jobs)}
+        results: list = [None] * len(jobs)
+        pending = list(index_of)
+        while pending:
+            ready, pending = ray.wait(pending, num_returns=1)
+            index = index_of[ready[0]]
+            results[index] = ray.get(ready[0])
+            if progress is not None:
+                progress(results[index][0])
+        return results
+    finally:
+        ray.shutdown()
+
+
+def run_jobs(jobs: list[Job], workers: int = 1, progress: Callable[[EpisodeResult], None] | None = None,
+             ray_address: str | None = None):
+    """Evaluates the jobs, serially, in ``workers`` spawned processes, or as Ray tasks at
+    ``ray_address`` (``"local"`` or a head's ``HOST:PORT``; the cluster's CPUs then set the
+    parallelism and ``workers`` is unused); results in job order."""
+    if ray_address is not None:
+        return _run_on_ray(jobs, ray_address, progress)
     results: list[tuple[EpisodeResult, list[SubgoalResult]]] = []
     if workers <= 1:
         runner = _JobRunner()
