@@ -18,7 +18,7 @@ import warnings
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -127,9 +127,18 @@ def solve_episode(env, split: str, task, seed: int, index: int) -> Episode | Non
                    describer.goal(p), tuple(describer.instructions(trajectory.subgoals)))
 
 
+def _counts(episodes: list[Episode]) -> dict[str, int]:
+    """Listed episodes per task type."""
+    return {name: sum(e.params.task_type == name for e in episodes) for name in TASK_TYPES}
+
+
 def generate_split(split: str, per_type: int, seed: int = 0, out: Path | None = None,
-                   progress: Callable[[Episode], None] | None = None, max_tries: int = 40) -> list[Episode]:
-    """Builds (or completes) a split's list: ``per_type`` solved episodes of each task type."""
+                   progress: Callable[[Episode], None] | None = None, max_tries: int = 40,
+                   task_types: Sequence[str] | None = None) -> list[Episode]:
+    """Builds (or completes) a split's list: ``per_type`` solved episodes of each task type (of
+    ``task_types`` only, when given: a training list grows type by type, as the paper's pick & place
+    first). New episodes are appended; each slot has its own random stream, so an interrupted run
+    resumes exactly."""
     import gymnasium as gym
 
     path = out or episodes_path(split)
@@ -140,6 +149,8 @@ def generate_split(split: str, per_type: int, seed: int = 0, out: Path | None = 
     env = gym.make("VSGM-Household-v0").unwrapped
     try:
         for type_index, task_type in enumerate(TASK_TYPES):
+            if task_types is not None and task_type not in task_types:
+                continue
             count = sum(e.params.task_type == task_type for e in episodes)
             tries = 0
             rng = None
@@ -157,7 +168,7 @@ def generate_split(split: str, per_type: int, seed: int = 0, out: Path | None = 
                 episodes.append(episode)
                 count += 1
                 rng = None
-                _write_atomic(path, episodes, {"split": split, "seed": seed, "per_type": per_type})
+                _write_atomic(path, episodes, {"split": split, "seed": seed, "per_type": _counts(episodes)})
                 if progress is not None:
                     progress(episode)
     finally:
