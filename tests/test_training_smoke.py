@@ -17,25 +17,19 @@ from vsgm_bench.agents.base import LEARNED_AGENTS
 from vsgm_bench.agents.features import CACHE_SETTINGS, TrajectoryFeatures, build_feature_cache
 from vsgm_bench.agents.training import TrainConfig, train_from_demos
 from vsgm_bench.cli import app
-from vsgm_bench.datasets import generate_demos, select_episodes
+from vsgm_bench.datasets import generate_demos
 from vsgm_bench.envs.actions import Action
-from vsgm_bench.tasks.episodes import load_episodes
 
 SIZE = 64
 TASK = "pick_and_place_simple"
 
 
-def _shortest_episode(split: str) -> int:
-    episodes = load_episodes(split)
-    return min(select_episodes(split, [TASK]), key=lambda i: len(episodes[i].expert_actions))
-
-
 @pytest.fixture(scope="module")
 def demos(tmp_path_factory):
-    """The train split's shortest pick & place demos, 64x64 (they also serve as validation set)."""
+    """The train split's first three pick & place demos (45 steps), 64x64; they also serve as the
+    validation set."""
     root = tmp_path_factory.mktemp("demos")
-    per_type = select_episodes("train", [TASK]).index(_shortest_episode("train")) + 1
-    generate_demos("train", root / "train", [TASK], per_type, progress=False, width=SIZE, height=SIZE)
+    generate_demos("train", root / "train", [TASK], 3, progress=False, width=SIZE, height=SIZE)
     return root
 
 
