@@ -176,9 +176,11 @@ def build_feature_cache(data: Path, cache: Path, settings: FeatureSettings = Fea
 
     cache.mkdir(parents=True, exist_ok=True)
     marker = cache / CACHE_SETTINGS
-    if marker.exists() and json.loads(marker.read_text()) != settings.to_dict():
-        raise ValueError(f"{cache} holds features built with other settings ({marker}); use another cache folder")
-    marker.write_text(json.dumps(settings.to_dict()) + "\n")
+    if marker.exists():
+        if json.loads(marker.read_text()) != settings.to_dict():
+            raise ValueError(f"{cache} holds features built with other settings ({marker}); use another cache folder")
+    else:
+        marker.write_text(json.dumps(settings.to_dict()) + "\n")
     dataset = DemoDataset(data, obs_keys=OBSERVATION_KEYS, masks=False)
     paths = [cache / f"traj_{entry['episode_id']}.pt" for entry in dataset.episodes]
     todo = [i for i, path in enumerate(paths) if not path.exists()]

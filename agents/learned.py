@@ -27,11 +27,16 @@ from vsgm_bench.agents.vocabulary import Vocabulary
 from vsgm_bench.envs.actions import Action
 from vsgm_bench.envs.household import instance_class_names
 
-def shipped_checkpoint(agent: str) -> Path | None:
-    """The checkpoint that ships with the package for ``agent``, if any."""
+def shipped_checkpoint_path(agent: str) -> Path:
+    """Where the package keeps ``agent``'s default checkpoint (``vsgm-bench export`` writes it)."""
     from importlib.resources import files
 
-    path = Path(str(files("vsgm_bench.assets"))) / "checkpoints" / f"{agent}.pt"
+    return Path(str(files("vsgm_bench.assets"))) / "checkpoints" / f"{agent}.pt"
+
+
+def shipped_checkpoint(agent: str) -> Path | None:
+    """The checkpoint that ships with the package for ``agent``, if any."""
+    path = shipped_checkpoint_path(agent)
     return path if path.is_file() else None
 
 
@@ -49,6 +54,25 @@ def load_checkpoint(path: str | Path, agent: str) -> dict[str, Any]:
     if payload["agent"] != agent:
         raise ValueError(f"{path} was trained for agent {payload['agent']!r}, not {agent!r}")
     return payload
+
+
+SHIPPED_KEYS = ("agent", "policy_config", "train_config", "vocab", "features", "versions")
+
+
+def export_checkpoint(source: str | Path, target: str | Path, agent: str) -> Path:
+    """Writes the part of a training checkpoint that acting needs, small enough to ship in the
+    package: the weights in float16 (restored to float32 on load), the configs, vocabulary, feature
+    settings, versions and the training history; no optimizer state."""
+    payload = load_checkpoint(source, agent)
+    shipped = {key: payload[key] for key in SHIPPED_KEYS}
+    shipped["state_dict"] = {name: value.half() if value.is_floating_point() else value
+                             for name, value in payload["state_dict"].items()}
+    shipped["state"] = {"epoch": payload["state"]["epoch"], "history": payload["state"]["history"],
+                        "source": str(source)}
+    target = Path(target)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    torch.save(shipped, target)
+    return target
 
 
 class LearnedAgent:

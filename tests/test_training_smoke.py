@@ -95,6 +95,23 @@ def test_training_lowers_the_loss_and_the_checkpoint_acts(agent, trained, env):
             assert len(graph["attention"]) == len(graph["labels"])
 
 
+def test_exported_checkpoint_is_small_and_acts_like_the_original(trained, env, tmp_path):
+    out, _ = trained["vsgm"]
+    runner = CliRunner()
+    result = runner.invoke(app, ["export", str(out / "best.pt"), "--agent", "vsgm", "--out", str(tmp_path / "vsgm.pt")])
+    assert result.exit_code == 0, result.output
+    assert (tmp_path / "vsgm.pt").stat().st_size < 0.4 * (out / "best.pt").stat().st_size
+    obs, _ = env.reset(seed=0, options={"episode": 1})
+    task = {"goal": obs["goal"], "instructions": obs["instructions"]}
+    original, exported = make_agent("vsgm", checkpoint=str(out / "best.pt")), make_agent("vsgm", checkpoint=str(tmp_path / "vsgm.pt"))
+    original.reset(task)
+    exported.reset(task)
+    assert original.act(obs)["action"] == exported.act(obs)["action"]
+    assert original.debug_state()["predicted_class"] == exported.debug_state()["predicted_class"]
+    result = runner.invoke(app, ["export", str(out / "best.pt"), "--agent", "moca", "--out", str(tmp_path / "m.pt")])
+    assert result.exit_code != 0 and "not 'moca'" in result.output
+
+
 def test_train_cli_rejects_bad_input_in_one_line(demos, tmp_path):
     runner = CliRunner()
     cases = [(["--agent", "nope", "--data", str(demos / "train")], "unknown learned agent"),

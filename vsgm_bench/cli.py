@@ -329,6 +329,24 @@ def _check_learned_checkpoint(agent: str, checkpoint: Optional[Path]) -> None:
         fail(str(err))
 
 
+@app.command("export")
+def export(checkpoint: Path = typer.Argument(..., help="A training checkpoint (RUN/best.pt)."),
+           agent: str = typer.Option(..., help="seq2seq, moca or vsgm."),
+           out: Optional[Path] = typer.Option(None, help="Output file (default: the package's assets/checkpoints/AGENT.pt, "
+                                                         "the agent's default checkpoint).")) -> None:
+    """Slims a training checkpoint for shipping: float16 weights, no optimizer state."""
+    from vsgm_bench.agents.base import LEARNED_AGENTS
+    from vsgm_bench.agents.learned import export_checkpoint, shipped_checkpoint_path
+
+    if agent not in LEARNED_AGENTS:
+        fail(f"unknown learned agent {agent!r}; choose from {', '.join(LEARNED_AGENTS)}")
+    _check_learned_checkpoint(agent, checkpoint)
+    target = out or shipped_checkpoint_path(agent)
+    _writable_dir(target.parent)
+    export_checkpoint(checkpoint, target, agent)
+    typer.echo(f"wrote {target} ({target.stat().st_size / 1e6:.1f} MB)")
+
+
 @app.command("run")
 def run(agent: str = typer.Option("expert", help="Registered agent name."),
         checkpoint: Optional[Path] = typer.Option(None, help="Agent checkpoint (learned agents)."),
@@ -411,6 +429,29 @@ def report(results: list[Path] = typer.Argument(..., help="results.json files (o
     plot_reports(reports, labels, out / "report.png")
     typer.echo(table_text)
     typer.echo(f"wrote {out / 'report.md'} and {out / 'report.png'}")
+
+
+@app.command("results")
+def results(runs: Path = typer.Argument(..., help="Folder of <config>-s<seed>/<split>/results.json runs."),
+            out: Path = typer.Option(Path("docs/results"), help="Folder for results.md, results.json and results.png."),
+            resamples: int = typer.Option(2000, min=100, help="Bootstrap resamples for the 95% intervals.")) -> None:
+    """The paper's tables from every configuration and seed: mean and 95% CI, beside the paper."""
+    import json
+
+    from vsgm_bench.results import plot_results, results_markdown, summarise
+
+    if not runs.is_dir():
+        fail(f"{runs} is not a folder")
+    summary = summarise(runs, resamples)
+    if not summary:
+        fail(f"{runs} holds no <config>-s<seed>/<split>/results.json runs")
+    _writable_dir(out)
+    text = results_markdown(summary)
+    (out / "results.md").write_text(text)
+    (out / "results.json").write_text(json.dumps(summary, indent=1) + "\n")
+    plot_results(summary, out / "results.png")
+    typer.echo(text)
+    typer.echo(f"wrote {out / 'results.md'}, {out / 'results.json'} and {out / 'results.png'}")
 
 
 @app.command("replay")

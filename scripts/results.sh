@@ -1,0 +1,45 @@
+#!/usr/bin/env bash
+# Reproduces docs/RESULTS.md: pick & place demos, every configuration of Tables 2 and 4 trained
+# with each seed, each checkpoint evaluated on valid_seen and valid_unseen (with subgoals), then
+# the tables and the plot. Every stage resumes: demos and features skip what is written, training
+# resumes from last.pt, and an evaluation whose results.json exists is not run again.
+#
+#   bash scripts/results.sh                       # all rows, seeds 1 2
+#   CONFIGS="moca vsgm" SEEDS="1 2 3" EPOCHS=10 bash scripts/results.sh
+set -euo pipefail
+cd "$(dirname "$0")/.."
+export OMP_NUM_THREADS=1
+BIN=.venv/bin/vsgm-bench
+DEMOS=${DEMOS:-runs/demos}
+RUNS=${RUNS:-runs/results}
+CONFIGS=${CONFIGS:-"seq2seq moca vsgm_prior vsgm_prior_current vsgm_global vsgm_graphs vsgm"}
+SEEDS=${SEEDS:-"1 2"}
+WORKERS=${WORKERS:-2}
+EPOCHS=${EPOCHS:+--epochs $EPOCHS}
+SUBGOAL_SPLITS=${SUBGOAL_SPLITS:-"valid_seen valid_unseen"}
+TASK=pick_and_place_simple
+
+# Several copies of this script may run side by side (one per configuration, say): they take
+# turns at writing the demos instead of failing on the folder lock.
+mkdir -p "$DEMOS"
+flock "$DEMOS/.generate.lock" $BIN generate --split train --tasks $TASK --out "$DEMOS/train" --workers "$WORKERS"
+flock "$DEMOS/.generate.lock" $BIN generate --split valid_seen --tasks $TASK --out "$DEMOS/valid_seen" --workers "$WORKERS"
+
+agent_of() { case "$1" in seq2seq) echo seq2seq ;; moca) echo moca ;; *) echo vsgm ;; esac; }
+
+for config in $CONFIGS; do
+    for seed in $SEEDS; do
+        run="$RUNS/$config-s$seed"
+        agent=$(agent_of "$config")
+        $BIN train --agent "$agent" --config "$config" --seed "$seed" $EPOCHS --data "$DEMOS/train" \
+            --valid "$DEMOS/valid_seen" --cache "$DEMOS/features" --out "$run"
+        for split in valid_seen valid_unseen; do
+            [ -f "$run/$split/results.json" ] && continue
+            subgoals=""; case " $SUBGOAL_SPLITS " in *" $split "*) subgoals=--subgoals ;; esac
+            $BIN run --agent "$agent" --checkpoint "$run/best.pt" --tasks $TASK --split "$split" \
+                $subgoals --workers "$WORKERS" --out "$run/$split"
+        done
+    done
+done
+
+$BIN results "$RUNS" --out docs/results

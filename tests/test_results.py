@@ -1,0 +1,83 @@
+"""``vsgm-bench results``: runs of several configurations and seeds -> pooled means, hierarchical
+bootstrap intervals, the paper-format tables and the plot."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from typer.testing import CliRunner
+
+from vsgm_bench.cli import app
+from vsgm_bench.metrics import EpisodeResult, SubgoalResult
+from vsgm_bench.results import hierarchical_bootstrap, load_runs, results_markdown, summarise
+from vsgm_bench.runner import write_results
+
+
+def _episode(i: int, success: bool, steps: int = 20) -> EpisodeResult:
+    return EpisodeResult(f"valid_seen/e/{i}", "pick_and_place_simple", success, int(success), 1, 10, steps)
+
+
+def _write(root, row: str, seed: int, split: str, successes: list[bool], subgoal_successes: list[bool] = ()):
+    subgoals = [SubgoalResult(f"e/{i}", 0, "GotoLocation", s, 5, 5) for i, s in enumerate(subgoal_successes)]
+    results = [(_episode(i, s), subgoals if i == 0 else []) for i, s in enumerate(successes)]
+    write_results(root / f"{row}-s{seed}" / split, {"agent": row, "split": split}, results)
+
+
+@pytest.fixture
+def runs(tmp_path):
+    _write(tmp_path, "moca", 1, "valid_seen", [True, False, False, False])
+    _write(tmp_path, "moca", 2, "valid_seen", [False, False, False, False])
+    _write(tmp_path, "moca", 1, "valid_unseen", [False] * 4)
+    _write(tmp_path, "vsgm", 1, "valid_seen", [True, True, False, False], [True, False])
+    _write(tmp_path, "vsgm", 2, "valid_seen", [True, True, True, False], [True, True])
+    (tmp_path / "not-a-run").mkdir()
+    return tmp_path
+
+
+def test_runs_are_grouped_by_row_seed_and_split(runs):
+    loaded = load_runs(runs)
+    assert set(loaded) == {"moca", "vsgm"}
+    assert set(loaded["moca"]) == {"valid_seen", "valid_unseen"}
+    assert sorted(loaded["vsgm"]["valid_seen"].episodes) == [1, 2]
+    assert len(loaded["vsgm"]["valid_seen"].subgoals[2]) == 2
+
+
+def test_scores_pool_seeds_and_episodes_with_intervals_around_them(runs):
+    summary = summarise(runs, resamples=400)
+    assert list(summary) == ["moca", "vsgm"], "rows follow the paper's order"
+    seen = summary["vsgm"]["valid_seen"]
+    assert seen["seeds"] == [1, 2] and seen["episodes"] == 4 and seen["evaluations"] == 8
+    point, low, high = seen["sr"]
+    assert point == pytest.approx(5 / 8) and 0.0 <= low < point < high <= 1.0
+    assert seen["plw_sr"][0] == pytest.approx(5 * 10 * 0.5 / 80)
+    assert seen["subgoals"]["GotoLocation"][0] == pytest.approx(3 / 4)
+    assert summary["moca"]["valid_unseen"]["sr"] == (0.0, 0.0, 0.0), "no variation, no interval width"
+
+
+def test_bootstrap_is_seeded_and_resamples_groups():
+    groups = [[1.0] * 5, [0.0] * 5]
+    mean = lambda items: sum(items) / len(items)  # noqa: E731
+    first = hierarchical_bootstrap(groups, mean, resamples=300, seed=1)
+    assert first == hierarchical_bootstrap(groups, mean, resamples=300, seed=1)
+    assert first[0] == 0.5 and first[1] == 0.0 and first[2] == 1.0, "seed-level variation dominates"
+
+
+def test_markdown_has_the_paper_columns_and_numbers(runs):
+    text = results_markdown(summarise(runs, resamples=200))
+    assert "| MOCA | 2 | 4, 4 | 12.5 [" in text
+    assert "| 5 (5) | 0 (0) |" in text, "MOCA's Table 2 numbers"
+    assert "| VSGM (all SGs + map) |" in text and "| 54 / 60 / 16 |" in text
+
+
+def test_cli_writes_tables_and_plot_and_rejects_empty_folders(runs, tmp_path):
+    runner = CliRunner()
+    out = tmp_path / "report"
+    result = runner.invoke(app, ["results", str(runs), "--out", str(out), "--resamples", "200"])
+    assert result.exit_code == 0, result.output
+    assert (out / "results.png").stat().st_size > 10_000
+    assert json.loads((out / "results.json").read_text())["vsgm"]["valid_seen"]["seeds"] == [1, 2]
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    result = runner.invoke(app, ["results", str(empty)])
+    assert result.exit_code != 0 and "holds no" in result.output and "Traceback" not in result.output

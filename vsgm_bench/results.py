@@ -1,0 +1,178 @@
+"""The paper's experiments as tables: runs of every configuration and seed, summarised with 95%
+confidence intervals, beside the VSGM paper's numbers (``vsgm-bench results``).
+
+Layout read: ``RUNS/<row>-s<seed>/<split>/results.json`` — one training run per ``<row>-s<seed>``
+folder (``<row>`` is a training config name, e.g. ``moca`` or ``vsgm_prior``) and one
+``vsgm-bench run`` per split inside it. A row's score pools every (seed, episode) pair; its 95%
+interval is a hierarchical bootstrap that resamples seeds, then episodes within each drawn seed,
+and recomputes the metric exactly as ``metrics.aggregate`` does (SR, micro-averaged GC,
+path-length-weighted scores), so that seed-to-seed and episode-to-episode variation both count.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Sequence, TypeVar
+
+import numpy as np
+
+from vsgm_bench.metrics import EpisodeResult, SubgoalResult, aggregate, aggregate_subgoals
+
+T = TypeVar("T")
+
+RUN_FOLDER = re.compile(r"^(?P<row>.+)-s(?P<seed>\d+)$")
+SPLITS_SHOWN = ("valid_seen", "valid_unseen", "tests_seen", "tests_unseen")
+EPISODE_METRICS = ("sr", "gc", "plw_sr", "plw_gc")
+SUBGOAL_KINDS = ("GotoLocation", "PickupObject", "PutObject")
+"""The subgoal columns of the paper's pick & place tables."""
+
+ROW_TITLES = {"seq2seq": "Seq2Seq+PM", "moca": "MOCA", "vsgm_prior": "MOCA + prior SG",
+              "vsgm_prior_current": "MOCA + prior + current SG", "vsgm_global": "MOCA + global SG",
+              "vsgm_graphs": "MOCA + all three SGs", "vsgm": "VSGM (all SGs + map)"}
+"""Rows in the paper's order (Table 2, then Table 4's ablations)."""
+
+PAPER = {
+    "seq2seq": {"valid_seen": (0, 0), "valid_unseen": (0, 0), "subgoals_seen": (20, 31, 64)},
+    "moca": {"valid_seen": (5, 5), "valid_unseen": (0, 0), "subgoals_seen": (40, 65, 6), "table4_task": 2},
+    "vsgm_global": {"table4_task": 6},
+    "vsgm_prior": {"table4_task": 6},
+    "vsgm_prior_current": {"table4_task": 5},
+    "vsgm_graphs": {"table4_task": 8},
+    "vsgm": {"valid_seen": (15, 15), "valid_unseen": (1, 1), "subgoals_seen": (54, 60, 16)},
+}
+"""The VSGM paper's pick & place numbers (%): Table 2 Task (GC) seen/unseen and seen subgoal
+Goto/Pickup/Put; Table 4's task success of the graph ablations (seen)."""
+
+
+@dataclass
+class SplitRuns:
+    """One row's evaluations of one split: per seed, its episode and subgoal results."""
+
+    episodes: dict[int, list[EpisodeResult]] = field(default_factory=dict)
+    subgoals: dict[int, list[SubgoalResult]] = field(default_factory=dict)
+
+
+def load_runs(root: Path) -> dict[str, dict[str, SplitRuns]]:
+    """row -> split -> SplitRuns, from ``root/<row>-s<seed>/<split>/results.json``."""
+    rows: dict[str, dict[str, SplitRuns]] = defaultdict(lambda: defaultdict(SplitRuns))
+    for path in sorted(root.glob("*/*/results.json")):
+        match = RUN_FOLDER.match(path.parent.parent.name)
+        if match is None:
+            continue
+        report = json.loads(path.read_text())
+        runs = rows[match["row"]][report["config"]["split"]]
+        seed = int(match["seed"])
+        runs.episodes[seed] = [EpisodeResult(**{k: e[k] for k in EpisodeResult.__dataclass_fields__})
+                               for e in report["episodes"]]
+        runs.subgoals[seed] = [SubgoalResult(**s) for s in report.get("subgoal_results", [])]
+    return {row: dict(splits) for row, splits in rows.items()}
+
+
+def hierarchical_bootstrap(groups: Sequence[Sequence[T]], statistic: Callable[[list[T]], float],
+                           resamples: int = 2000, seed: int = 0) -> tuple[float, float, float]:
+    """(point estimate on all items, 2.5th and 97.5th percentiles) resampling groups, then items
+    within each drawn group, with replacement."""
+    groups = [list(g) for g in groups if len(g)]
+    pooled = [item for g in groups for item in g]
+    if not pooled:
+        return float("nan"), float("nan"), float("nan")
+    rng = np.random.default_rng(seed)
+    values = []
+    for _ in range(resamples):
+        drawn = [groups[i] for i in rng.integers(len(groups), size=len(groups))]
+        values.append(statistic([g[j] for g in drawn for j in rng.integers(len(g), size=len(g))]))
+    low, high = np.percentile(values, [2.5, 97.5])
+    return statistic(pooled), float(low), float(high)
+
+
+def summarise_split(runs: SplitRuns, resamples: int = 2000) -> dict:
+    """Seeds, episodes and every metric with its interval for one row and split."""
+    seeds = sorted(runs.episodes)
+    groups = [runs.episodes[s] for s in seeds]
+    summary = {"seeds": seeds, "episodes": sum(len(g) for g in groups) // max(len(seeds), 1),
+               "evaluations": sum(len(g) for g in groups)}
+    for metric in EPISODE_METRICS:
+        summary[metric] = hierarchical_bootstrap(groups, lambda items, m=metric: aggregate(items)[m], resamples)
+    subgoal_groups = [runs.subgoals.get(s, []) for s in seeds]
+    summary["subgoals"] = {}
+    for kind in SUBGOAL_KINDS:
+        chosen = [[r for r in g if r.kind == kind] for g in subgoal_groups]
+        if any(chosen):
+            summary["subgoals"][kind] = hierarchical_bootstrap(
+                chosen, lambda items, k=kind: aggregate_subgoals(items)[k]["sr"], resamples)
+    return summary
+
+
+def summarise(root: Path, resamples: int = 2000) -> dict[str, dict[str, dict]]:
+    """row -> split -> ``summarise_split``; rows in the paper's order, then any others."""
+    runs = load_runs(root)
+    order = [r for r in ROW_TITLES if r in runs] + sorted(set(runs) - set(ROW_TITLES))
+    return {row: {split: summarise_split(runs[row][split], resamples) for split in SPLITS_SHOWN if split in runs[row]}
+            for row in order}
+
+
+def _cell(estimate: tuple[float, float, float]) -> str:
+    point, low, high = (100 * v for v in estimate)
+    return "-" if np.isnan(point) else f"{point:.1f} [{low:.1f}, {high:.1f}]"
+
+
+def _paper_cell(row: str, split: str) -> str:
+    pair = PAPER.get(row, {}).get(split)
+    return f"{pair[0]} ({pair[1]})" if pair else "-"
+
+
+def results_markdown(summary: dict[str, dict[str, dict]]) -> str:
+    """Table 2's layout (Task and GC seen/unseen, seen subgoals) and Table 4's rows, measured
+    beside the paper; every cell is ``mean [95% CI]`` in %."""
+    lines = ["| model | seeds | episodes/seed (seen, unseen) | Task seen | GC seen | Task unseen | GC unseen "
+             "| PLW Task seen | paper Task (GC) seen | paper unseen |", "|---" * 10 + "|"]
+    for row, splits in summary.items():
+        seen, unseen = splits.get("valid_seen"), splits.get("valid_unseen")
+        seeds = len((seen or unseen or {"seeds": []})["seeds"])
+        counts = f"{seen['episodes'] if seen else 0}, {unseen['episodes'] if unseen else 0}"
+        cells = [_cell(s[m]) if s else "-" for s, m in ((seen, "sr"), (seen, "gc"), (unseen, "sr"), (unseen, "gc"),
+                                                          (seen, "plw_sr"))]
+        lines.append(f"| {ROW_TITLES.get(row, row)} | {seeds} | {counts} | " + " | ".join(cells)
+                     + f" | {_paper_cell(row, 'valid_seen')} | {_paper_cell(row, 'valid_unseen')} |")
+    lines += ["", "| model | Goto seen | Pickup seen | Put seen | Goto unseen | Pickup unseen | Put unseen "
+              "| paper Goto / Pickup / Put seen | paper Table 4 Task |", "|---" * 9 + "|"]
+    for row, splits in summary.items():
+        cells = [_cell(splits[split]["subgoals"][kind]) if split in splits and kind in splits[split]["subgoals"] else "-"
+                 for split in ("valid_seen", "valid_unseen") for kind in SUBGOAL_KINDS]
+        paper = PAPER.get(row, {})
+        subgoals = " / ".join(str(v) for v in paper["subgoals_seen"]) if "subgoals_seen" in paper else "-"
+        lines.append(f"| {ROW_TITLES.get(row, row)} | " + " | ".join(cells)
+                     + f" | {subgoals} | {paper.get('table4_task', '-')} |")
+    return "\n".join(lines) + "\n"
+
+
+def plot_results(summary: dict[str, dict[str, dict]], out: Path) -> Path:
+    """Task success and GC per row with 95% intervals, seen and unseen, beside the paper's (PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = list(summary)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
+    for ax, split in zip(axes, ("valid_seen", "valid_unseen")):
+        x = np.arange(len(rows))
+        for offset, metric, label in ((-0.27, "sr", "Task SR"), (0.0, "gc", "GC")):
+            stats = [summary[r].get(split, {}).get(metric, (np.nan,) * 3) for r in rows]
+            point = np.array([100 * s[0] for s in stats])
+            error = np.array([[100 * (s[0] - s[1]) for s in stats], [100 * (s[2] - s[0]) for s in stats]])
+            ax.bar(x + offset, point, 0.27, yerr=error, capsize=3, label=label)
+        paper = [PAPER.get(r, {}).get(split, (np.nan,))[0] for r in rows]
+        ax.bar(x + 0.27, paper, 0.27, label="paper Task SR", color="lightgray", edgecolor="gray")
+        ax.set_xticks(x, [ROW_TITLES.get(r, r) for r in rows], rotation=30, ha="right", fontsize=8)
+        ax.set_title(f"pick & place, {split}")
+        ax.set_ylabel("% (95% CI over seeds and episodes)")
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out
