@@ -24,6 +24,10 @@ class Agent(Protocol):
     def debug_state(self) -> dict[str, Any]:
         """What a replay shows about the agent's internals."""
 
+    # Optional: ``follow(obs, action)``: ``action`` was taken on ``obs`` for the agent (the
+    # expert's prefix of ALFRED's subgoal evaluation, teacher forcing); agents with memory or
+    # recurrent state update them as if they had chosen it.
+
 
 AGENTS: dict[str, Callable[..., Agent]] = {}
 """Registered agent factories, by name."""
@@ -77,7 +81,11 @@ class ExpertAgent:
 
     def reset(self, task: dict[str, Any]) -> None:
         self.env = task["env"]
-        self.step = task.get("start_step", 0)
+        self.step = 0
+
+    def follow(self, obs: dict[str, Any], action: dict[str, Any]) -> None:
+        """The expert's own action was taken for it (subgoal evaluation's prefix)."""
+        self.step += 1
 
     def act(self, obs: dict[str, Any]) -> dict[str, Any]:
         if self.step >= self.env.episode.expert_length:

@@ -110,8 +110,8 @@ class LearnedAgent:
         self.prev_centroid: np.ndarray | None = None
         self.debug = {}
 
-    @torch.no_grad()
-    def act(self, obs: dict[str, Any]) -> dict[str, Any]:
+    def _policy_step(self, obs: dict[str, Any]):
+        """Observes ``obs`` (memory, then one decoder step with the previous action)."""
         features = self.memory.observe(obs, graphs=self.config.graphs)
         graphs = {name: Batch.from_data_list([policy_graph(features.graphs[name])])
                   for name in self.config.graphs if name != "prior"}
@@ -119,6 +119,23 @@ class LearnedAgent:
             graphs["prior"] = self.prior
         encoded = self.policy.encode_graphs(graphs)
         out = self.policy.step(self.state, features.frame[None].float(), torch.tensor([self.prev_action]), encoded, 0)
+        return features, out
+
+    @torch.no_grad()
+    def follow(self, obs: dict[str, Any], action: dict[str, Any]) -> None:
+        """Teacher forcing along the expert's prefix (ALFRED's subgoal evaluation): the memory and
+        the decoder see ``obs``, and the expert's action becomes the previous action."""
+        self._policy_step(obs)
+        self.prev_action, self.prev_rgb = int(action["action"]), obs["rgb"]
+        mask = action.get("mask")
+        classes = obs["instance_class"][obs["segmentation"][mask]] if mask is not None else np.zeros(0, int)
+        classes = classes[classes >= 0]
+        if classes.size:  # the expert's interaction target, for the instance association that follows
+            self.prev_class, self.prev_centroid = int(np.bincount(classes).argmax()), np.argwhere(mask).mean(0)
+
+    @torch.no_grad()
+    def act(self, obs: dict[str, Any]) -> dict[str, Any]:
+        features, out = self._policy_step(obs)
         logits = out.action_logits[0]
         action = Action(int(logits.argmax()))
         if self._obstructed(obs, action):

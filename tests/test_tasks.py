@@ -234,6 +234,33 @@ def test_subgoal_evaluation_with_the_expert(task_envs):
     assert goto.success and goto.kind == "GotoLocation" and goto.steps <= goto.expert_length
 
 
+class _Follower:
+    """Records what the subgoal evaluation shows it, then stops."""
+
+    def reset(self, task):
+        self.followed = []
+
+    def follow(self, obs, action):
+        self.followed.append((obs["rgb"].copy(), action["action"]))
+
+    def act(self, obs):
+        self.last = obs["rgb"]
+        return {"action": 0, "mask": None}
+
+    def debug_state(self):
+        return {}
+
+
+def test_subgoal_evaluation_teacher_forces_the_expert_prefix(task_envs):
+    env = task_env(task_envs, "VSGM-PickPlace-v0")
+    env.reset(seed=0, options={"episode": 0})
+    prefix = [a for a, _, high_idx in env.episode.expert_actions if high_idx < 2]
+    agent = _Follower()
+    evaluate_subgoal(env, agent, episode=0, index=2)
+    assert [a for _, a in agent.followed] == prefix, "every prefix action, in order, with its observation"
+    assert not (agent.followed[-1][0] == agent.last).all(), "the agent acts on the frame after the prefix"
+
+
 # ---------------------------------------------------------------------------------------------- language
 
 

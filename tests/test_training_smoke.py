@@ -95,6 +95,18 @@ def test_training_lowers_the_loss_and_the_checkpoint_acts(agent, trained, env):
             assert len(graph["attention"]) == len(graph["labels"])
 
 
+def test_following_the_expert_moves_the_memory_and_the_decoder(trained, env):
+    out, _ = trained["vsgm"]
+    agent = make_agent("vsgm", checkpoint=str(out / "best.pt"))
+    obs, _ = env.reset(seed=0, options={"episode": 0})
+    agent.reset({"goal": obs["goal"], "instructions": obs["instructions"]})
+    fresh = [t.clone() for t in agent.state.lstm["instr"]]
+    agent.follow(obs, env.expert_action(0))
+    assert agent.prev_action == env.episode.expert_actions[0][0]
+    assert agent.memory.global_graph.step == 1
+    assert not torch.equal(fresh[0], agent.state.lstm["instr"][0])
+
+
 def test_exported_checkpoint_is_small_and_acts_like_the_original(trained, env, tmp_path):
     out, _ = trained["vsgm"]
     runner = CliRunner()

@@ -3,8 +3,10 @@
 ``evaluate_episode`` follows ``eval_task.py``: the agent acts until it stops (Stop is not
 counted as a step), 1000 steps pass or 10 actions have failed; the result is scored against the
 goal conditions. ``evaluate_subgoal`` follows ``eval_subgoals.py``: the expert's actions are
-replayed for every subgoal before ``index`` (teacher forcing), then the agent acts until the
-subgoal tracker reports subgoal ``index`` complete, the agent stops, or the limits hit.
+replayed for every subgoal before ``index`` (teacher forcing: an agent with a ``follow(obs,
+action)`` hook sees every prefix observation with the expert's action, so that its memory and
+recurrent state reach the subgoal as ALFRED's model does), then the agent acts until the subgoal
+tracker reports subgoal ``index`` complete, the agent stops, or the limits hit.
 """
 
 from __future__ import annotations
@@ -18,9 +20,9 @@ if TYPE_CHECKING:
     from vsgm_bench.replay import EpisodeRecorder
 
 
-def _task(env, obs: dict[str, Any], start_step: int = 0) -> dict[str, Any]:
+def _task(env, obs: dict[str, Any]) -> dict[str, Any]:
     return {"goal": obs["goal"], "instructions": obs["instructions"],
-            "camera_intrinsics": obs.get("camera_intrinsics"), "env": env, "start_step": start_step}
+            "camera_intrinsics": obs.get("camera_intrinsics"), "env": env}
 
 
 def evaluate_episode(env, agent, episode: int, seed: int = 0, recorder: EpisodeRecorder | None = None) -> EpisodeResult:
@@ -53,9 +55,13 @@ def evaluate_subgoal(env, agent, episode: int, index: int, seed: int = 0) -> Sub
     obs, info = env.reset(seed=seed, options={"episode": episode})
     expert = env.episode.expert_actions
     prefix = [k for k, (_, _, high_idx) in enumerate(expert) if high_idx < index]
+    agent.reset(_task(env, obs))
+    follow = getattr(agent, "follow", None)
     for k in prefix:
-        obs, _, _, _, info = env.step(env.expert_action(k))
-    agent.reset(_task(env, obs, start_step=len(prefix)))
+        action = env.expert_action(k)
+        if follow is not None:
+            follow(obs, action)
+        obs, _, _, _, info = env.step(action)
     subgoal = env.episode.subgoals[index]
     expert_length = sum(1 for _, _, high_idx in expert if high_idx == index)
     steps, success = 0, False
