@@ -1,8 +1,11 @@
 #!/usr/bin/env bash
 # The main job: the benchmark on its default episodes (the first valid_seen episode of each of the
-# seven task types) with the default agent (the expert until a trained VSGM checkpoint ships),
-# printing the paper-style table and writing runs/demo/results.json.
+# seven task types) with the default agent (VSGM with its shipped checkpoint; AGENT=expert for the
+# planning expert), printing the paper-style table and writing runs/demo/results.json and one
+# Rerun replay per episode in runs/demo/replays.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export OMP_NUM_THREADS=1
-.venv/bin/vsgm-bench run --agent "${AGENT:-expert}" --tasks all --split valid_seen --episodes 1 --out "${OUT:-runs/demo}"
+OUT=${OUT:-runs/demo}
+.venv/bin/vsgm-bench run --agent "${AGENT:-vsgm}" --tasks all --split valid_seen --episodes 1 \
+    --workers "${WORKERS:-2}" --out "$OUT" --replay "$OUT/replays"

@@ -124,6 +124,15 @@ def test_exported_checkpoint_is_small_and_acts_like_the_original(trained, env, t
     assert result.exit_code != 0 and "not 'moca'" in result.output
 
 
+def test_vsgm_without_a_checkpoint_acts_with_the_shipped_one(env):
+    agent = make_agent("vsgm")
+    assert set(agent.config.graphs) == {"prior", "current", "global", "map"}
+    obs, _ = env.reset(seed=0, options={"episode": 0})
+    agent.reset({"goal": obs["goal"], "instructions": obs["instructions"]})
+    assert 0 <= agent.act(obs)["action"] < len(Action)
+    assert agent.debug_state()["spatial_map"].shape == (10, 10)
+
+
 def test_train_cli_rejects_bad_input_in_one_line(demos, tmp_path):
     runner = CliRunner()
     cases = [(["--agent", "nope", "--data", str(demos / "train")], "unknown learned agent"),
