@@ -16,7 +16,6 @@ CONFIGS=${CONFIGS:-"seq2seq moca vsgm_prior vsgm_prior_current vsgm_global vsgm_
 SEEDS=${SEEDS:-"1 2"}
 WORKERS=${WORKERS:-2}
 EPOCHS=${EPOCHS:+--epochs $EPOCHS}
-SUBGOAL_SPLITS=${SUBGOAL_SPLITS:-"valid_seen valid_unseen"}
 TASK=pick_and_place_simple
 
 # Several copies of this script may run side by side (one per configuration, say): they take
@@ -26,6 +25,9 @@ flock "$DEMOS/.generate.lock" $BIN generate --split train --tasks $TASK --out "$
 flock "$DEMOS/.generate.lock" $BIN generate --split valid_seen --tasks $TASK --out "$DEMOS/valid_seen" --workers "$WORKERS"
 
 agent_of() { case "$1" in seq2seq) echo seq2seq ;; moca) echo moca ;; *) echo vsgm ;; esac; }
+# Subgoal evaluation where the paper reports it: seen and unseen for Table 2's rows, seen only for
+# Table 4's graph ablations (SUBGOAL_SPLITS overrides).
+subgoal_splits() { case "$1" in vsgm_*) echo valid_seen ;; *) echo valid_seen valid_unseen ;; esac; }
 
 for config in $CONFIGS; do
     for seed in $SEEDS; do
@@ -35,7 +37,7 @@ for config in $CONFIGS; do
             --valid "$DEMOS/valid_seen" --cache "$DEMOS/features" --out "$run"
         for split in valid_seen valid_unseen; do
             [ -f "$run/$split/results.json" ] && continue
-            subgoals=""; case " $SUBGOAL_SPLITS " in *" $split "*) subgoals=--subgoals ;; esac
+            subgoals=""; case " ${SUBGOAL_SPLITS:-$(subgoal_splits "$config")} " in *" $split "*) subgoals=--subgoals ;; esac
             $BIN run --agent "$agent" --checkpoint "$run/best.pt" --tasks $TASK --split "$split" \
                 $subgoals --workers "$WORKERS" --out "$run/$split"
         done
