@@ -125,6 +125,14 @@ def _paper_cell(row: str, split: str) -> str:
     return f"{pair[0]} ({pair[1]})" if pair else "-"
 
 
+def _paper_task(row: str, split: str) -> float:
+    """The paper's task success for a row: Table 2, else (seen) Table 4; NaN where it has none."""
+    paper = PAPER.get(row, {})
+    if split in paper:
+        return paper[split][0]
+    return paper.get("table4_task", np.nan) if split == "valid_seen" else np.nan
+
+
 def results_markdown(summary: dict[str, dict[str, dict]]) -> str:
     """Table 2's layout (Task and GC seen/unseen, seen subgoals) and Table 4's rows, measured
     beside the paper; every cell is ``mean [95% CI]`` in %."""
@@ -166,8 +174,8 @@ def plot_results(summary: dict[str, dict[str, dict]], out: Path) -> Path:
             point = np.array([100 * s[0] for s in stats])
             error = np.array([[100 * (s[0] - s[1]) for s in stats], [100 * (s[2] - s[0]) for s in stats]])
             ax.bar(x + offset, point, 0.27, yerr=error, capsize=3, label=label)
-        paper = [PAPER.get(r, {}).get(split, (np.nan,))[0] for r in rows]
-        ax.bar(x + 0.27, paper, 0.27, label="paper Task SR", color="lightgray", edgecolor="gray")
+        ax.bar(x + 0.27, [_paper_task(r, split) for r in rows], 0.27, label="paper Task SR", color="lightgray",
+               edgecolor="gray")
         ax.set_xticks(x, [ROW_TITLES.get(r, r) for r in rows], rotation=30, ha="right", fontsize=8)
         ax.set_title(f"pick & place, {split}")
         ax.set_ylabel("% (95% CI over seeds and episodes)")
