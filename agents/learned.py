@@ -56,6 +56,17 @@ def load_checkpoint(path: str | Path, agent: str) -> dict[str, Any]:
     return payload
 
 
+def agent_checkpoint(agent: str, checkpoint: str | Path | None = None) -> dict[str, Any]:
+    """``agent``'s checkpoint: ``checkpoint``, else the one shipped with the package; ValueError
+    when there is neither or it is not a checkpoint of ``agent``."""
+    if checkpoint is None:
+        checkpoint = shipped_checkpoint(agent)
+        if checkpoint is None:
+            raise ValueError(f"agent {agent!r} needs --checkpoint (none ships with the package; "
+                             f"train one with `vsgm-bench train --agent {agent}`)")
+    return load_checkpoint(checkpoint, agent)
+
+
 SHIPPED_KEYS = ("agent", "policy_config", "train_config", "vocab", "features", "versions")
 
 
@@ -81,12 +92,7 @@ class LearnedAgent:
     name = ""
 
     def __init__(self, checkpoint: str | Path | None = None, memory: AgentMemory | None = None):
-        if checkpoint is None:
-            checkpoint = shipped_checkpoint(self.name)
-            if checkpoint is None:
-                raise ValueError(f"agent {self.name!r} needs --checkpoint (none ships with the package; "
-                                 f"train one with `vsgm-bench train --agent {self.name}`)")
-        payload = load_checkpoint(checkpoint, self.name)
+        payload = agent_checkpoint(self.name, checkpoint)
         self.config = PolicyConfig(**payload["policy_config"])
         self.policy = build_policy(self.config)
         self.policy.load_state_dict(payload["state_dict"])

@@ -24,7 +24,7 @@ mkdir -p "$DEMOS"
 flock "$DEMOS/.generate.lock" $BIN generate --split train --tasks $TASK --out "$DEMOS/train" --workers "$WORKERS"
 flock "$DEMOS/.generate.lock" $BIN generate --split valid_seen --tasks $TASK --out "$DEMOS/valid_seen" --workers "$WORKERS"
 
-agent_of() { case "$1" in seq2seq) echo seq2seq ;; moca) echo moca ;; *) echo vsgm ;; esac; }
+agent_of() { .venv/bin/python -c "from vsgm_bench.agents.training import TrainConfig; print(TrainConfig.load('$1').agent)"; }
 # Subgoal evaluation where the paper reports it: seen and unseen for Table 2's rows, seen only for
 # Table 4's graph ablations (SUBGOAL_SPLITS overrides).
 subgoal_splits() { case "$1" in vsgm_*) echo valid_seen ;; *) echo valid_seen valid_unseen ;; esac; }

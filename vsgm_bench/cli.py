@@ -49,6 +49,25 @@ def _task_names(tasks: list[str]) -> list[str]:
     return list(dict.fromkeys(chosen))
 
 
+def _check_agent(agent: str, checkpoint: Optional[Path]) -> None:
+    """A registered agent and, for a learned one, a readable checkpoint of its own kind (given, or
+    shipped): checked before any episode starts, so that a bad one is a one-line error."""
+    from vsgm_bench.agents import AGENTS
+    from vsgm_bench.agents.base import LEARNED_AGENTS
+
+    if agent not in AGENTS:
+        fail(f"unknown agent {agent!r}; registered agents: {', '.join(sorted(AGENTS))}")
+    if checkpoint is not None and not checkpoint.exists():
+        fail(f"checkpoint {checkpoint} does not exist")
+    if agent in LEARNED_AGENTS:
+        from vsgm_bench.agents.learned import agent_checkpoint
+
+        try:
+            agent_checkpoint(agent, checkpoint)
+        except ValueError as err:
+            fail(str(err))
+
+
 def _writable_dir(path: Path) -> Path:
     try:
         path.mkdir(parents=True, exist_ok=True)
@@ -147,7 +166,6 @@ def bench(steps: int = typer.Option(200, min=10, help="Actions timed per floor p
 
     from tqdm import tqdm
 
-    from vsgm_bench.agents import AGENTS, make_agent
     from vsgm_bench.bench import bench_agent, bench_throughput, report_table, run_benchmark
     from vsgm_bench.envs.floor_plans import room_type_of
     from vsgm_bench.runtime import configure_threads
@@ -158,14 +176,7 @@ def bench(steps: int = typer.Option(200, min=10, help="Actions timed per floor p
         except ValueError as err:
             fail(str(err))
     if agent is not None:
-        if agent not in AGENTS:
-            fail(f"unknown agent {agent!r}; registered agents: {', '.join(sorted(AGENTS))}")
-        if checkpoint is not None and not checkpoint.exists():
-            fail(f"checkpoint {checkpoint} does not exist")
-        try:
-            make_agent(agent, **({"checkpoint": str(checkpoint)} if checkpoint else {}))
-        except ValueError as err:
-            fail(str(err))
+        _check_agent(agent, checkpoint)
     if out is not None:
         _writable_dir(out.parent)
     configure_threads()
@@ -310,25 +321,6 @@ def train(agent: str = typer.Option(..., help="seq2seq, moca or vsgm."),
                + f"; checkpoints in {out}")
 
 
-def _check_learned_checkpoint(agent: str, checkpoint: Optional[Path]) -> None:
-    """A learned agent needs a readable checkpoint of its own kind (given, or shipped): checked
-    here, before any episode starts, so a bad one is a one-line error."""
-    from vsgm_bench.agents.base import LEARNED_AGENTS
-
-    if agent not in LEARNED_AGENTS:
-        return
-    from vsgm_bench.agents.learned import load_checkpoint, shipped_checkpoint
-
-    path = checkpoint or shipped_checkpoint(agent)
-    if path is None:
-        fail(f"agent {agent!r} needs --checkpoint (none ships with the package; train one with "
-             f"`vsgm-bench train --agent {agent}`)")
-    try:
-        load_checkpoint(path, agent)
-    except ValueError as err:
-        fail(str(err))
-
-
 @app.command("export")
 def export(checkpoint: Path = typer.Argument(..., help="A training checkpoint (RUN/best.pt)."),
            agent: str = typer.Option(..., help="seq2seq, moca or vsgm."),
@@ -340,10 +332,12 @@ def export(checkpoint: Path = typer.Argument(..., help="A training checkpoint (R
 
     if agent not in LEARNED_AGENTS:
         fail(f"unknown learned agent {agent!r}; choose from {', '.join(LEARNED_AGENTS)}")
-    _check_learned_checkpoint(agent, checkpoint)
     target = out or shipped_checkpoint_path(agent)
     _writable_dir(target.parent)
-    export_checkpoint(checkpoint, target, agent)
+    try:
+        export_checkpoint(checkpoint, target, agent)
+    except ValueError as err:
+        fail(str(err))
     typer.echo(f"wrote {target} ({target.stat().st_size / 1e6:.1f} MB)")
 
 
@@ -360,22 +354,17 @@ def run(agent: str = typer.Option("expert", help="Registered agent name."),
     """Evaluates an agent on a split's fixed episodes; writes results.json and episodes.csv."""
     from tqdm import tqdm
 
-    from vsgm_bench.agents import AGENTS
     from vsgm_bench.runner import RayAddressError, check_ray_address, run_jobs, select_jobs, table, write_results
     from vsgm_bench.runtime import configure_threads
 
     _check_split(split)
-    if agent not in AGENTS:
-        fail(f"unknown agent {agent!r}; registered agents: {', '.join(sorted(AGENTS))}")
-    if checkpoint is not None and not checkpoint.exists():
-        fail(f"checkpoint {checkpoint} does not exist")
+    _check_agent(agent, checkpoint)
     if ray is not None:
         try:
             check_ray_address(ray)
         except RayAddressError as err:
             fail(str(err))
     chosen = _task_names(tasks)
-    _check_learned_checkpoint(agent, checkpoint)
     _writable_dir(out)
     if replay is not None:
         _writable_dir(replay)
