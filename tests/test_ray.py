@@ -8,7 +8,6 @@ driver share a throwaway token through ``RAY_AUTH_TOKEN``, so nothing is written
 
 from __future__ import annotations
 
-import ipaddress
 import os
 import secrets
 import socket
@@ -22,7 +21,7 @@ import pytest
 from typer.testing import CliRunner
 
 from vsgm_bench.cli import app
-from vsgm_bench.runner import RayAddressError, check_ray_address, parse_ray_address, run_jobs, select_jobs
+from vsgm_bench.runner import RayAddressError, check_ray_address, is_loopback, parse_ray_address, run_jobs, select_jobs
 
 RAY = Path(sys.executable).parent / "ray"
 
@@ -31,14 +30,6 @@ def _free_port() -> int:
     with socket.socket() as probe:
         probe.bind(("127.0.0.1", 0))
         return probe.getsockname()[1]
-
-
-def _is_loopback(ip: str) -> bool:
-    """Also for IPv4-mapped IPv6 (``::ffff:127.0.0.1``, how Ray's gRPC servers report), which
-    ``is_loopback`` rejects before Python 3.13."""
-    address = ipaddress.ip_address(ip)
-    mapped = getattr(address, "ipv4_mapped", None)
-    return (mapped or address).is_loopback
 
 
 def _tree(process: psutil.Process) -> list[psutil.Process]:
@@ -102,7 +93,7 @@ def test_ray_tasks_on_a_loopback_head_match_the_serial_run(ray_head):
     serial = [r for r, _ in run_jobs(jobs, workers=1)]
     assert len(on_ray) == 2 and on_ray == serial
     assert port in {p for _, _, p in listening}
-    assert [s for s in listening if not _is_loopback(s[1])] == []
+    assert [s for s in listening if not is_loopback(s[1])] == []
 
 
 @pytest.mark.parametrize("address", ["nohost", "host:", ":6379", "host:0", "host:65536", "host:port", "[::1]"])
@@ -129,3 +120,10 @@ def test_run_with_an_unreachable_head_fails_in_one_line():
     result = CliRunner().invoke(app, ["run", "--ray", "nohost:1", "--episodes", "1"])
     assert result.exit_code == 2 and result.output.startswith("error: no Ray head answers at nohost:1")
     assert "Traceback" not in result.output and len(result.output.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("host, loopback", [("127.0.0.1", True), ("::1", True), ("::ffff:127.0.0.1", True),
+                                            ("localhost", True), ("10.0.0.5", False), ("::ffff:10.0.0.5", False),
+                                            ("nohost", False)])
+def test_loopback_includes_ipv4_mapped_addresses(host, loopback):
+    assert is_loopback(host) is loopback

@@ -133,12 +133,15 @@ def parse_ray_address(address: str) -> tuple[str, int] | None:
 
 
 def is_loopback(host: str) -> bool:
+    """``localhost`` or a loopback address, IPv4-mapped IPv6 included (``::ffff:127.0.0.1``, how
+    Ray's gRPC servers report theirs, which ``is_loopback`` rejects before Python 3.13)."""
     if host == "localhost":
         return True
     try:
-        return ipaddress.ip_address(host).is_loopback
+        address = ipaddress.ip_address(host)
     except ValueError:
         return False
+    return (getattr(address, "ipv4_mapped", None) or address).is_loopback
 
 
 def check_ray_address(address: str, timeout_s: float = 3.0) -> tuple[str, int] | None:
