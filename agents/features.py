@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any, Iterable
 
 import torch
-from torch_geometric.data import Data
+from torch_geometric.data import Batch, Data
 
 from vsgm_bench.agents.memory.current_graph import build_current_graph
 from vsgm_bench.agents.memory.global_graph import SemanticGlobalGraph
@@ -139,6 +139,14 @@ class TrajectoryFeatures:
 def policy_graph(graph: Data, dtype: torch.dtype = torch.float32) -> Data:
     """The part of a memory graph the policy reads: node features and edges."""
     return Data(x=graph.x.to(dtype), edge_index=graph.edge_index)
+
+
+def single_graph_batch(graph: Data) -> Batch:
+    """A PyG batch of one memory graph (what the policy reads at act()), built directly:
+    ``Batch.from_data_list`` costs about 1 ms per call, a fifth of the graph networks' time."""
+    nodes = graph.x.shape[0]
+    return Batch(x=graph.x.float(), edge_index=graph.edge_index, batch=torch.zeros(nodes, dtype=torch.long),
+                 ptr=torch.tensor([0, nodes]))
 
 
 def featurize_trajectory(memory: AgentMemory, trajectory_id: str, goal: str, instructions: list[str],

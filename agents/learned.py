@@ -19,9 +19,7 @@ from typing import Any
 
 import numpy as np
 import torch
-from torch_geometric.data import Batch
-
-from vsgm_bench.agents.features import AgentMemory, FeatureSettings, policy_graph, prior_graph_data
+from vsgm_bench.agents.features import AgentMemory, FeatureSettings, prior_graph_data, single_graph_batch
 from vsgm_bench.agents.policy import PolicyConfig, build_policy
 from vsgm_bench.agents.vocabulary import Vocabulary
 from vsgm_bench.envs.actions import Action
@@ -100,7 +98,10 @@ class LearnedAgent:
         self.vocab = Vocabulary(tuple(payload["vocab"]))
         self.memory = memory or AgentMemory(FeatureSettings(**payload["features"]))
         self.prior_data = prior_graph_data() if "prior" in self.config.graphs else None
-        self.prior = Batch.from_data_list([policy_graph(self.prior_data)]) if self.prior_data is not None else None
+        self.prior = None
+        if self.prior_data is not None:  # Eq. 1 does not depend on language: the prior is embedded once
+            with torch.inference_mode():
+                self.prior = self.policy.encode_graph("prior", single_graph_batch(self.prior_data))
         self.class_names = instance_class_names()
         self.debug: dict[str, Any] = {}
 
@@ -119,15 +120,12 @@ class LearnedAgent:
     def _policy_step(self, obs: dict[str, Any]):
         """Observes ``obs`` (memory, then one decoder step with the previous action)."""
         features = self.memory.observe(obs, graphs=self.config.graphs)
-        graphs = {name: Batch.from_data_list([policy_graph(features.graphs[name])])
-                  for name in self.config.graphs if name != "prior"}
-        if self.prior is not None:
-            graphs["prior"] = self.prior
-        encoded = self.policy.encode_graphs(graphs)
+        encoded = {name: self.prior if name == "prior" else self.policy.encode_graph(name, single_graph_batch(features.graphs[name]))
+                   for name in self.config.graphs}
         out = self.policy.step(self.state, features.frame[None].float(), torch.tensor([self.prev_action]), encoded, 0)
         return features, out
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def follow(self, obs: dict[str, Any], action: dict[str, Any]) -> None:
         """Teacher forcing along the expert's prefix (ALFRED's subgoal evaluation): the memory and
         the decoder see ``obs``, and the expert's action becomes the previous action."""
@@ -139,7 +137,7 @@ class LearnedAgent:
         if classes.size:  # the expert's interaction target, for the instance association that follows
             self.prev_class, self.prev_centroid = int(np.bincount(classes).argmax()), np.argwhere(mask).mean(0)
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def act(self, obs: dict[str, Any]) -> dict[str, Any]:
         features, out = self._policy_step(obs)
         logits = out.action_logits[0]

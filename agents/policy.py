@@ -254,7 +254,11 @@ class MocaPolicy(_PolicyBase):
         missing = [g for g in self.config.graphs if g not in graphs]
         if missing:
             raise ValueError(f"the policy reads graphs {list(self.config.graphs)} but the batch lacks {missing}")
-        return {g: self.readers[g].encode(graphs[g], shared=g == "prior") for g in self.config.graphs}
+        return {g: self.encode_graph(g, graphs[g]) for g in self.config.graphs}
+
+    def encode_graph(self, name: str, graphs: Batch) -> EncodedGraphs:
+        """Eq. 1 for the graphs of one kind (the prior graph is one graph that every step shares)."""
+        return self.readers[name].encode(graphs, shared=name == "prior")
 
     def step(self, state: DecoderState, frame: torch.Tensor, prev_action: torch.Tensor,
              graphs: dict[str, EncodedGraphs], t: int) -> PolicyOutput:

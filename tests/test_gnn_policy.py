@@ -55,6 +55,15 @@ def test_graph_embed_matches_equation_2_and_normalises_per_graph():
     assert empty.shape == (2, 4) and not empty.any() and no_weights.numel() == 0
 
 
+def test_graph_embed_of_one_graph_equals_its_row_in_a_batch_of_graphs():
+    torch.manual_seed(0)
+    embed = GraphEmbed(node_dim=3, query_dim=2, out_dim=4)
+    h, lang = torch.randn(5, 3), torch.randn(2, 2)
+    pooled, alpha = embed(h, torch.tensor([0, 0, 0, 1, 1]), lang)
+    alone, alone_alpha = embed(h[:3], torch.zeros(3, dtype=torch.long), lang[:1])
+    assert torch.allclose(alone, pooled[:1], atol=1e-6) and torch.allclose(alone_alpha, alpha[:3], atol=1e-6)
+
+
 def test_reader_reads_each_step_of_a_time_major_batch_like_the_graphs_alone():
     torch.manual_seed(0)
     reader = GraphReader(in_dim=5, query_dim=3).eval()

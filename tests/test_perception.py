@@ -15,8 +15,8 @@ import torch
 import vsgm_bench  # noqa: F401  (registers the envs)
 from vsgm_bench.agents.perception import (ATTRIBUTE_DIM, NODE_FEATURE_DIM, VISUAL_DIM, WORD_DIM, Backbone,
                                           PerceivedObject, SceneGraphPerception, attribute_vectors, back_project,
-                                          class_phrase, class_visual_features, class_vocabulary, node_features,
-                                          pool_in_masks, spatial_relations, word_vectors)
+                                          class_phrase, class_visual_features, class_vocabulary, load_efficientnet,
+                                          node_features, pool_in_masks, spatial_relations, word_vectors)
 from vsgm_bench.envs.catalog import STATE_FLAGS
 from vsgm_bench.envs.household import MAX_INSTANCES, instance_class_names
 
@@ -145,6 +145,23 @@ def test_backbone_maps_frames_to_1280_channel_maps(backbone):
     assert maps.shape == (2, VISUAL_DIM, side, side) and not maps.requires_grad
     assert torch.allclose(backbone.feature_map(frames[1]), maps[1], atol=1e-4)
     assert not torch.allclose(maps[0], maps[1])
+
+
+def test_onnx_backbone_gives_the_pytorch_networks_features(backbone):
+    frames = np.random.default_rng(1).integers(0, 256, size=(2, 300, 300, 3), dtype=np.uint8)
+    with torch.no_grad():
+        expected = load_efficientnet().extract_features(backbone.preprocess(frames))
+    assert torch.allclose(backbone.feature_maps(frames), expected, atol=1e-4)
+
+
+def test_backbone_reuses_its_export_and_replaces_a_damaged_one(tmp_path):
+    first = Backbone(input_size=64, cache_dir=tmp_path)
+    exported = first.path.stat().st_mtime_ns
+    assert Backbone(input_size=64, cache_dir=tmp_path).path.stat().st_mtime_ns == exported
+    first.path.write_bytes(b"not a model")
+    frame = np.zeros((1, 32, 32, 3), dtype=np.uint8)
+    assert Backbone(input_size=64, cache_dir=tmp_path).feature_maps(frame).shape == (1, VISUAL_DIM, 2, 2)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [first.path.name]
 
 
 def test_pooled_features_tell_two_different_crops_apart(backbone):
