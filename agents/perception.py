@@ -54,9 +54,9 @@ NODE_FEATURE_DIM = VISUAL_DIM + ATTRIBUTE_DIM + WORD_DIM
 """feat^N = feat^V || A || feat^word."""
 
 BACKBONE_INPUT_SIZE = 160
-"""Side the frame is resized to before the backbone. Measured on this 2-core CPU with one thread
-(EfficientNet-Lite0 features, median): 224 px ~24 ms (7x7 map), 192 px ~19 ms (6x6), 160 px
-~11 ms (5x5), 128 px ~8 ms (4x4). 160 leaves most of a 30 ms act() for graphs and policy."""
+"""Side the frame is resized to before the backbone (5x5 feature map). EfficientNet-Lite0's
+features in ONNX Runtime with one thread on this 2-core CPU take 11 ms at 160 px (PyTorch: 29 ms);
+160 leaves most of a 30 ms act() for graphs and policy."""
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)

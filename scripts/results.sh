@@ -1,11 +1,14 @@
 #!/usr/bin/env bash
-# Reproduces docs/RESULTS.md: pick & place demos, every configuration of Tables 2 and 4 trained
-# with each seed, each checkpoint evaluated on valid_seen and valid_unseen (with subgoals), then
-# the tables and the plot. Every stage resumes: demos and features skip what is written, training
-# resumes from last.pt, and an evaluation whose results.json exists is not run again.
+# Reproduces docs/RESULTS.md: demos, every configuration of Tables 2 and 4 trained with each seed,
+# each checkpoint evaluated (with subgoals where the paper reports them), then the tables and the
+# plot. Every stage resumes: demos and features skip what is written, training resumes from
+# last.pt, and an evaluation whose results.json exists is not run again.
 #
-#   bash scripts/results.sh                       # all rows, seeds 1 2
+#   bash scripts/results.sh                       # pick & place, all rows, seeds 1 2
 #   CONFIGS="moca vsgm" SEEDS="1 2 3" EPOCHS=10 bash scripts/results.sh
+#   SPLITS="tests_seen tests_unseen" CONFIGS="moca vsgm" bash scripts/results.sh   # final models
+#   TASKS=all DEMOS=runs/demos_all RUNS=runs/results_all OUT=docs/results_all \
+#     CONFIGS="moca vsgm" EPISODES=5 bash scripts/results.sh                       # all seven types
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export OMP_NUM_THREADS=1
@@ -16,17 +19,20 @@ CONFIGS=${CONFIGS:-"seq2seq moca vsgm_prior vsgm_prior_current vsgm_global vsgm_
 SEEDS=${SEEDS:-"1 2"}
 WORKERS=${WORKERS:-2}
 EPOCHS=${EPOCHS:+--epochs $EPOCHS}
-TASK=pick_and_place_simple
+EPISODES=${EPISODES:+--episodes $EPISODES}
+TASKS=${TASKS:-pick_and_place_simple}
+SPLITS=${SPLITS:-"valid_seen valid_unseen"}
+OUT=${OUT:-docs/results}
 
 # Several copies of this script may run side by side (one per configuration, say): they take
 # turns at writing the demos instead of failing on the folder lock.
 mkdir -p "$DEMOS"
-flock "$DEMOS/.generate.lock" $BIN generate --split train --tasks $TASK --out "$DEMOS/train" --workers "$WORKERS"
-flock "$DEMOS/.generate.lock" $BIN generate --split valid_seen --tasks $TASK --out "$DEMOS/valid_seen" --workers "$WORKERS"
+flock "$DEMOS/.generate.lock" $BIN generate --split train --tasks $TASKS --out "$DEMOS/train" --workers "$WORKERS"
+flock "$DEMOS/.generate.lock" $BIN generate --split valid_seen --tasks $TASKS --out "$DEMOS/valid_seen" --workers "$WORKERS"
 
 agent_of() { .venv/bin/python -c "from vsgm_bench.agents.training import TrainConfig; print(TrainConfig.load('$1').agent)"; }
 # Subgoal evaluation where the paper reports it: seen and unseen for Table 2's rows, seen only for
-# Table 4's graph ablations (SUBGOAL_SPLITS overrides).
+# Table 4's graph ablations, none on the test splits (SUBGOAL_SPLITS overrides).
 subgoal_splits() { case "$1" in vsgm_*) echo valid_seen ;; *) echo valid_seen valid_unseen ;; esac; }
 
 for config in $CONFIGS; do
@@ -35,13 +41,13 @@ for config in $CONFIGS; do
         agent=$(agent_of "$config")
         $BIN train --agent "$agent" --config "$config" --seed "$seed" $EPOCHS --data "$DEMOS/train" \
             --valid "$DEMOS/valid_seen" --cache "$DEMOS/features" --out "$run"
-        for split in valid_seen valid_unseen; do
+        for split in $SPLITS; do
             [ -f "$run/$split/results.json" ] && continue
             subgoals=""; case " ${SUBGOAL_SPLITS:-$(subgoal_splits "$config")} " in *" $split "*) subgoals=--subgoals ;; esac
-            $BIN run --agent "$agent" --checkpoint "$run/best.pt" --tasks $TASK --split "$split" \
-                $subgoals --workers "$WORKERS" --out "$run/$split"
+            $BIN run --agent "$agent" --checkpoint "$run/best.pt" --tasks $TASKS --split "$split" \
+                $EPISODES $subgoals --workers "$WORKERS" --out "$run/$split"
         done
     done
 done
 
-$BIN results "$RUNS" --out docs/results
+$BIN results "$RUNS" --out "$OUT"

@@ -14,13 +14,15 @@ from vsgm_bench.results import hierarchical_bootstrap, load_runs, results_markdo
 from vsgm_bench.runner import write_results
 
 
-def _episode(i: int, success: bool, steps: int = 20) -> EpisodeResult:
-    return EpisodeResult(f"valid_seen/e/{i}", "pick_and_place_simple", success, int(success), 1, 10, steps)
+def _episode(i: int, success: bool, steps: int = 20, task: str = "pick_and_place_simple") -> EpisodeResult:
+    return EpisodeResult(f"valid_seen/e/{i}", task, success, int(success), 1, 10, steps)
 
 
-def _write(root, row: str, seed: int, split: str, successes: list[bool], subgoal_successes: list[bool] = ()):
-    subgoals = [SubgoalResult(f"e/{i}", 0, "GotoLocation", s, 5, 5) for i, s in enumerate(subgoal_successes)]
-    results = [(_episode(i, s), subgoals if i == 0 else []) for i, s in enumerate(successes)]
+def _write(root, row: str, seed: int, split: str, successes: list[bool], subgoal_successes: list[bool] = (),
+           tasks: list[str] = (), subgoal_kind: str = "GotoLocation"):
+    subgoals = [SubgoalResult(f"e/{i}", 0, subgoal_kind, s, 5, 5) for i, s in enumerate(subgoal_successes)]
+    tasks = list(tasks) or ["pick_and_place_simple"] * len(successes)
+    results = [(_episode(i, s, task=t), subgoals if i == 0 else []) for i, (s, t) in enumerate(zip(successes, tasks))]
     write_results(root / f"{row}-s{seed}" / split, {"agent": row, "split": split}, results)
 
 
@@ -68,6 +70,21 @@ def test_markdown_has_the_paper_columns_and_numbers(runs):
     assert "| MOCA | 2 | 4, 4 | 12.5 [" in text
     assert "| 5 (5) | 0 (0) |" in text, "MOCA's Table 2 numbers"
     assert "| VSGM (all SGs + map) |" in text and "| 54 / 60 / 16 |" in text
+
+
+def test_several_task_types_get_a_per_type_table_and_no_paper_columns(tmp_path):
+    tasks = ["pick_and_place_simple", "pick_heat_then_place_in_recep"] * 2
+    _write(tmp_path, "moca", 1, "valid_seen", [True, False, False, True], [True, False], tasks, "HeatObject")
+    _write(tmp_path, "moca", 1, "tests_seen", [False, True], tasks=tasks[:2])
+    summary = summarise(tmp_path, resamples=200)
+    seen = summary["moca"]["valid_seen"]
+    assert seen["task_types"] == ["pick_and_place_simple", "pick_heat_then_place_in_recep"]
+    assert seen["per_task"]["pick_and_place_simple"][0] == 0.5 and seen["per_task"]["pick_heat_then_place_in_recep"][0] == 0.5
+    text = results_markdown(summary)
+    assert "| 5 (5) |" not in text and "| MOCA | 1 | 4, 0 | 50.0 [" in text, "the paper's numbers are pick & place only"
+    assert "Heat seen" in text and "Goto seen" not in text, "subgoal columns follow what was evaluated"
+    assert "Task SR per task type, valid_seen:" in text
+    assert "Test splits (final models):" in text and "| MOCA | 1 | 2, 0 | 50.0 [" in text
 
 
 def test_cli_writes_tables_and_plot_and_rejects_empty_folders(runs, tmp_path):

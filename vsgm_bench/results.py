@@ -21,14 +21,17 @@ from typing import Callable, Sequence, TypeVar
 import numpy as np
 
 from vsgm_bench.metrics import EpisodeResult, SubgoalResult, aggregate, aggregate_subgoals
+from vsgm_bench.runner import SUBGOAL_COLUMNS
 
 T = TypeVar("T")
 
 RUN_FOLDER = re.compile(r"^(?P<row>.+)-s(?P<seed>\d+)$")
 SPLITS_SHOWN = ("valid_seen", "valid_unseen", "tests_seen", "tests_unseen")
 EPISODE_METRICS = ("sr", "gc", "plw_sr", "plw_gc")
-SUBGOAL_KINDS = ("GotoLocation", "PickupObject", "PutObject")
+PAPER_SUBGOALS = ("GotoLocation", "PickupObject", "PutObject")
 """The subgoal columns of the paper's pick & place tables."""
+PAPER_SCOPE = ("pick_and_place_simple",)
+"""The task types the paper's numbers are for; runs over other types are shown without them."""
 
 ROW_TITLES = {"seq2seq": "Seq2Seq+PM", "moca": "MOCA", "vsgm_prior": "MOCA + prior SG",
               "vsgm_prior_current": "MOCA + prior + current SG", "vsgm_global": "MOCA + global SG",
@@ -97,9 +100,14 @@ def summarise_split(runs: SplitRuns, resamples: int = 2000) -> dict:
                "evaluations": sum(len(g) for g in groups)}
     for metric in EPISODE_METRICS:
         summary[metric] = hierarchical_bootstrap(groups, lambda items, m=metric: aggregate(items)[m], resamples)
+    summary["task_types"] = sorted({e.task_type for g in groups for e in g})
+    if len(summary["task_types"]) > 1:
+        summary["per_task"] = {task: hierarchical_bootstrap([[e for e in g if e.task_type == task] for g in groups],
+                                                            lambda items: aggregate(items)["sr"], resamples)
+                               for task in summary["task_types"]}
     subgoal_groups = [runs.subgoals.get(s, []) for s in seeds]
     summary["subgoals"] = {}
-    for kind in SUBGOAL_KINDS:
+    for kind in SUBGOAL_COLUMNS:
         chosen = [[r for r in g if r.kind == kind] for g in subgoal_groups]
         if any(chosen):
             summary["subgoals"][kind] = hierarchical_bootstrap(
@@ -120,8 +128,22 @@ def _cell(estimate: tuple[float, float, float]) -> str:
     return "-" if np.isnan(point) else f"{point:.1f} [{low:.1f}, {high:.1f}]"
 
 
-def _paper_cell(row: str, split: str) -> str:
-    pair = PAPER.get(row, {}).get(split)
+def task_scope(summary: dict[str, dict[str, dict]]) -> tuple[str, ...]:
+    """The task types evaluated in any row and split."""
+    return tuple(sorted({t for splits in summary.values() for split in splits.values() for t in split["task_types"]}))
+
+
+def scope_title(scope: Sequence[str]) -> str:
+    """How tables and plots name the task types: "pick & place", "all 7 task types", or the names."""
+    from vsgm_bench.tasks.definitions import TASK_TYPES
+
+    if tuple(scope) == PAPER_SCOPE:
+        return "pick & place"
+    return f"all {len(TASK_TYPES)} task types" if set(scope) == set(TASK_TYPES) else ", ".join(scope)
+
+
+def _paper_cell(row: str, split: str, paper_scope: bool) -> str:
+    pair = PAPER.get(row, {}).get(split) if paper_scope else None
     return f"{pair[0]} ({pair[1]})" if pair else "-"
 
 
@@ -133,39 +155,89 @@ def _paper_task(row: str, split: str) -> float:
     return paper.get("table4_task", np.nan) if split == "valid_seen" else np.nan
 
 
-def results_markdown(summary: dict[str, dict[str, dict]]) -> str:
-    """Table 2's layout (Task and GC seen/unseen, seen subgoals) and Table 4's rows, measured
-    beside the paper; every cell is ``mean [95% CI]`` in %."""
+def _episode_table(summary: dict[str, dict[str, dict]], splits: tuple[str, str], paper_scope: bool) -> list[str]:
+    """Table 2's layout for a seen/unseen pair of splits: Task and GC, PLW Task seen, the paper."""
+    seen_name, unseen_name = splits
     lines = ["| model | seeds | episodes/seed (seen, unseen) | Task seen | GC seen | Task unseen | GC unseen "
              "| PLW Task seen | paper Task (GC) seen | paper unseen |", "|---" * 10 + "|"]
-    for row, splits in summary.items():
-        seen, unseen = splits.get("valid_seen"), splits.get("valid_unseen")
-        seeds = len((seen or unseen or {"seeds": []})["seeds"])
+    for row, by_split in summary.items():
+        seen, unseen = by_split.get(seen_name), by_split.get(unseen_name)
+        if not (seen or unseen):
+            continue
+        seeds = len((seen or unseen)["seeds"])
         counts = f"{seen['episodes'] if seen else 0}, {unseen['episodes'] if unseen else 0}"
         cells = [_cell(s[m]) if s else "-" for s, m in ((seen, "sr"), (seen, "gc"), (unseen, "sr"), (unseen, "gc"),
                                                           (seen, "plw_sr"))]
         lines.append(f"| {ROW_TITLES.get(row, row)} | {seeds} | {counts} | " + " | ".join(cells)
-                     + f" | {_paper_cell(row, 'valid_seen')} | {_paper_cell(row, 'valid_unseen')} |")
-    lines += ["", "| model | Goto seen | Pickup seen | Put seen | Goto unseen | Pickup unseen | Put unseen "
-              "| paper Goto / Pickup / Put seen | paper Table 4 Task |", "|---" * 9 + "|"]
-    for row, splits in summary.items():
-        cells = [_cell(splits[split]["subgoals"][kind]) if split in splits and kind in splits[split]["subgoals"] else "-"
-                 for split in ("valid_seen", "valid_unseen") for kind in SUBGOAL_KINDS]
-        paper = PAPER.get(row, {})
+                     + f" | {_paper_cell(row, seen_name, paper_scope)} | {_paper_cell(row, unseen_name, paper_scope)} |")
+    return lines
+
+
+def _subgoal_table(summary: dict[str, dict[str, dict]], paper_scope: bool) -> list[str]:
+    """Subgoal success per kind (those evaluated), seen then unseen, with the paper's seen columns."""
+    kinds = [k for k in SUBGOAL_COLUMNS
+             if any(k in by_split.get(split, {}).get("subgoals", {}) for by_split in summary.values()
+                    for split in ("valid_seen", "valid_unseen"))]
+    if not kinds:
+        return []
+    names = [k.removesuffix("Location").removesuffix("Object") for k in kinds]
+    header = [f"{n} {split}" for split in ("seen", "unseen") for n in names]
+    lines = ["| model | " + " | ".join(header) + " | paper Goto / Pickup / Put seen | paper Table 4 Task |",
+             "|---" * (len(header) + 3) + "|"]
+    for row, by_split in summary.items():
+        cells = [_cell(by_split[split]["subgoals"][kind]) if kind in by_split.get(split, {}).get("subgoals", {}) else "-"
+                 for split in ("valid_seen", "valid_unseen") for kind in kinds]
+        paper = PAPER.get(row, {}) if paper_scope else {}
         subgoals = " / ".join(str(v) for v in paper["subgoals_seen"]) if "subgoals_seen" in paper else "-"
         lines.append(f"| {ROW_TITLES.get(row, row)} | " + " | ".join(cells)
                      + f" | {subgoals} | {paper.get('table4_task', '-')} |")
+    return lines
+
+
+def _per_task_table(summary: dict[str, dict[str, dict]], scope: tuple[str, ...]) -> list[str]:
+    """Task success per task type (rows x types), for each validation split."""
+    lines = []
+    for split in ("valid_seen", "valid_unseen"):
+        rows = [(row, by_split[split]) for row, by_split in summary.items() if "per_task" in by_split.get(split, {})]
+        if not rows:
+            continue
+        lines += ["", f"Task SR per task type, {split}:", "",
+                  "| model | " + " | ".join(scope) + " |", "|---" * (len(scope) + 1) + "|"]
+        for row, stats in rows:
+            cells = [_cell(stats["per_task"][t]) if t in stats["per_task"] else "-" for t in scope]
+            lines.append(f"| {ROW_TITLES.get(row, row)} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def results_markdown(summary: dict[str, dict[str, dict]]) -> str:
+    """Table 2's layout (Task and GC seen/unseen, subgoals) and Table 4's rows, measured beside the
+    paper where the runs cover the paper's task types; then task success per task type when there
+    are several, and the test splits when the final models were evaluated on them. Every cell is
+    ``mean [95% CI]`` in %."""
+    scope = task_scope(summary)
+    paper_scope = scope == PAPER_SCOPE
+    lines = [f"Task types: {scope_title(scope)}."
+             + ("" if paper_scope else " The paper reports pick & place only, so its columns are empty."), ""]
+    lines += _episode_table(summary, ("valid_seen", "valid_unseen"), paper_scope)
+    subgoals = _subgoal_table(summary, paper_scope)
+    lines += [""] + subgoals if subgoals else []
+    lines += _per_task_table(summary, scope)
+    if any(split.startswith("tests") for by_split in summary.values() for split in by_split):
+        lines += ["", "Test splits (final models):", ""] + _episode_table(summary, ("tests_seen", "tests_unseen"), False)
     return "\n".join(lines) + "\n"
 
 
 def plot_results(summary: dict[str, dict[str, dict]], out: Path) -> Path:
-    """Task success and GC per row with 95% intervals, seen and unseen, beside the paper's (PNG)."""
+    """Task success and GC per row with 95% intervals, seen and unseen, beside the paper's where
+    the runs cover the paper's task types (PNG)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     rows = list(summary)
+    scope = task_scope(summary)
+    paper_scope = scope == PAPER_SCOPE
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
     for ax, split in zip(axes, ("valid_seen", "valid_unseen")):
         x = np.arange(len(rows))
@@ -174,10 +246,11 @@ def plot_results(summary: dict[str, dict[str, dict]], out: Path) -> Path:
             point = np.array([100 * s[0] for s in stats])
             error = np.array([[100 * (s[0] - s[1]) for s in stats], [100 * (s[2] - s[0]) for s in stats]])
             ax.bar(x + offset, point, 0.27, yerr=error, capsize=3, label=label)
-        ax.bar(x + 0.27, [_paper_task(r, split) for r in rows], 0.27, label="paper Task SR", color="lightgray",
-               edgecolor="gray")
+        if paper_scope:
+            ax.bar(x + 0.27, [_paper_task(r, split) for r in rows], 0.27, label="paper Task SR", color="lightgray",
+                   edgecolor="gray")
         ax.set_xticks(x, [ROW_TITLES.get(r, r) for r in rows], rotation=30, ha="right", fontsize=8)
-        ax.set_title(f"pick & place, {split}")
+        ax.set_title(f"{scope_title(scope)}, {split}")
         ax.set_ylabel("% (95% CI over seeds and episodes)")
     axes[0].legend(fontsize=8)
     fig.tight_layout()
