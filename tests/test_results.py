@@ -82,7 +82,9 @@ def test_several_task_types_get_a_per_type_table_and_no_paper_columns(tmp_path):
     assert seen["per_task"]["pick_and_place_simple"][0] == 0.5 and seen["per_task"]["pick_heat_then_place_in_recep"][0] == 0.5
     text = results_markdown(summary)
     assert "| 5 (5) |" not in text and "| MOCA | 1 | 4, 0 | 50.0 [" in text, "the paper's numbers are pick & place only"
-    assert "Heat seen" in text and "Goto seen" not in text, "subgoal columns follow what was evaluated"
+    assert "Heat seen" in text and "Goto seen" not in text and "unseen |" not in text.split("Heat seen")[1].split("\n")[0], \
+        "subgoal columns follow what was evaluated"
+    assert "50.0 [0.0, 100.0] (2)" in text, "each subgoal cell counts its evaluations"
     assert "Task SR per task type, valid_seen:" in text
     assert "Test splits (final models):" in text and "| MOCA | 1 | 2, 0 | 50.0 [" in text
 

@@ -106,12 +106,13 @@ def summarise_split(runs: SplitRuns, resamples: int = 2000) -> dict:
                                                             lambda items: aggregate(items)["sr"], resamples)
                                for task in summary["task_types"]}
     subgoal_groups = [runs.subgoals.get(s, []) for s in seeds]
-    summary["subgoals"] = {}
+    summary["subgoals"], summary["subgoal_evaluations"] = {}, {}
     for kind in SUBGOAL_COLUMNS:
         chosen = [[r for r in g if r.kind == kind] for g in subgoal_groups]
         if any(chosen):
             summary["subgoals"][kind] = hierarchical_bootstrap(
                 chosen, lambda items, k=kind: aggregate_subgoals(items)[k]["sr"], resamples)
+            summary["subgoal_evaluations"][kind] = sum(len(g) for g in chosen)
     return summary
 
 
@@ -142,8 +143,8 @@ def scope_title(scope: Sequence[str]) -> str:
     return f"all {len(TASK_TYPES)} task types" if set(scope) == set(TASK_TYPES) else ", ".join(scope)
 
 
-def _paper_cell(row: str, split: str, paper_scope: bool) -> str:
-    pair = PAPER.get(row, {}).get(split) if paper_scope else None
+def _paper_cell(row: str, split: str) -> str:
+    pair = PAPER.get(row, {}).get(split)
     return f"{pair[0]} ({pair[1]})" if pair else "-"
 
 
@@ -156,10 +157,13 @@ def _paper_task(row: str, split: str) -> float:
 
 
 def _episode_table(summary: dict[str, dict[str, dict]], splits: tuple[str, str], paper_scope: bool) -> list[str]:
-    """Table 2's layout for a seen/unseen pair of splits: Task and GC, PLW Task seen, the paper."""
+    """Table 2's layout for a seen/unseen pair of splits: Task and GC, PLW Task seen, and the
+    paper's Task (GC) where the runs cover its task types."""
     seen_name, unseen_name = splits
-    lines = ["| model | seeds | episodes/seed (seen, unseen) | Task seen | GC seen | Task unseen | GC unseen "
-             "| PLW Task seen | paper Task (GC) seen | paper unseen |", "|---" * 10 + "|"]
+    paper_header = ["paper Task (GC) seen", "paper unseen"] if paper_scope else []
+    header = ["model", "seeds", "episodes/seed (seen, unseen)", "Task seen", "GC seen", "Task unseen", "GC unseen",
+              "PLW Task seen"] + paper_header
+    lines = ["| " + " | ".join(header) + " |", "|---" * len(header) + "|"]
     for row, by_split in summary.items():
         seen, unseen = by_split.get(seen_name), by_split.get(unseen_name)
         if not (seen or unseen):
@@ -168,29 +172,31 @@ def _episode_table(summary: dict[str, dict[str, dict]], splits: tuple[str, str],
         counts = f"{seen['episodes'] if seen else 0}, {unseen['episodes'] if unseen else 0}"
         cells = [_cell(s[m]) if s else "-" for s, m in ((seen, "sr"), (seen, "gc"), (unseen, "sr"), (unseen, "gc"),
                                                           (seen, "plw_sr"))]
-        lines.append(f"| {ROW_TITLES.get(row, row)} | {seeds} | {counts} | " + " | ".join(cells)
-                     + f" | {_paper_cell(row, seen_name, paper_scope)} | {_paper_cell(row, unseen_name, paper_scope)} |")
+        if paper_scope:
+            cells += [_paper_cell(row, seen_name), _paper_cell(row, unseen_name)]
+        lines.append(f"| {ROW_TITLES.get(row, row)} | {seeds} | {counts} | " + " | ".join(cells) + " |")
     return lines
 
 
 def _subgoal_table(summary: dict[str, dict[str, dict]], paper_scope: bool) -> list[str]:
-    """Subgoal success per kind (those evaluated), seen then unseen, with the paper's seen columns."""
-    kinds = [k for k in SUBGOAL_COLUMNS
-             if any(k in by_split.get(split, {}).get("subgoals", {}) for by_split in summary.values()
-                    for split in ("valid_seen", "valid_unseen"))]
+    """Subgoal success per kind and split (those evaluated), each cell with its number of (seed,
+    subgoal) evaluations, and the paper's seen columns where the runs cover its task types."""
+    splits = [s for s in ("valid_seen", "valid_unseen") if any(b.get(s, {}).get("subgoals") for b in summary.values())]
+    kinds = [k for k in SUBGOAL_COLUMNS if any(k in b.get(s, {}).get("subgoals", {}) for b in summary.values() for s in splits)]
     if not kinds:
         return []
     names = [k.removesuffix("Location").removesuffix("Object") for k in kinds]
-    header = [f"{n} {split}" for split in ("seen", "unseen") for n in names]
-    lines = ["| model | " + " | ".join(header) + " | paper Goto / Pickup / Put seen | paper Table 4 Task |",
-             "|---" * (len(header) + 3) + "|"]
+    header = [f"{n} {split.removeprefix('valid_')}" for split in splits for n in names]
+    paper_header = ["paper Goto / Pickup / Put seen", "paper Table 4 Task"] if paper_scope else []
+    lines = ["| model | " + " | ".join(header + paper_header) + " |", "|---" * (len(header) + len(paper_header) + 1) + "|"]
     for row, by_split in summary.items():
-        cells = [_cell(by_split[split]["subgoals"][kind]) if kind in by_split.get(split, {}).get("subgoals", {}) else "-"
-                 for split in ("valid_seen", "valid_unseen") for kind in kinds]
-        paper = PAPER.get(row, {}) if paper_scope else {}
-        subgoals = " / ".join(str(v) for v in paper["subgoals_seen"]) if "subgoals_seen" in paper else "-"
-        lines.append(f"| {ROW_TITLES.get(row, row)} | " + " | ".join(cells)
-                     + f" | {subgoals} | {paper.get('table4_task', '-')} |")
+        cells = [f"{_cell(by_split[split]['subgoals'][kind])} ({by_split[split]['subgoal_evaluations'][kind]})"
+                 if kind in by_split.get(split, {}).get("subgoals", {}) else "-" for split in splits for kind in kinds]
+        if paper_scope:
+            paper = PAPER.get(row, {})
+            cells += [" / ".join(str(v) for v in paper["subgoals_seen"]) if "subgoals_seen" in paper else "-",
+                      str(paper.get("table4_task", "-"))]
+        lines.append(f"| {ROW_TITLES.get(row, row)} | " + " | ".join(cells) + " |")
     return lines
 
 
@@ -217,7 +223,7 @@ def results_markdown(summary: dict[str, dict[str, dict]]) -> str:
     scope = task_scope(summary)
     paper_scope = scope == PAPER_SCOPE
     lines = [f"Task types: {scope_title(scope)}."
-             + ("" if paper_scope else " The paper reports pick & place only, so its columns are empty."), ""]
+             + ("" if paper_scope else " The paper reports pick & place only: no paper columns."), ""]
     lines += _episode_table(summary, ("valid_seen", "valid_unseen"), paper_scope)
     subgoals = _subgoal_table(summary, paper_scope)
     lines += [""] + subgoals if subgoals else []
