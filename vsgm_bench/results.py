@@ -235,7 +235,7 @@ def results_markdown(summary: dict[str, dict[str, dict]]) -> str:
 
 def plot_results(summary: dict[str, dict[str, dict]], out: Path) -> Path:
     """Task success and GC per row with 95% intervals, seen and unseen, beside the paper's where
-    the runs cover the paper's task types (PNG)."""
+    the runs cover the paper's task types; then seen subgoal success per kind, when evaluated (PNG)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -244,22 +244,37 @@ def plot_results(summary: dict[str, dict[str, dict]], out: Path) -> Path:
     rows = list(summary)
     scope = task_scope(summary)
     paper_scope = scope == PAPER_SCOPE
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
+    kinds = [k for k in SUBGOAL_COLUMNS if any(k in summary[r].get("valid_seen", {}).get("subgoals", {}) for r in rows)]
+    fig, axes = plt.subplots(1, 3 if kinds else 2, figsize=(17 if kinds else 11, 4))
+    x = np.arange(len(rows))
     for ax, split in zip(axes, ("valid_seen", "valid_unseen")):
-        x = np.arange(len(rows))
         for offset, metric, label in ((-0.27, "sr", "Task SR"), (0.0, "gc", "GC")):
-            stats = [summary[r].get(split, {}).get(metric, (np.nan,) * 3) for r in rows]
-            point = np.array([100 * s[0] for s in stats])
-            error = np.array([[100 * (s[0] - s[1]) for s in stats], [100 * (s[2] - s[0]) for s in stats]])
-            ax.bar(x + offset, point, 0.27, yerr=error, capsize=3, label=label)
+            _bars(ax, x + offset, [summary[r].get(split, {}).get(metric) for r in rows], 0.27, label)
         if paper_scope:
             ax.bar(x + 0.27, [_paper_task(r, split) for r in rows], 0.27, label="paper Task SR", color="lightgray",
                    edgecolor="gray")
         ax.set_xticks(x, [ROW_TITLES.get(r, r) for r in rows], rotation=30, ha="right", fontsize=8)
         ax.set_title(f"{scope_title(scope)}, {split}")
         ax.set_ylabel("% (95% CI over seeds and episodes)")
-    axes[0].legend(fontsize=8)
+        ax.legend(fontsize=8)
+    if kinds:
+        ax, width = axes[2], 0.8 / len(kinds)
+        for i, kind in enumerate(kinds):
+            _bars(ax, x - 0.4 + (i + 0.5) * width, [summary[r].get("valid_seen", {}).get("subgoals", {}).get(kind)
+                                                    for r in rows], width, kind.removesuffix("Location").removesuffix("Object"))
+        ax.set_xticks(x, [ROW_TITLES.get(r, r) for r in rows], rotation=30, ha="right", fontsize=8)
+        ax.set_title("subgoal success, valid_seen")
+        ax.set_ylabel("% (95% CI)")
+        ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
     fig.savefig(out, dpi=120)
     plt.close(fig)
     return out
+
+
+def _bars(ax, x: np.ndarray, stats: list[tuple[float, float, float] | None], width: float, label: str) -> None:
+    """Bars at the point estimates (%) with their 95% intervals as error bars; None is no bar."""
+    stats = [s if s is not None else (np.nan,) * 3 for s in stats]
+    point = np.array([100 * s[0] for s in stats])
+    error = np.array([[100 * (s[0] - s[1]) for s in stats], [100 * (s[2] - s[0]) for s in stats]])
+    ax.bar(x, point, width, yerr=error, capsize=3, label=label)
