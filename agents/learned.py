@@ -120,7 +120,8 @@ class LearnedAgent:
     def _policy_step(self, obs: dict[str, Any]):
         """Observes ``obs`` (memory, then one decoder step with the previous action)."""
         features = self.memory.observe(obs, graphs=self.config.graphs)
-        encoded = {name: self.prior if name == "prior" else self.policy.encode_graph(name, single_graph_batch(features.graphs[name]))
+        encoded = {name: self.prior if name == "prior"
+                   else self.policy.encode_graph(name, single_graph_batch(features.graphs[name]))
                    for name in self.config.graphs}
         out = self.policy.step(self.state, features.frame[None].float(), torch.tensor([self.prev_action]), encoded, 0)
         return features, out

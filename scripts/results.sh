@@ -7,8 +7,9 @@
 #   bash scripts/results.sh                       # pick & place, all rows, seeds 1 2
 #   CONFIGS="moca vsgm" SEEDS="1 2 3" EPOCHS=10 bash scripts/results.sh
 #   SPLITS="tests_seen tests_unseen" CONFIGS="moca vsgm" bash scripts/results.sh   # final models
-#   TASKS=all DEMOS=runs/demos_all RUNS=runs/results_all OUT=docs/results_all \
-#     CONFIGS="moca vsgm" EPISODES=5 bash scripts/results.sh                       # all seven types
+#   TASKS=all DEMOS=runs/demos_all RUNS=runs/results_all OUT=docs/results_all CONFIGS="moca vsgm" \
+#     EPISODES=4 SUBGOAL_SPLITS="valid_seen valid_unseen" bash scripts/results.sh   # all seven types
+#   TASKS="pick_and_place_simple look_at_obj_in_light" ...                        # several types
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export OMP_NUM_THREADS=1
@@ -23,12 +24,13 @@ EPISODES=${EPISODES:+--episodes $EPISODES}
 TASKS=${TASKS:-pick_and_place_simple}
 SPLITS=${SPLITS:-"valid_seen valid_unseen"}
 OUT=${OUT:-docs/results}
+TASK_FLAGS=(); for task in $TASKS; do TASK_FLAGS+=(--tasks "$task"); done   # the CLI takes one per flag
 
 # Several copies of this script may run side by side (one per configuration, say): they take
 # turns at writing the demos instead of failing on the folder lock.
 mkdir -p "$DEMOS"
-flock "$DEMOS/.generate.lock" $BIN generate --split train --tasks $TASKS --out "$DEMOS/train" --workers "$WORKERS"
-flock "$DEMOS/.generate.lock" $BIN generate --split valid_seen --tasks $TASKS --out "$DEMOS/valid_seen" --workers "$WORKERS"
+flock "$DEMOS/.generate.lock" $BIN generate --split train "${TASK_FLAGS[@]}" --out "$DEMOS/train" --workers "$WORKERS"
+flock "$DEMOS/.generate.lock" $BIN generate --split valid_seen "${TASK_FLAGS[@]}" --out "$DEMOS/valid_seen" --workers "$WORKERS"
 
 agent_of() { .venv/bin/python -c "from vsgm_bench.agents.training import TrainConfig; print(TrainConfig.load('$1').agent)"; }
 # Subgoal evaluation where the paper reports it: seen and unseen for Table 2's rows, seen only for
@@ -44,7 +46,7 @@ for config in $CONFIGS; do
         for split in $SPLITS; do
             [ -f "$run/$split/results.json" ] && continue
             subgoals=""; case " ${SUBGOAL_SPLITS:-$(subgoal_splits "$config")} " in *" $split "*) subgoals=--subgoals ;; esac
-            $BIN run --agent "$agent" --checkpoint "$run/best.pt" --tasks $TASKS --split "$split" \
+            $BIN run --agent "$agent" --checkpoint "$run/best.pt" "${TASK_FLAGS[@]}" --split "$split" \
                 $EPISODES $subgoals --workers "$WORKERS" --out "$run/$split"
         done
     done

@@ -28,8 +28,6 @@ T = TypeVar("T")
 RUN_FOLDER = re.compile(r"^(?P<row>.+)-s(?P<seed>\d+)$")
 SPLITS_SHOWN = ("valid_seen", "valid_unseen", "tests_seen", "tests_unseen")
 EPISODE_METRICS = ("sr", "gc", "plw_sr", "plw_gc")
-PAPER_SUBGOALS = ("GotoLocation", "PickupObject", "PutObject")
-"""The subgoal columns of the paper's pick & place tables."""
 PAPER_SCOPE = ("pick_and_place_simple",)
 """The task types the paper's numbers are for; runs over other types are shown without them."""
 
@@ -143,6 +141,11 @@ def scope_title(scope: Sequence[str]) -> str:
     return f"all {len(TASK_TYPES)} task types" if set(scope) == set(TASK_TYPES) else ", ".join(scope)
 
 
+def _subgoal_name(kind: str) -> str:
+    """A subgoal kind as tables and plots label it: ``GotoLocation`` -> "Goto", ``HeatObject`` -> "Heat"."""
+    return kind.removesuffix("Location").removesuffix("Object")
+
+
 def _paper_cell(row: str, split: str) -> str:
     pair = PAPER.get(row, {}).get(split)
     return f"{pair[0]} ({pair[1]})" if pair else "-"
@@ -185,8 +188,7 @@ def _subgoal_table(summary: dict[str, dict[str, dict]], paper_scope: bool) -> li
     kinds = [k for k in SUBGOAL_COLUMNS if any(k in b.get(s, {}).get("subgoals", {}) for b in summary.values() for s in splits)]
     if not kinds:
         return []
-    names = [k.removesuffix("Location").removesuffix("Object") for k in kinds]
-    header = [f"{n} {split.removeprefix('valid_')}" for split in splits for n in names]
+    header = [f"{_subgoal_name(k)} {split.removeprefix('valid_')}" for split in splits for k in kinds]
     paper_header = ["paper Goto / Pickup / Put seen", "paper Table 4 Task"] if paper_scope else []
     lines = ["| model | " + " | ".join(header + paper_header) + " |", "|---" * (len(header) + len(paper_header) + 1) + "|"]
     for row, by_split in summary.items():
@@ -261,7 +263,7 @@ def plot_results(summary: dict[str, dict[str, dict]], out: Path) -> Path:
         ax, width = axes[2], 0.8 / len(kinds)
         for i, kind in enumerate(kinds):
             _bars(ax, x - 0.4 + (i + 0.5) * width, [summary[r].get("valid_seen", {}).get("subgoals", {}).get(kind)
-                                                    for r in rows], width, kind.removesuffix("Location").removesuffix("Object"))
+                                                    for r in rows], width, _subgoal_name(kind))
         ax.set_xticks(x, [ROW_TITLES.get(r, r) for r in rows], rotation=30, ha="right", fontsize=8)
         ax.set_title("subgoal success, valid_seen")
         ax.set_ylabel("% (95% CI)")
