@@ -19,7 +19,7 @@ import numpy as np
 import sapien
 
 from vsgm_bench.envs.catalog import Catalog, ObjectClass
-from vsgm_bench.envs.objects import StateMaterials, load_manifest
+from vsgm_bench.envs.objects import JOINT_DAMPING, StateMaterials, load_manifest
 
 PARK_Z = -5.0
 """Height at which objects that are not in the episode wait, hidden and without collisions."""
@@ -203,8 +203,7 @@ class HouseholdWorld:
             if obj.water is not None:
                 set_visible(obj.water, False)
             if obj.articulated:
-                obj.joint_value = 0.0
-                obj.entity.set_qpos(np.zeros((1, obj.entity.max_dof), dtype=np.float32))
+                self._close_and_free(obj)
 
     # ------------------------------------------------------------------ placement
     def park(self, obj: WorldObject, slot: int) -> None:
@@ -411,6 +410,18 @@ class HouseholdWorld:
         if not opening and "canChangeTempToCold" in target.cls.affordances:
             self._change_temperature(target, "Cold", self.cooled)
         return ActionResult(True, target=target.object_id)
+
+    @staticmethod
+    def _close_and_free(obj: WorldObject) -> None:
+        """Back to the joint as built: closed, at rest and held by no drive. Setting the position
+        alone is not enough: the drive that ``open`` left would swing a door opened in the last
+        episode open again, while its flags say closed."""
+        obj.joint_value = 0.0
+        for joint in obj.entity.active_joints:
+            joint.set_drive_properties(stiffness=0.0, damping=JOINT_DAMPING)
+            joint.set_drive_target(0.0)
+        obj.entity.set_qpos(np.zeros((1, obj.entity.max_dof), dtype=np.float32))
+        obj.entity.set_qvel(np.zeros((1, obj.entity.max_dof), dtype=np.float32))
 
     @staticmethod
     def _hold_joint(target: WorldObject, value: float) -> None:

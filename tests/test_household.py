@@ -402,6 +402,25 @@ def test_same_seed_same_episode(env):
     assert not np.array_equal(first["rgb"], third["rgb"])
 
 
+def test_reset_closes_what_the_last_episode_opened(env):
+    """An episode opens a drawer, the next one on the same floor plan must not see it (open, or
+    swinging open again under the drive that held it) while its flags say closed."""
+    first, _ = start(env, "Kitchen", seed=11)
+    target = objects(env, lambda o: "openable" in o.cls.affordances)[0]
+    obs = view(env, target)
+    obs, info = act(env, Action.OpenObject, obs, target)
+    assert info["last_action_success"]
+    second, _ = start(env, "Kitchen", seed=11)
+    for key in ("rgb", "depth", "segmentation"):
+        assert np.array_equal(first[key], second[key]), key
+    for _ in range(3):
+        act(env, Action.RotateLeft, second)
+    for obj in env.world.objects.values():
+        if obj.articulated:
+            assert not obj.flags["isOpen"] and np.abs(obj.entity.get_qpos()).max() < 1e-6, obj.object_id
+            assert all(joint.stiffness == 0.0 for joint in obj.entity.active_joints), obj.object_id
+
+
 def test_floor_plan_change_rebuilds_the_room(env):
     obs, info = start(env, "Kitchen")
     kitchen_classes = {o.cls.name for o in env.world.objects.values()}
