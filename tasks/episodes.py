@@ -132,6 +132,12 @@ def _counts(episodes: list[Episode]) -> dict[str, int]:
     return {name: sum(e.params.task_type == name for e in episodes) for name in TASK_TYPES}
 
 
+def listed_per_type(path: Path) -> dict[str, int]:
+    """Episodes per task type already in the list at ``path`` (none when there is no list yet), so
+    a progress bar of a grown list starts where the list stands."""
+    return _counts(_read(path))
+
+
 def generate_split(split: str, per_type: int, seed: int = 0, out: Path | None = None,
                    progress: Callable[[Episode], None] | None = None, max_tries: int = 40,
                    task_types: Sequence[str] | None = None) -> list[Episode]:

@@ -304,12 +304,15 @@ def test_every_split_lists_every_task_type():
 def test_generation_is_deterministic_and_resumes_exactly(tmp_path):
     import json
 
-    from vsgm_bench.tasks.episodes import generate_split
+    from vsgm_bench.tasks.episodes import generate_split, listed_per_type
 
+    assert set(listed_per_type(tmp_path / "missing.json").values()) == {0}
     full = tmp_path / "full.json"
     generate_split("valid_unseen", per_type=1, seed=3, out=full)
     data = json.loads(full.read_text())
     partial = tmp_path / "partial.json"
     partial.write_text(json.dumps({**data, "episodes": data["episodes"][:3]}))
+    first_types = [e["params"]["task_type"] for e in data["episodes"][:3]]
+    assert listed_per_type(partial) == {name: first_types.count(name) for name in listed_per_type(full)}
     generate_split("valid_unseen", per_type=1, seed=3, out=partial)
     assert json.loads(partial.read_text())["episodes"] == data["episodes"]

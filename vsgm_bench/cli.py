@@ -506,15 +506,16 @@ def episodes_generate(split: str = typer.Option(..., help="train, valid_seen, va
     from tqdm import tqdm
 
     from vsgm_bench.runtime import configure_threads
-    from vsgm_bench.tasks.definitions import TASK_TYPES
-    from vsgm_bench.tasks.episodes import episodes_path, generate_split
+    from vsgm_bench.tasks.episodes import episodes_path, generate_split, listed_per_type
 
     _check_split(split)
     path = out or episodes_path(split)
     _writable_dir(path.parent)
     configure_threads()
     chosen = _task_names(tasks)
-    with tqdm(total=per_type * len(chosen), desc=f"{split} episodes", unit="episode") as bar:
+    listed = listed_per_type(path)
+    done = sum(min(listed[name], per_type) for name in chosen)
+    with tqdm(total=per_type * len(chosen), initial=done, desc=f"{split} episodes", unit="episode") as bar:
         episodes = generate_split(split, per_type, seed, out=path, progress=lambda e: bar.update(), task_types=chosen)
     typer.echo(f"{len(episodes)} episodes in {path}")
 
