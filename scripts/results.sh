@@ -10,6 +10,9 @@
 #   TASKS=all DEMOS=runs/demos_all RUNS=runs/results_all OUT=docs/results_all CONFIGS="moca vsgm" \
 #     EPISODES=4 SUBGOAL_SPLITS="valid_seen valid_unseen" bash scripts/results.sh   # all seven types
 #   TASKS="pick_and_place_simple look_at_obj_in_light" ...                        # several types
+#   TRAIN_DEMOS=100 VALID_DEMOS=10 EPISODES=10 bash scripts/results.sh            # the first round
+# TRAIN_DEMOS / VALID_DEMOS cap the train / valid_seen demos per task type (default: all listed),
+# so a round stays reproducible after the episode lists grow (new episodes are appended).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export OMP_NUM_THREADS=1
@@ -21,6 +24,8 @@ SEEDS=${SEEDS:-"1 2"}
 WORKERS=${WORKERS:-2}
 EPOCHS=${EPOCHS:+--epochs $EPOCHS}
 EPISODES=${EPISODES:+--episodes $EPISODES}
+TRAIN_DEMOS=${TRAIN_DEMOS:+--per-type $TRAIN_DEMOS}
+VALID_DEMOS=${VALID_DEMOS:+--per-type $VALID_DEMOS}
 TASKS=${TASKS:-pick_and_place_simple}
 SPLITS=${SPLITS:-"valid_seen valid_unseen"}
 OUT=${OUT:-docs/results}
@@ -29,8 +34,8 @@ TASK_FLAGS=(); for task in $TASKS; do TASK_FLAGS+=(--tasks "$task"); done   # th
 # Several copies of this script may run side by side (one per configuration, say): they take
 # turns at writing the demos instead of failing on the folder lock.
 mkdir -p "$DEMOS"
-flock "$DEMOS/.generate.lock" $BIN generate --split train "${TASK_FLAGS[@]}" --out "$DEMOS/train" --workers "$WORKERS"
-flock "$DEMOS/.generate.lock" $BIN generate --split valid_seen "${TASK_FLAGS[@]}" --out "$DEMOS/valid_seen" --workers "$WORKERS"
+flock "$DEMOS/.generate.lock" $BIN generate --split train "${TASK_FLAGS[@]}" $TRAIN_DEMOS --out "$DEMOS/train" --workers "$WORKERS"
+flock "$DEMOS/.generate.lock" $BIN generate --split valid_seen "${TASK_FLAGS[@]}" $VALID_DEMOS --out "$DEMOS/valid_seen" --workers "$WORKERS"
 
 agent_of() { .venv/bin/python -c "from vsgm_bench.agents.training import TrainConfig; print(TrainConfig.load('$1').agent)"; }
 # Subgoal evaluation where the paper reports it: seen and unseen for Table 2's rows, seen only for
