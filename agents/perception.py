@@ -250,13 +250,17 @@ class Backbone:
         options = onnxruntime.SessionOptions()
         options.intra_op_num_threads = torch.get_num_threads()
         options.inter_op_num_threads = 1
+
+        def load():
+            return onnxruntime.InferenceSession(str(self.path), options, providers=["CPUExecutionProvider"])
+
         if self.path.is_file():
             try:
-                return onnxruntime.InferenceSession(str(self.path), options, providers=["CPUExecutionProvider"])
+                return load()
             except Exception:  # noqa: BLE001 - onnxruntime raises several kinds for a damaged file
                 pass
         export_backbone(self.path, self.input_size)
-        return onnxruntime.InferenceSession(str(self.path), options, providers=["CPUExecutionProvider"])
+        return load()
 
     @property
     def map_size(self) -> int:
