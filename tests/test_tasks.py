@@ -316,3 +316,21 @@ def test_generation_is_deterministic_and_resumes_exactly(tmp_path):
     assert listed_per_type(partial) == {name: first_types.count(name) for name in listed_per_type(full)}
     generate_split("valid_unseen", per_type=1, seed=3, out=partial)
     assert json.loads(partial.read_text())["episodes"] == data["episodes"]
+
+
+def test_episodes_generate_cli_grows_a_list_and_counts_from_it(tmp_path):
+    import json
+
+    from typer.testing import CliRunner
+
+    from vsgm_bench.cli import app
+
+    path = tmp_path / "list.json"
+    command = ["episodes", "generate", "--split", "valid_unseen", "--tasks", "look_at_obj_in_light", "--out", str(path)]
+    first = CliRunner().invoke(app, [*command, "--per-type", "1"])
+    assert first.exit_code == 0 and "1 episodes in" in first.output
+    listed = json.loads(path.read_text())["episodes"]
+    grown = CliRunner().invoke(app, [*command, "--per-type", "2"])
+    assert grown.exit_code == 0 and "2 episodes in" in grown.output
+    assert "0/2" not in grown.output and "2/2" in grown.output, "the bar starts at the episode already listed"
+    assert json.loads(path.read_text())["episodes"][:1] == listed
