@@ -13,6 +13,7 @@
 #   TRAIN_DEMOS=100 VALID_DEMOS=10 EPISODES=10 bash scripts/results.sh            # the first round
 # TRAIN_DEMOS / VALID_DEMOS cap the train / valid_seen demos per task type (default: all listed),
 # so a round stays reproducible after the episode lists grow (new episodes are appended).
+# SUBGOAL_SPLITS=none evaluates task metrics only.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export OMP_NUM_THREADS=1
