@@ -146,6 +146,12 @@ def _subgoal_name(kind: str) -> str:
     return kind.removesuffix("Location").removesuffix("Object")
 
 
+def _evaluated_kinds(summary: dict[str, dict[str, dict]], splits: Sequence[str]) -> list[str]:
+    """The subgoal kinds some row evaluated on one of ``splits``, in column order."""
+    return [k for k in SUBGOAL_COLUMNS
+            if any(k in by_split.get(s, {}).get("subgoals", {}) for by_split in summary.values() for s in splits)]
+
+
 def _paper_cell(row: str, split: str) -> str:
     pair = PAPER.get(row, {}).get(split)
     return f"{pair[0]} ({pair[1]})" if pair else "-"
@@ -185,7 +191,7 @@ def _subgoal_table(summary: dict[str, dict[str, dict]], paper_scope: bool) -> li
     """Subgoal success per kind and split (those evaluated), each cell with its number of (seed,
     subgoal) evaluations, and the paper's seen columns where the runs cover its task types."""
     splits = [s for s in ("valid_seen", "valid_unseen") if any(b.get(s, {}).get("subgoals") for b in summary.values())]
-    kinds = [k for k in SUBGOAL_COLUMNS if any(k in b.get(s, {}).get("subgoals", {}) for b in summary.values() for s in splits)]
+    kinds = _evaluated_kinds(summary, splits)
     if not kinds:
         return []
     header = [f"{_subgoal_name(k)} {split.removeprefix('valid_')}" for split in splits for k in kinds]
@@ -246,7 +252,7 @@ def plot_results(summary: dict[str, dict[str, dict]], out: Path) -> Path:
     rows = list(summary)
     scope = task_scope(summary)
     paper_scope = scope == PAPER_SCOPE
-    kinds = [k for k in SUBGOAL_COLUMNS if any(k in summary[r].get("valid_seen", {}).get("subgoals", {}) for r in rows)]
+    kinds = _evaluated_kinds(summary, ("valid_seen",))
     fig, axes = plt.subplots(1, 3 if kinds else 2, figsize=(17 if kinds else 11, 4))
     x = np.arange(len(rows))
     for ax, split in zip(axes, ("valid_seen", "valid_unseen")):
