@@ -28,12 +28,15 @@ import yaml
 from torch_geometric.data import Batch, Data
 
 from vsgm_bench.agents.features import IGNORE, FeatureSettings, TrajectoryFeatures, empty_graph, policy_graph
+from vsgm_bench.agents.learned import load_checkpoint
 from vsgm_bench.agents.policy import PolicyBatch, PolicyConfig, PolicyOutput, build_policy
 from vsgm_bench.agents.vocabulary import Vocabulary
 from vsgm_bench.files import atomic_path
 
 CONFIG_DIR = Path(__file__).parent / "configs"
 """The shipped training configurations: one per agent and per ablation row of Table 4."""
+LAST_CHECKPOINT = "last.pt"
+"""A run folder's checkpoint of its last epoch, which training resumes from."""
 
 
 @dataclass
@@ -159,6 +162,25 @@ def _without_epochs(values: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in values.items() if k != "epochs"}
 
 
+def resume_checkpoint(out: Path, config: TrainConfig) -> dict[str, Any] | None:
+    """The checkpoint ``out/last.pt`` that ``config`` resumes from, None where there is none;
+    ValueError naming the file when it is not a readable training checkpoint of ``config``'s agent
+    (truncated, corrupt, exported) or was trained with another configuration."""
+    last = out / LAST_CHECKPOINT
+    if not last.exists():
+        return None
+    fix = "delete it to train from scratch"
+    try:
+        saved = load_checkpoint(last, config.agent)
+    except ValueError as err:
+        raise ValueError(f"cannot resume: {err}; {fix}") from err
+    if "optimizer" not in saved:
+        raise ValueError(f"cannot resume: {last} holds no optimizer state (an exported checkpoint?); {fix}")
+    if _without_epochs(asdict(TrainConfig(**saved["train_config"]))) != _without_epochs(asdict(config)):
+        raise ValueError(f"{last} was trained with another configuration; use a new --out or delete it")
+    return saved
+
+
 def _save_atomic(payload: dict[str, Any], path: Path) -> None:
     with atomic_path(path) as tmp:
         torch.save(payload, tmp)
@@ -195,11 +217,9 @@ def train(
     optimizer = torch.optim.Adam(policy.parameters(), lr=config.lr)
     state = {"epoch": 0, "history": [], "best_valid": float("inf"), "seconds": 0.0}
     out.mkdir(parents=True, exist_ok=True)
-    last = out / "last.pt"
-    if last.exists():
-        saved = torch.load(last, weights_only=False)
-        if _without_epochs(asdict(TrainConfig(**saved["train_config"]))) != _without_epochs(asdict(config)):
-            raise ValueError(f"{last} was trained with another configuration; use a new --out or delete it")
+    last = out / LAST_CHECKPOINT
+    saved = resume_checkpoint(out, config)
+    if saved is not None:
         policy.load_state_dict(saved["state_dict"])
         optimizer.load_state_dict(saved["optimizer"])
         state = saved["state"]
@@ -297,10 +317,19 @@ def _versions() -> dict[str, str]:
 def train_from_demos(
     config: TrainConfig, data: Path, valid: Path | None, out: Path, cache: Path | None = None, progress: bool = True
 ) -> dict[str, Any]:
-    """Featurizes the demos (cached, resumable) and trains; the CLI's ``vsgm-bench train``."""
+    """Featurizes the demos (cached, resumable) and trains; the CLI's ``vsgm-bench train``. Every
+    listed trajectory file and the checkpoint to resume from are checked before featurizing, so a
+    bad one is a ValueError naming it at the start, not after hours."""
     from vsgm_bench.agents.features import build_feature_cache, node_dims, prior_graph_data
+    from vsgm_bench.agents.perception import perception_source
+    from vsgm_bench.tasks.demos import DemoDataset
 
     settings = config.feature_settings()
+    channels = perception_source(settings.perception).channels
+    for folder in (data, valid):
+        if folder is not None:
+            DemoDataset(folder, obs_keys=sorted(channels), masks=False).check()
+    resume_checkpoint(out, config)
     sets = []
     for folder in (data, valid):
         if folder is None:

@@ -37,6 +37,7 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -64,6 +65,10 @@ FRAME_KEYS = (
     "held",
 )
 """Observation keys stored per frame, in ``obs/``."""
+STEP_ARRAYS = {"actions": "actions/action", "high_idx": "plan/high_idx", "target_class": "plan/target_class"}
+"""Item key -> the per-step integer array of a trajectory's group it is read from."""
+REGENERATE = "rerun the `vsgm-bench generate` that made the folder to record it again"
+"""What to do about a missing trajectory file (after deleting a damaged one)."""
 
 
 def trajectory_name(episode_id: int) -> str:
@@ -86,6 +91,31 @@ def depth_to_stored(depth: np.ndarray) -> np.ndarray:
     return stored
 
 
+def _open(path: Path) -> h5py.File:
+    """``path`` opened for reading; ValueError naming it when it is missing, empty or not a whole
+    HDF5 file (truncated, garbage)."""
+    if not path.is_file():
+        raise ValueError(f"{path} is listed in {INDEX_NAME} but does not exist; {REGENERATE}")
+    if path.stat().st_size == 0:
+        raise ValueError(f"{path} is empty; delete it and {REGENERATE}")
+    try:
+        return h5py.File(path, "r")
+    except OSError as err:
+        raise ValueError(f"{path} is not a readable HDF5 file ({err}); delete it and {REGENERATE}") from err
+
+
+@contextmanager
+def _reading(path: Path) -> Iterator[None]:
+    """Turns an HDF5 read error inside the block (a damaged chunk, a missing array) into a
+    ValueError naming ``path``."""
+    try:
+        yield
+    except KeyError as err:
+        raise ValueError(f"{path} is incomplete ({err.args[0]}); delete it and {REGENERATE}") from err
+    except OSError as err:
+        raise ValueError(f"{path} cannot be read ({err}); delete it and {REGENERATE}") from err
+
+
 class DemoDataset(Dataset):
     """A generated demo folder as a torch ``Dataset`` of trajectories, read lazily from HDF5.
 
@@ -98,7 +128,9 @@ class DemoDataset(Dataset):
 
     Files are opened on first use in each process and never pickled, so the dataset goes to
     ``DataLoader`` workers (fork or spawn) as is. Trajectories differ in length: batch them with
-    ``collate_fn=list`` (or pad). ``steps()`` walks every step's metadata without reading images.
+    ``collate_fn=list`` (or pad). ``steps()`` walks every step's metadata without reading images;
+    ``check()`` opens every file before a long job. A folder or file that cannot be read raises a
+    ValueError naming the file.
 
     Args:
         root: the folder ``vsgm-bench generate`` wrote.
@@ -120,15 +152,23 @@ class DemoDataset(Dataset):
         unknown = [k for k in obs_keys if k not in FRAME_KEYS]
         if unknown:
             raise ValueError(f"unknown observation keys {unknown}; choose from {', '.join(FRAME_KEYS)}")
-        index = json.loads((self.root / INDEX_NAME).read_text())
-        self.env_info: dict[str, Any] = index["env_info"]
-        self.action_names: list[str] = index["action_names"]
-        self.class_names: list[str] = index["class_names"]
-        self.episodes: list[dict[str, Any]] = [
-            e
-            for e in index["episodes"]
-            if (task_types is None or e["task_type"] in task_types) and (e["success"] or not success_only)
-        ]
+        index_path = self.root / INDEX_NAME
+        try:
+            index = json.loads(index_path.read_text())
+            self.env_info: dict[str, Any] = index["env_info"]
+            self.action_names: list[str] = index["action_names"]
+            self.class_names: list[str] = index["class_names"]
+            self.episodes: list[dict[str, Any]] = [
+                e
+                for e in index["episodes"]
+                if (task_types is None or e["task_type"] in task_types) and (e["success"] or not success_only)
+            ]
+        except (json.JSONDecodeError, UnicodeDecodeError) as err:
+            raise ValueError(f"{index_path} is not valid JSON ({err})") from err
+        except KeyError as err:
+            raise ValueError(f"{index_path} is not a demo index (no {err.args[0]!r} entry)") from err
+        except TypeError as err:
+            raise ValueError(f"{index_path} is not a demo index ({err})") from err
         self.obs_keys = tuple(obs_keys)
         self.masks = masks
         self._files: dict[str, h5py.File] = {}
@@ -146,8 +186,30 @@ class DemoDataset(Dataset):
             self._files, self._pid = {}, os.getpid()
         name = self.episodes[i]["file"]
         if name not in self._files:
-            self._files[name] = h5py.File(self.root / name, "r")
-        return self._files[name][trajectory_name(self.episodes[i]["episode_id"])]
+            self._files[name] = _open(self.root / name)
+        with _reading(self.root / name):
+            return self._files[name][trajectory_name(self.episodes[i]["episode_id"])]
+
+    def _arrays(self) -> list[str]:
+        """The arrays of a trajectory's group that items are read from."""
+        return [
+            *(f"obs/{key}" for key in self.obs_keys),
+            *STEP_ARRAYS.values(),
+            "success",
+            *(["actions/mask"] if self.masks else []),
+        ]
+
+    def check(self) -> None:
+        """Opens every listed trajectory file and checks that it holds the arrays items are read
+        from, reading no data (cheap: run it before a long job); ValueError naming the first file
+        that is missing, empty, not HDF5 or incomplete. Each file is closed again."""
+        for entry in self.episodes:
+            path = self.root / entry["file"]
+            with _open(path) as file, _reading(path):
+                group = file[trajectory_name(entry["episode_id"])]
+                missing = [name for name in self._arrays() if name not in group]
+                if missing:
+                    raise ValueError(f"{path} is incomplete (no {', '.join(missing)}); delete it and {REGENERATE}")
 
     def __getitem__(self, i: int) -> dict[str, Any]:
         entry = self.episodes[i]
@@ -159,18 +221,15 @@ class DemoDataset(Dataset):
             "goal": entry["goal"],
             "instructions": list(entry["instructions"]),
         }
-        for key in self.obs_keys:
-            values = group[f"obs/{key}"][()]
-            item[key] = torch.from_numpy(depth_to_metres(values) if key == "depth" else values)
-        for key, name in (
-            ("actions", "actions/action"),
-            ("high_idx", "plan/high_idx"),
-            ("target_class", "plan/target_class"),
-        ):
-            item[key] = torch.from_numpy(group[name][()].astype(np.int64))
-        item["success"] = torch.from_numpy(group["success"][()])
-        if self.masks:
-            item["masks"] = torch.from_numpy(group["actions/mask"][()])
+        with _reading(self.root / entry["file"]):
+            for key in self.obs_keys:
+                values = group[f"obs/{key}"][()]
+                item[key] = torch.from_numpy(depth_to_metres(values) if key == "depth" else values)
+            for key, name in STEP_ARRAYS.items():
+                item[key] = torch.from_numpy(group[name][()].astype(np.int64))
+            item["success"] = torch.from_numpy(group["success"][()])
+            if self.masks:
+                item["masks"] = torch.from_numpy(group["actions/mask"][()])
         return item
 
     def steps(self) -> Iterator[dict[str, Any]]:
@@ -178,9 +237,8 @@ class DemoDataset(Dataset):
         target class, success), reading only the small arrays of each file, never the images."""
         for i, entry in enumerate(self.episodes):
             group = self.trajectory(i)
-            actions, high, target, success = (
-                group[n][()] for n in ("actions/action", "plan/high_idx", "plan/target_class", "success")
-            )
+            with _reading(self.root / entry["file"]):
+                actions, high, target, success = (group[n][()] for n in (*STEP_ARRAYS.values(), "success"))
             for step, (action, high_idx, target_class) in enumerate(zip(actions, high, target)):
                 yield {
                     "trajectory": i,
