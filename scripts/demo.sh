@@ -7,5 +7,6 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 export OMP_NUM_THREADS=1
 OUT=${OUT:-runs/demo}
+# --overwrite: the demo starts afresh each time, with whichever AGENT (7 episodes, a minute or two).
 .venv/bin/vsgm-bench run --agent "${AGENT:-vsgm}" --tasks all --split valid_seen --episodes 1 \
-    --workers "${WORKERS:-2}" --out "$OUT" --replay "$OUT/replays"
+    --workers "${WORKERS:-2}" --out "$OUT" --replay "$OUT/replays" --overwrite

@@ -433,8 +433,15 @@ def run(
         "(eval_task.py exactly: the 10th failed action is not in t, an episode whose first action is Stop "
         "is dropped). docs/TASKS.md, 'The evaluator'.",
     ),
+    overwrite: bool = typer.Option(
+        False,
+        "--overwrite",
+        help="Replace the run in --out (its records, results and replays) instead of resuming it or "
+        "refusing a command with other settings.",
+    ),
 ) -> None:
-    """Evaluates an agent on a split's fixed episodes; writes results.json and episodes.csv."""
+    """Evaluates an agent on a split's fixed episodes; writes results.json and episodes.csv. Resumes
+    the interrupted run of the same command in --out, skipping the episodes already done."""
     from tqdm import tqdm
 
     from vsgm_bench.metrics import aggregate
@@ -442,9 +449,11 @@ def run(
         EPISODES_NAME,
         RESULTS_NAME,
         RayAddressError,
+        RunFolderError,
+        RunSettings,
         check_ray_address,
-        run_jobs,
-        select_jobs,
+        run_in_folder,
+        start_run,
         table,
         write_results,
     )
@@ -463,42 +472,41 @@ def run(
     if replay is not None:
         _writable_dir(replay)
     configure_threads()
-    jobs = select_jobs(
-        chosen,
-        split,
-        episodes,
+    settings = RunSettings.create(
         agent,
         str(checkpoint) if checkpoint else None,
+        split,
+        chosen,
+        episodes,
         subgoals,
-        replay_dir=str(replay) if replay is not None else None,
-        accounting=chosen_accounting,
+        str(replay) if replay is not None else None,
+        chosen_accounting,
     )
-    done = []
-    with tqdm(total=len(jobs), desc=f"{agent} on {split}", unit="episode") as bar:
+    try:
+        jobs, finished = start_run(out, settings, overwrite)
+    except RunFolderError as err:
+        fail(str(err))
+    if finished:
+        typer.echo(f"resuming the run in {out}: {len(finished)} of {len(jobs)} episodes already done")
+    done = [result.episode for result in finished.values()]
+    with tqdm(total=len(jobs), initial=len(done), desc=f"{agent} on {split}", unit="episode") as bar:
+
+        def show_scores():
+            so_far = aggregate(done)
+            bar.set_postfix(SR=f"{so_far['sr']:.2f}", GC=f"{so_far['gc']:.2f}")
 
         def progress(result):
             done.append(result)
             bar.update()
-            so_far = aggregate(done)
-            bar.set_postfix(SR=f"{so_far['sr']:.2f}", GC=f"{so_far['gc']:.2f}")
+            show_scores()
 
+        if done:
+            show_scores()
         try:
-            results = run_jobs(jobs, workers, progress, ray_address=ray)
+            results = run_in_folder(out, jobs, finished, workers, progress, ray_address=ray)
         except RayAddressError as err:
             fail(str(err))
-    config = {
-        "agent": agent,
-        "checkpoint": str(checkpoint) if checkpoint else None,
-        "split": split,
-        "tasks": chosen,
-        "episodes_per_type": episodes,
-        "workers": workers,
-        "subgoals": subgoals,
-        "replay": str(replay) if replay is not None else None,
-        "ray": ray,
-        "accounting": chosen_accounting.value,
-    }
-    report = write_results(out, config, results)
+    report = write_results(out, settings.config(workers, ray), results)
     typer.echo(table(report))
     typer.echo(f"wrote {out / RESULTS_NAME} and {out / EPISODES_NAME}")
     if replay is not None:

@@ -26,6 +26,7 @@ when it provides them) in the middle, and language, logs and progress at the bot
 from __future__ import annotations
 
 import colorsys
+import contextlib
 import re
 from pathlib import Path
 from typing import Any
@@ -36,6 +37,7 @@ import rerun.blueprint as rrb
 
 from vsgm_bench.agents.base import AgentDebug
 from vsgm_bench.envs.actions import Action
+from vsgm_bench.files import atomic_path
 
 APPLICATION_ID = "vsgm-bench"
 TIMELINE = "step"
@@ -134,6 +136,10 @@ class EpisodeRecorder:
     """Writes one episode to ``path`` as a Rerun recording (see the module docstring for what is
     logged where). Use as a context manager, or call ``close()``: closing writes the file's footer.
 
+    The recording goes to a temp file (``vsgm_bench.files.atomic_path``) that ``close()`` renames
+    to ``path``: a file of that name is always a whole recording. A ``with`` block that raises
+    removes the temp file; a writer killed outright leaves it (``files.temp_pattern`` finds it).
+
     Args:
         path: the ``.rrd`` file to write (its folder must exist).
         episode_name: the recording's id and name in the viewer.
@@ -160,7 +166,8 @@ class EpisodeRecorder:
         self.room_size: tuple[float, float] | None = None
         self.rec = rr.RecordingStream(APPLICATION_ID, recording_id=episode_name)
         self.rec.set_log_time_enabled(False)
-        self.rec.save(self.path)
+        self._file = contextlib.ExitStack()
+        self.rec.save(self._file.enter_context(atomic_path(self.path)))
         self.rec.send_recording_name(episode_name)
         self._log_static()
 
@@ -168,7 +175,11 @@ class EpisodeRecorder:
         return self
 
     def __exit__(self, *exc) -> None:
-        self.close()
+        if exc[0] is None:
+            self.close()
+        else:
+            self.rec.disconnect()
+            self._file.__exit__(*exc)
 
     # ------------------------------------------------------------------ the evaluation loop's calls
     def log_reset(self, obs: dict[str, Any], info: dict[str, Any]) -> None:
@@ -195,6 +206,7 @@ class EpisodeRecorder:
         if not self.blueprint_sent:
             self._send_blueprint({})
         self.rec.disconnect()
+        self._file.close()
 
     # ------------------------------------------------------------------ what is logged
     def _set_step(self, step: int) -> None:

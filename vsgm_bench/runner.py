@@ -10,29 +10,45 @@ listening on 127.0.0.1. ``accounting`` (``metrics.Accounting``) is how each epis
 counted: the benchmark's by default, or ALFRED's exact one, whose dropped episodes leave the
 aggregates. Outputs: ``results.json`` (config, versions, per-episode rows, aggregates),
 ``episodes.csv`` and the paper-style table, written atomically.
+
+A run's folder is resumable as ``vsgm-bench generate``'s (``vsgm_bench.datasets``): ``run.json``
+holds the settings that define the jobs and their results (``RunSettings``), and each finished
+job is recorded at once, atomically (``vsgm_bench.files``), as ``jobs/{episode index}.json``; the
+records are the run's state. ``start_run`` refuses a folder that holds a run of other settings
+(unless told to overwrite it), removes the previous results files (so that none is left looking
+current) and the temp files of writers killed mid-write, and returns the jobs already done;
+``run_in_folder`` runs the rest and records each as it ends. A kill at any moment loses at most
+the jobs in flight, and a rerun ends with the files of an uninterrupted run. Replays are written
+atomically too (``EpisodeRecorder``).
 """
 
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 import ipaddress
+import json
 import logging
 import os
 import platform
 import socket
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from functools import lru_cache
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
-from vsgm_bench.files import write_json, write_text
+from vsgm_bench.files import temp_pattern, write_json, write_text
 from vsgm_bench.metrics import Accounting, EpisodeResult, SubgoalResult, aggregate_by_type, aggregate_subgoals
 from vsgm_bench.workers import init_process, map_in_processes
 
 RESULTS_NAME = "results.json"
 EPISODES_NAME = "episodes.csv"
+RUN_NAME = "run.json"
+"""A run folder's ``RunSettings``."""
+JOBS_DIR = "jobs"
+"""A run folder's sub-folder of job records, one ``{episode index}.json`` per finished job."""
 SUBGOAL_COLUMNS = (
     "GotoLocation",
     "PickupObject",
@@ -71,6 +87,14 @@ class JobResult(NamedTuple):
     episode: EpisodeResult
     subgoals: list[SubgoalResult]
 
+    def to_dict(self) -> dict[str, Any]:
+        """The job's record (``jobs/{episode index}.json``)."""
+        return {"episode": self.episode.to_dict(), "subgoals": [s.to_dict() for s in self.subgoals]}
+
+    @classmethod
+    def from_dict(cls, record: dict[str, Any]) -> JobResult:
+        return cls(EpisodeResult.from_dict(record["episode"]), [SubgoalResult.from_dict(s) for s in record["subgoals"]])
+
 
 def select_jobs(
     task_types: list[str],
@@ -90,6 +114,118 @@ def select_jobs(
         Job(split, index, episodes[index].id, agent, checkpoint, subgoals, replay_dir, Accounting(accounting))
         for index in select_episodes(split, task_types, per_type)
     ]
+
+
+def checkpoint_sha256(agent: str, checkpoint: str | None) -> str | None:
+    """The SHA-256 of the checkpoint file ``agent`` acts with: ``checkpoint``, else the one shipped
+    for a learned agent; None for an agent that has none."""
+    if checkpoint is None:
+        from vsgm_bench.agents.base import LEARNED_AGENTS
+
+        if agent not in LEARNED_AGENTS:
+            return None
+        from vsgm_bench.agents.learned import shipped_checkpoint
+
+        path = shipped_checkpoint(agent)
+        if path is None:
+            return None
+    else:
+        path = Path(checkpoint)
+    digest = hashlib.sha256()
+    with path.open("rb") as file:
+        for block in iter(lambda: file.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    """What defines a run's jobs and results, kept in its folder's ``run.json``: a rerun into the
+    folder must have the same. ``--workers`` and ``--ray`` are not among them (the results do not
+    depend on them); the checkpoint's content and the package versions are."""
+
+    agent: str
+    checkpoint: str | None
+    split: str
+    tasks: tuple[str, ...]
+    """ALFRED task-type names, in order."""
+    episodes_per_type: int | None
+    subgoals: bool
+    replay: str | None
+    """The replay folder (``Job.replay_dir``)."""
+    accounting: Accounting
+    checkpoint_sha256: str | None
+    """``checkpoint_sha256(agent, checkpoint)``: a checkpoint rewritten at its path is another one."""
+    versions: dict[str, str]
+    """``versions()``."""
+
+    @classmethod
+    def create(
+        cls,
+        agent: str,
+        checkpoint: str | None,
+        split: str,
+        tasks: list[str],
+        episodes_per_type: int | None,
+        subgoals: bool,
+        replay: str | None,
+        accounting: Accounting,
+    ) -> RunSettings:
+        """The settings of a run started now: with its checkpoint's digest and this environment's versions."""
+        return cls(
+            agent,
+            checkpoint,
+            split,
+            tuple(tasks),
+            episodes_per_type,
+            subgoals,
+            replay,
+            Accounting(accounting),
+            checkpoint_sha256(agent, checkpoint),
+            versions(),
+        )
+
+    def jobs(self) -> list[Job]:
+        return select_jobs(
+            list(self.tasks),
+            self.split,
+            self.episodes_per_type,
+            self.agent,
+            self.checkpoint,
+            self.subgoals,
+            self.replay,
+            self.accounting,
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """``run.json``'s content."""
+        return asdict(self) | {"tasks": list(self.tasks), "accounting": self.accounting.value}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> RunSettings:
+        """Reads ``to_dict``'s content back; TypeError or ValueError when it is not that."""
+        return cls(**data | {"tasks": tuple(data["tasks"]), "accounting": Accounting(data["accounting"])})
+
+    def config(self, workers: int, ray: str | None) -> dict[str, Any]:
+        """results.json's ``config``: the settings without the versions (results.json has its
+        own), and how this command ran the jobs."""
+        settings = self.to_dict()
+        del settings["versions"]
+        return settings | {"workers": workers, "ray": ray}
+
+    def differences(self, other: RunSettings) -> list[str]:
+        """Each setting (each package's version) where ``other`` differs: ``name this (other: that)``."""
+
+        def flat(settings: RunSettings) -> dict[str, Any]:
+            values = settings.to_dict()
+            return values | {f"{name} version": version for name, version in values.pop("versions").items()}
+
+        mine, theirs = flat(self), flat(other)
+        return [
+            f"{name} {mine.get(name)!r} (this command: {theirs.get(name)!r})"
+            for name in dict.fromkeys([*mine, *theirs])
+            if mine.get(name) != theirs.get(name)
+        ]
 
 
 class _JobRunner:
@@ -141,8 +277,10 @@ def _process_runner() -> _JobRunner:
     return _JobRunner()
 
 
-def _run_in_worker(job: Job) -> JobResult:
-    return _process_runner()(job)
+def _run_in_worker(item: tuple[int, Job]) -> tuple[int, JobResult]:
+    """``item``'s job's result, with its position (workers return them as each one ends)."""
+    position, job = item
+    return position, _process_runner()(job)
 
 
 RAY_LOCAL = "local"
@@ -233,31 +371,37 @@ def _run_in_ray_task(job: Job) -> JobResult:
     return _process_runner()(job)
 
 
-def _run_on_ray(jobs: list[Job], address: str, progress: Callable[[EpisodeResult], None] | None) -> list[JobResult]:
-    """One Ray task per job; ``progress`` as results arrive, the results in job order."""
+def _run_on_ray(jobs: list[Job], address: str) -> Iterator[tuple[int, JobResult]]:
+    """One Ray task per job; (position, result) as results arrive."""
     ray = connect_ray(address)
     try:
         task = ray.remote(num_cpus=1)(_run_in_ray_task)
-        index_of = {task.remote(job): index for index, job in enumerate(jobs)}
-        results: list[JobResult | None] = [None] * len(jobs)
-        pending = list(index_of)
+        position_of = {task.remote(job): position for position, job in enumerate(jobs)}
+        pending = list(position_of)
         while pending:
             ready, pending = ray.wait(pending, num_returns=1)
-            index = index_of[ready[0]]
-            results[index] = ray.get(ready[0])
-            if progress is not None:
-                progress(results[index].episode)
-        return results
+            yield position_of[ready[0]], ray.get(ready[0])
     finally:
         ray.shutdown()
 
 
-def _run_serially(jobs: list[Job]) -> Iterator[JobResult]:
+def _run_serially(jobs: list[Job]) -> Iterator[tuple[int, JobResult]]:
     runner = _JobRunner()
     try:
-        yield from map(runner, jobs)
+        yield from enumerate(map(runner, jobs))
     finally:
         runner.close()
+
+
+def iter_jobs(jobs: list[Job], workers: int = 1, ray_address: str | None = None) -> Iterator[tuple[int, JobResult]]:
+    """Evaluates the jobs, serially, in ``workers`` spawned processes, or as Ray tasks at
+    ``ray_address`` (``"local"`` or a head's ``HOST:PORT``; the cluster's CPUs then set the
+    parallelism and ``workers`` is unused); yields (position in ``jobs``, result) as each job ends."""
+    if ray_address is not None:
+        return _run_on_ray(jobs, ray_address)
+    if workers <= 1:
+        return _run_serially(jobs)
+    return map_in_processes(_run_in_worker, list(enumerate(jobs)), workers, ordered=False)
 
 
 def run_jobs(
@@ -266,17 +410,12 @@ def run_jobs(
     progress: Callable[[EpisodeResult], None] | None = None,
     ray_address: str | None = None,
 ) -> list[JobResult]:
-    """Evaluates the jobs, serially, in ``workers`` spawned processes, or as Ray tasks at
-    ``ray_address`` (``"local"`` or a head's ``HOST:PORT``; the cluster's CPUs then set the
-    parallelism and ``workers`` is unused); results in job order."""
-    if ray_address is not None:
-        return _run_on_ray(jobs, ray_address, progress)
-    outcomes = _run_serially(jobs) if workers <= 1 else map_in_processes(_run_in_worker, jobs, workers)
-    results = []
-    for outcome in outcomes:
-        results.append(outcome)
+    """``iter_jobs``' results in job order; ``progress`` gets each episode's result as it ends."""
+    results: list[JobResult | None] = [None] * len(jobs)
+    for position, result in iter_jobs(jobs, workers, ray_address):
+        results[position] = result
         if progress is not None:
-            progress(outcome.episode)
+            progress(result.episode)
     return results
 
 
@@ -289,7 +428,8 @@ def versions() -> dict[str, str]:
 
 
 def write_results(out: Path, config: dict, results: list[JobResult]) -> dict:
-    """Writes results.json and episodes.csv (a row per episode) atomically; returns the report."""
+    """Writes episodes.csv (a row per episode), then results.json, each atomically: a results.json
+    means that both are complete. Returns the report."""
     episodes = [r.episode for r in results]
     subgoals = [s for r in results for s in r.subgoals]
     rows = [r.to_dict() for r in episodes]
@@ -302,13 +442,143 @@ def write_results(out: Path, config: dict, results: list[JobResult]) -> dict:
         "subgoal_results": [s.to_dict() for s in subgoals],
     }
     out.mkdir(parents=True, exist_ok=True)
-    write_json(out / RESULTS_NAME, report)
     buffer = io.StringIO(newline="")
     writer = csv.DictWriter(buffer, fieldnames=list(rows[0]) if rows else ["episode_name"])
     writer.writeheader()
     writer.writerows(rows)
     write_text(out / EPISODES_NAME, buffer.getvalue())
+    write_json(out / RESULTS_NAME, report)
     return report
+
+
+class RunFolderError(ValueError):
+    """The ``--out`` folder cannot take this run: it holds another run's files, or unreadable ones."""
+
+
+def read_settings(out: Path) -> RunSettings | None:
+    """The settings of the run in ``out``; None when it has no ``run.json``."""
+    path = out / RUN_NAME
+    if not path.exists():
+        return None
+    try:
+        return RunSettings.from_dict(json.loads(path.read_text()))
+    except (TypeError, KeyError, ValueError):
+        raise RunFolderError(f"{path} is not a vsgm-bench run.json; use --overwrite, or another --out") from None
+
+
+def record_path(out: Path, job: Job) -> Path:
+    """Where ``job``'s record is once it has finished."""
+    return out / JOBS_DIR / f"{job.episode_index}.json"
+
+
+def _load_record(path: Path) -> JobResult:
+    try:
+        return JobResult.from_dict(json.loads(path.read_text()))
+    except (TypeError, KeyError, ValueError, AttributeError):
+        raise RunFolderError(f"{path} is not a vsgm-bench job record; use --overwrite, or another --out") from None
+
+
+def read_record(out: Path, job: Job) -> JobResult:
+    """``job``'s recorded result; RunFolderError when the record is not one of this job."""
+    path = record_path(out, job)
+    result = _load_record(path)
+    if result.episode.episode_name != job.episode_name:
+        raise RunFolderError(
+            f"{path} records {result.episode.episode_name}, but episode {job.episode_index} of {job.split} is "
+            f"{job.episode_name} now (its list changed); use --overwrite, or another --out"
+        )
+    return result
+
+
+def _clear_run(out: Path, previous: RunSettings | None) -> None:
+    """Removes a previous run's files: its replays (those its records name), records, results and settings."""
+    from vsgm_bench.replay import replay_file_name
+
+    records = sorted((out / JOBS_DIR).glob("*.json"))
+    if previous is not None and previous.replay is not None:
+        for path in records:
+            try:
+                name = _load_record(path).episode.episode_name
+            except RunFolderError:
+                continue
+            (Path(previous.replay) / replay_file_name(name)).unlink(missing_ok=True)
+    for path in [*records, out / RESULTS_NAME, out / EPISODES_NAME, out / RUN_NAME]:
+        path.unlink(missing_ok=True)
+
+
+def _remove_stale_temp_files(out: Path, jobs: list[Job]) -> None:
+    """What writers killed mid-write left: temp files of the folder's files and of the jobs' replays."""
+    from vsgm_bench.replay import replay_file_name
+
+    patterns = [(out, temp_pattern(name)) for name in (RESULTS_NAME, EPISODES_NAME, RUN_NAME)]
+    patterns.append((out / JOBS_DIR, temp_pattern("*.json")))
+    patterns += [
+        (Path(job.replay_dir), temp_pattern(replay_file_name(job.episode_name))) for job in jobs if job.replay_dir
+    ]
+    for folder, pattern in patterns:
+        for path in folder.glob(pattern):
+            path.unlink(missing_ok=True)
+
+
+def start_run(out: Path, settings: RunSettings, overwrite: bool = False) -> tuple[list[Job], dict[int, JobResult]]:
+    """Prepares ``out`` for the run of ``settings``; returns its jobs and the results of those that
+    an earlier run of the same settings finished, by position in the jobs.
+
+    A folder that holds another run (other settings, or results without ``run.json``) is refused
+    with RunFolderError, naming the difference, unless ``overwrite``: then the previous run's files
+    (records, results, replays) are removed first. The previous results files go in any case (they
+    are rewritten when every job is done), and so do the temp files of writers killed mid-write.
+    """
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        previous = read_settings(out)
+    except RunFolderError:
+        if not overwrite:
+            raise
+        previous = None
+    if overwrite:
+        _clear_run(out, previous)
+    elif previous is None:
+        found = [name for name in (RESULTS_NAME, EPISODES_NAME, JOBS_DIR) if (out / name).exists()]
+        if found:
+            raise RunFolderError(
+                f"{out} holds {', '.join(found)} but no {RUN_NAME} (a run of an earlier vsgm-bench?); "
+                f"use --overwrite to replace them, or another --out"
+            )
+    elif previous != settings:
+        raise RunFolderError(
+            f"{out} holds a run of other settings: {'; '.join(previous.differences(settings))}; "
+            f"use --overwrite to replace it, or another --out"
+        )
+    for name in (RESULTS_NAME, EPISODES_NAME):
+        (out / name).unlink(missing_ok=True)
+    jobs = settings.jobs()
+    (out / JOBS_DIR).mkdir(exist_ok=True)
+    _remove_stale_temp_files(out, jobs)
+    write_json(out / RUN_NAME, settings.to_dict())
+    finished = {position: read_record(out, job) for position, job in enumerate(jobs) if record_path(out, job).exists()}
+    return jobs, finished
+
+
+def run_in_folder(
+    out: Path,
+    jobs: list[Job],
+    finished: dict[int, JobResult],
+    workers: int = 1,
+    progress: Callable[[EpisodeResult], None] | None = None,
+    ray_address: str | None = None,
+) -> list[JobResult]:
+    """Runs the jobs that are not ``finished`` (``start_run``'s) as ``iter_jobs``, recording each
+    one in ``out`` as soon as it ends; returns every job's result, in job order. ``progress`` gets
+    each newly finished episode's result."""
+    results = [finished.get(position) for position in range(len(jobs))]
+    todo = [position for position, result in enumerate(results) if result is None]
+    for k, result in iter_jobs([jobs[position] for position in todo], workers, ray_address):
+        write_json(record_path(out, jobs[todo[k]]), result.to_dict())
+        results[todo[k]] = result
+        if progress is not None:
+            progress(result.episode)
+    return results
 
 
 def table(report: dict) -> str:
