@@ -1,13 +1,16 @@
-"""``vsgm_bench.files``: atomic writes leave the complete file or the old one, never a partial one."""
+"""``vsgm_bench.files``: atomic writes leave the complete file or the old one, never a partial one; a
+folder lock has one holder at a time and is released when its holder dies."""
 
 from __future__ import annotations
 
 import json
 import os
+import subprocess
+import sys
 
 import pytest
 
-from vsgm_bench.files import atomic_path, temp_path, temp_pattern, write_json, write_text
+from vsgm_bench.files import atomic_path, exclusive_lock, temp_path, temp_pattern, write_json, write_text
 
 
 def test_a_write_replaces_the_file_and_leaves_no_temp_file(tmp_path):
@@ -34,3 +37,39 @@ def test_temp_files_are_hidden_per_process_and_found_by_their_pattern(tmp_path):
     tmp.write_text("left by a killed writer")
     assert list(tmp_path.glob(temp_pattern("traj_*.h5"))) == [tmp]
     assert not list(tmp_path.glob(temp_pattern("trajectories.json")))
+
+
+HOLD = "import fcntl, os, sys; fd = os.open(sys.argv[1], os.O_RDONLY); fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)"
+"""Takes the flock of the folder sys.argv[1] (a BlockingIOError when it is held)."""
+
+
+class Held(Exception):
+    """What the tests' locks raise when they are held."""
+
+
+def test_a_lock_is_exclusive_to_one_open_file_and_released_with_the_block(tmp_path):
+    with exclusive_lock(tmp_path, Held(f"{tmp_path} is held")):
+        with pytest.raises(Held, match=f"{tmp_path} is held"), exclusive_lock(tmp_path, Held(f"{tmp_path} is held")):
+            pass
+        other = subprocess.run([sys.executable, "-c", HOLD, str(tmp_path)], capture_output=True, text=True)
+        assert other.returncode != 0 and "BlockingIOError" in other.stderr
+    with exclusive_lock(tmp_path, Held(f"{tmp_path} is held")):
+        pass
+
+
+def test_a_lock_is_released_when_its_holder_is_killed(tmp_path):
+    holder = subprocess.Popen(
+        [sys.executable, "-c", f"{HOLD}; print('held', flush=True); sys.stdin.read()", str(tmp_path)],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert holder.stdout.readline() == "held\n"
+        with pytest.raises(Held), exclusive_lock(tmp_path, Held("held by the other process")):
+            pass
+    finally:
+        holder.kill()
+        holder.wait()
+    with exclusive_lock(tmp_path, Held("still held after its holder was killed")):
+        pass

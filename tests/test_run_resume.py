@@ -1,8 +1,8 @@
 """`vsgm-bench run` is resumable and atomic: each finished episode is recorded at once, a rerun of the
 same command continues where it stopped and ends with the files of an uninterrupted run, another
-command on the folder is refused unless --overwrite, stale results and partial replays never look
-current. The fast tests run the CLI with a stand-in for the episode evaluation; the slow one kills
-the real CLI twice."""
+command on the folder is refused unless --overwrite, a second run on a folder another one is using
+is refused at once, stale results and partial replays never look current. The fast tests run the
+CLI with a stand-in for the episode evaluation; the slow one kills the real CLI twice."""
 
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ import pytest
 from typer.testing import CliRunner
 
 from vsgm_bench.cli import app
-from vsgm_bench.files import temp_path, temp_pattern
+from vsgm_bench.files import exclusive_lock, temp_path, temp_pattern
 from vsgm_bench.metrics import Accounting, EpisodeResult, SubgoalResult
 from vsgm_bench.replay import EpisodeRecorder, recording_error, replay_file_name
 from vsgm_bench.runner import (
@@ -169,6 +169,37 @@ def test_a_folder_with_results_but_no_settings_is_refused_unless_overwrite(tmp_p
     refused = _run(out)
     assert refused.exit_code == 2 and f"holds {RESULTS_NAME}, {EPISODES_NAME} but no {RUN_NAME}" in refused.output
     assert _run(out, "--overwrite").exit_code == 0 and len(evaluation.calls) == JOBS
+
+
+class Held(Exception):
+    """What the tests' own hold of a run folder's lock raises when a run holds it."""
+
+
+def test_a_run_on_a_folder_another_run_is_using_is_refused_at_once(tmp_path, evaluation, monkeypatch):
+    out = tmp_path / "run"
+    assert _run(out).exit_code == 0
+    before = _outputs(out)
+    stale = out / f".{RESULTS_NAME}.99999.tmp"
+    stale.write_bytes(b"the other run's write")
+    with exclusive_lock(out, Held(f"{out} is held")):
+        refused = _run(out, "--overwrite")
+    assert refused.exit_code == 2 and refused.output.strip().splitlines() == [
+        f"error: another vsgm-bench run is using {out}; wait for it to end, or use another --out"
+    ]
+    assert _outputs(out) == before and stale.exists() and len(list((out / JOBS_DIR).iterdir())) == JOBS
+
+    def held_while_evaluating(runner, job):
+        with pytest.raises(Held), exclusive_lock(out, Held(f"{out} is held")):
+            pass
+        return evaluation(job)
+
+    monkeypatch.setattr(_JobRunner, "__call__", held_while_evaluating)
+    evaluation.calls.clear()
+    replaced = _run(out, "--overwrite")
+    assert replaced.exit_code == 0, replaced.output
+    assert len(evaluation.calls) == JOBS and _outputs(out) == before and not stale.exists()
+    with exclusive_lock(out, Held(f"{out} is still held after the run")):
+        pass
 
 
 def _settings(**changes) -> RunSettings:

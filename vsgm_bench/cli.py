@@ -17,6 +17,7 @@ from typer.core import TyperGroup
 
 if TYPE_CHECKING:
     from vsgm_bench.metrics import Accounting
+    from vsgm_bench.runner import RunSettings
 
 
 class _OneLineBadParameters(TyperGroup):
@@ -442,21 +443,7 @@ def run(
 ) -> None:
     """Evaluates an agent on a split's fixed episodes; writes results.json and episodes.csv. Resumes
     the interrupted run of the same command in --out, skipping the episodes already done."""
-    from tqdm import tqdm
-
-    from vsgm_bench.metrics import aggregate
-    from vsgm_bench.runner import (
-        EPISODES_NAME,
-        RESULTS_NAME,
-        RayAddressError,
-        RunFolderError,
-        RunSettings,
-        check_ray_address,
-        run_in_folder,
-        start_run,
-        table,
-        write_results,
-    )
+    from vsgm_bench.runner import RayAddressError, RunFolderError, RunSettings, check_ray_address, run_folder_lock
     from vsgm_bench.runtime import configure_threads
 
     _check_split(split)
@@ -482,14 +469,26 @@ def run(
         str(replay) if replay is not None else None,
         chosen_accounting,
     )
+    out.mkdir(parents=True, exist_ok=True)
     try:
-        jobs, finished = start_run(out, settings, overwrite)
-    except RunFolderError as err:
+        with run_folder_lock(out):
+            _evaluate_in(out, settings, overwrite, workers, ray)
+    except (RunFolderError, RayAddressError) as err:
         fail(str(err))
+
+
+def _evaluate_in(out: Path, settings: RunSettings, overwrite: bool, workers: int, ray: str | None) -> None:
+    """``run``'s work under the folder's lock: resume or start, evaluate, write the results."""
+    from tqdm import tqdm
+
+    from vsgm_bench.metrics import aggregate
+    from vsgm_bench.runner import EPISODES_NAME, RESULTS_NAME, run_in_folder, start_run, table, write_results
+
+    jobs, finished = start_run(out, settings, overwrite)
     if finished:
         typer.echo(f"resuming the run in {out}: {len(finished)} of {len(jobs)} episodes already done")
     done = [result.episode for result in finished.values()]
-    with tqdm(total=len(jobs), initial=len(done), desc=f"{agent} on {split}", unit="episode") as bar:
+    with tqdm(total=len(jobs), initial=len(done), desc=f"{settings.agent} on {settings.split}", unit="episode") as bar:
 
         def show_scores():
             so_far = aggregate(done)
@@ -502,15 +501,12 @@ def run(
 
         if done:
             show_scores()
-        try:
-            results = run_in_folder(out, jobs, finished, workers, progress, ray_address=ray)
-        except RayAddressError as err:
-            fail(str(err))
+        results = run_in_folder(out, jobs, finished, workers, progress, ray_address=ray)
     report = write_results(out, settings.config(workers, ray), results)
     typer.echo(table(report))
     typer.echo(f"wrote {out / RESULTS_NAME} and {out / EPISODES_NAME}")
-    if replay is not None:
-        typer.echo(f"wrote {len(jobs)} replays to {replay} (open one with `vsgm-bench replay FILE.rrd`)")
+    if settings.replay is not None:
+        typer.echo(f"wrote {len(jobs)} replays to {settings.replay} (open one with `vsgm-bench replay FILE.rrd`)")
 
 
 @app.command("report")

@@ -15,17 +15,14 @@ after every trajectory. Killing a run at any moment therefore loses at most the 
 flight, and a rerun skips what is done and ends with the same files as an uninterrupted run:
 recording is deterministic (the same episode gives the same arrays in any process, after any
 other episode) and HDF5 timestamps are off, so the files are byte-identical. A folder lock
-(``flock`` on the folder, released by the kernel when its holder dies) keeps two runs from writing
+(``files.exclusive_lock``, released by the kernel when its holder dies) keeps two runs from writing
 one folder, and spawned workers (``vsgm_bench.workers``) exit when their parent dies instead of
 finishing orphaned work.
 """
 
 from __future__ import annotations
 
-import contextlib
-import fcntl
 import json
-import os
 import time
 from collections.abc import Iterator, Sequence
 from dataclasses import asdict, dataclass
@@ -40,7 +37,7 @@ from vsgm_bench.envs.actions import ACTIONS
 from vsgm_bench.envs.camera import DEPTH_SCALE
 from vsgm_bench.envs.household import MAX_STEPS
 from vsgm_bench.envs.scene_builder import instance_class_names
-from vsgm_bench.files import atomic_path, temp_pattern, write_json
+from vsgm_bench.files import atomic_path, exclusive_lock, temp_pattern, write_json
 from vsgm_bench.tasks.definitions import TASK_TYPES
 from vsgm_bench.tasks.demos import (
     FORMAT_NAME,
@@ -284,20 +281,6 @@ def _make_env(settings: DemoSettings):
 
 
 # ---------------------------------------------------------------------------- the folder
-@contextlib.contextmanager
-def _exclusive(folder: Path) -> Iterator[None]:
-    """Holds an exclusive ``flock`` on the folder; the kernel drops it when the holder dies."""
-    fd = os.open(folder, os.O_RDONLY)
-    try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            raise DemoFolderError(f"another vsgm-bench generate is writing to {folder}") from None
-        yield
-    finally:
-        os.close(fd)
-
-
 def _remove_stale_temp_files(folder: Path) -> None:
     for path in [*folder.glob(temp_pattern(TRAJECTORY_FILES)), *folder.glob(temp_pattern(INDEX_NAME))]:
         path.unlink(missing_ok=True)
@@ -412,7 +395,7 @@ def generate_demos(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    with _exclusive(out):
+    with exclusive_lock(out, DemoFolderError(f"another vsgm-bench generate is writing to {out}")):
         _remove_stale_temp_files(out)
         entries = read_entries(out, settings)
         write_index(out, settings, entries)

@@ -4,13 +4,15 @@ A file is written to a hidden temp file next to its target (``.{name}.{pid}.tmp`
 folder, so the rename stays on one file system; the pid, so that parallel writers never share
 one), fsynced, then ``os.replace``d over the target, and the folder is fsynced so that the new
 name survives a crash too. A write that raises removes its temp file; one killed outright leaves
-it behind, and ``temp_pattern`` finds such stale files. This module imports only the standard
-library, so that every layer (envs, tasks, agents, the app) can use it.
+it behind, and ``temp_pattern`` finds such stale files. ``exclusive_lock`` keeps two writers
+out of one folder, so that neither removes the other's temp files as stale. This module imports
+only the standard library, so that every layer (envs, tasks, agents, the app) can use it.
 """
 
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import json
 import os
 from collections.abc import Iterator
@@ -78,3 +80,28 @@ def write_json(path: str | Path, payload: Any, indent: int | None = 1) -> Path:
     """Writes ``payload`` as JSON (``indent`` spaces per level, a final newline) to ``path``
     atomically; returns ``path``."""
     return write_text(path, json.dumps(payload, indent=indent) + "\n")
+
+
+@contextlib.contextmanager
+def exclusive_lock(path: str | Path, held_error: Exception) -> Iterator[None]:
+    """Holds an exclusive ``flock`` on ``path`` for the block, or raises ``held_error`` at once,
+    without waiting, when another open file description holds it: another process, or another
+    ``exclusive_lock`` of the path in this one.
+
+    The lock belongs to the open file, so the kernel releases it when the block ends and when its
+    holder dies, ``kill -9`` included: a killed writer never leaves the path locked. It is
+    advisory: it keeps out only the writers that take it too.
+
+    Args:
+        path: the file or folder to lock; it must exist.
+        held_error: what to raise when the lock is held (naming the path and its holder's kind).
+    """
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise held_error from None
+        yield
+    finally:
+        os.close(fd)

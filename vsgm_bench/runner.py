@@ -19,7 +19,10 @@ records are the run's state. ``start_run`` refuses a folder that holds a run of 
 current) and the temp files of writers killed mid-write, and returns the jobs already done;
 ``run_in_folder`` runs the rest and records each as it ends. A kill at any moment loses at most
 the jobs in flight, and a rerun ends with the files of an uninterrupted run. Replays are written
-atomically too (``EpisodeRecorder``).
+atomically too (``EpisodeRecorder``). The three run under the folder's lock
+(``run_folder_lock``), so that a second run on the folder is refused at once with RunFolderError
+instead of removing the first one's temp files as stale; the kernel releases the lock when its
+holder dies.
 """
 
 from __future__ import annotations
@@ -34,12 +37,13 @@ import os
 import platform
 import socket
 from collections.abc import Callable, Iterator
+from contextlib import AbstractContextManager
 from dataclasses import asdict, dataclass
 from functools import lru_cache
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from vsgm_bench.files import temp_pattern, write_json, write_text
+from vsgm_bench.files import exclusive_lock, temp_pattern, write_json, write_text
 from vsgm_bench.metrics import Accounting, EpisodeResult, SubgoalResult, aggregate_by_type, aggregate_subgoals
 from vsgm_bench.workers import init_process, map_in_processes
 
@@ -452,7 +456,16 @@ def write_results(out: Path, config: dict, results: list[JobResult]) -> dict:
 
 
 class RunFolderError(ValueError):
-    """The ``--out`` folder cannot take this run: it holds another run's files, or unreadable ones."""
+    """The ``--out`` folder cannot take this run: another run is using it, or it holds another run's
+    files, or unreadable ones."""
+
+
+def run_folder_lock(out: Path) -> AbstractContextManager[None]:
+    """Holds the run folder's lock (the folder must exist) for ``start_run``, ``run_in_folder`` and
+    ``write_results``; RunFolderError at once when another run holds it."""
+    return exclusive_lock(
+        out, RunFolderError(f"another vsgm-bench run is using {out}; wait for it to end, or use another --out")
+    )
 
 
 def read_settings(out: Path) -> RunSettings | None:
@@ -528,6 +541,7 @@ def start_run(out: Path, settings: RunSettings, overwrite: bool = False) -> tupl
     with RunFolderError, naming the difference, unless ``overwrite``: then the previous run's files
     (records, results, replays) are removed first. The previous results files go in any case (they
     are rewritten when every job is done), and so do the temp files of writers killed mid-write.
+    Call it under ``run_folder_lock``.
     """
     out.mkdir(parents=True, exist_ok=True)
     try:
