@@ -125,6 +125,39 @@ def expert_mask(sim: HouseholdSimEnv, object_id: str) -> np.ndarray:
     return sim.instance_segmentation() == sim.world.objects[object_id].instance_id
 
 
+def view_for(sim: HouseholdSimEnv, obj: WorldObject, limit: int | None = MAX_VIEW_CANDIDATES) -> NavState | None:
+    """The nearest (by A* steps, then LookUp/LookDown steps) grid pose from which ``obj`` is seen
+    within reach: the ``limit`` nearest candidate views (all when None) are previewed (privileged
+    renders), and the robot is back at its pose afterwards. None when none of them sees it."""
+    here = sim.nav
+    start = (here.i, here.j, here.heading)
+    scored = []
+    for view in sim.candidate_views(obj):
+        path = shortest_path(sim.layout, start, (view.i, view.j, view.heading))
+        if path is not None:
+            scored.append((len(path) + abs(view.horizon - here.horizon) / HORIZON_STEP, view))
+    scored.sort(key=lambda item: item[0])
+    found = None
+    original = NavState(here.i, here.j, here.heading, here.horizon)
+    for _, view in scored[:limit]:
+        if sim.sees(obj, sim.preview(view)):
+            found = view
+            break
+    sim.preview(original)
+    return found
+
+
+def moves_to(sim: HouseholdSimEnv, view: NavState) -> list[Action]:
+    """The low-level actions from the robot's pose to ``view``: A* on the grid (MoveAhead, RotateLeft,
+    RotateRight), then LookUp/LookDown to its horizon. ValueError when no grid path leads there."""
+    here = sim.nav
+    path = shortest_path(sim.layout, (here.i, here.j, here.heading), (view.i, view.j, view.heading))
+    if path is None:
+        raise ValueError(f"no grid path from {here} to {view}")
+    look = Action.LookDown if here.horizon < view.horizon else Action.LookUp
+    return path + [look] * round(abs(view.horizon - here.horizon) / HORIZON_STEP)
+
+
 @dataclass
 class ExpertStep:
     """One low-level action the expert took."""
@@ -257,37 +290,14 @@ class ExpertRunner:
                 return piece
         return obj
 
-    def _view_for(self, obj: WorldObject) -> NavState | None:
-        """The nearest (by A* steps) grid pose from which ``obj`` is seen within reach."""
-        here = self.sim.nav
-        start = (here.i, here.j, here.heading)
-        scored = []
-        for view in self.sim.candidate_views(obj):
-            path = shortest_path(self.sim.layout, start, (view.i, view.j, view.heading))
-            if path is not None:
-                scored.append((len(path) + abs(view.horizon - here.horizon) / HORIZON_STEP, view))
-        scored.sort(key=lambda item: item[0])
-        found = None
-        original = NavState(here.i, here.j, here.heading, here.horizon)
-        for _, view in scored[:MAX_VIEW_CANDIDATES]:
-            if self.sim.sees(obj, self.sim.preview(view)):
-                found = view
-                break
-        self.sim.preview(original)
-        return found
-
     def goto(self, obj: WorldObject, high_idx: int) -> NavState:
-        view = self._view_for(obj)
+        view = view_for(self.sim, obj)
         if view is None:
             raise ExpertFailed(f"no pose sees {obj.object_id}")
-        here = self.sim.nav
-        for action in shortest_path(self.sim.layout, (here.i, here.j, here.heading), (view.i, view.j, view.heading)):
+        for action in moves_to(self.sim, view):
             info = self._step(action, high_idx)
             if not info["last_action_success"]:
                 raise ExpertFailed(f"navigation failed: {info['error']}")
-        while self.sim.nav.horizon != view.horizon:
-            look = Action.LookDown if self.sim.nav.horizon < view.horizon else Action.LookUp
-            self._step(look, high_idx)
         return view
 
     def interact(self, action: Action, object_id: str, high_idx: int) -> None:
