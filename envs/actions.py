@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from enum import IntEnum
 
 import numpy as np
+from gymnasium import spaces
 
 ACTIONS = (
     "Stop",
@@ -82,19 +83,30 @@ class NavState:
         return self.heading * np.pi / 2
 
 
-def validate_action(action, mask_shape: tuple[int, int]) -> tuple[Action, np.ndarray | None]:
+def action_space(mask_shape: tuple[int, int]) -> spaces.Dict:
+    """The benchmark's action space for a ``mask_shape`` (H, W) head camera: an action id and an
+    interaction mask, ``Dict(action=Discrete(13), mask=MultiBinary((H, W)))``."""
+    return spaces.Dict(action=spaces.Discrete(len(ACTIONS)), mask=spaces.MultiBinary(list(mask_shape)))
+
+
+def validate_action(action, mask_shape: tuple[int, int], batched: bool = False) -> tuple[Action, np.ndarray | None]:
     """Checks a raw action, raising ValueError that names what is wrong.
 
     Accepts ``{"action": int, "mask": (H, W) bool/integer array}``; the mask may be omitted or None
-    for non-interactive actions. Returns the action and the mask as a bool array.
+    for non-interactive actions. With ``batched``, each of the two may also come as a batch of one,
+    the layout of ManiSkill's batched ``action_space`` for one sub-scene: an id of shape (1,), a mask
+    of shape (1, H, W). Returns the action and the mask as an (H, W) bool array.
     """
     if not isinstance(action, dict) or "action" not in action:
         raise ValueError(f"action must be a dict with keys 'action' and 'mask', got {type(action).__name__}")
     raw_id = _as_array(action["action"])
+    if batched and raw_id is not None and raw_id.shape == (1,):
+        raw_id = raw_id[0]
     # dtype kinds, not np.integer: numpy counts timedelta64 as an integer type.
     if raw_id is None or raw_id.shape != () or raw_id.dtype.kind not in "iu":
+        batch = " (or a batch of one, shape (1,))" if batched else ""
         raise ValueError(
-            f"action['action'] must be an integer id in [0, {len(ACTIONS)}), got {_describe(action['action'])}"
+            f"action['action'] must be an integer id in [0, {len(ACTIONS)}){batch}, got {_describe(action['action'])}"
         )
     if not 0 <= int(raw_id) < len(ACTIONS):
         raise ValueError(f"unknown action id {int(raw_id)}; valid ids are 0..{len(ACTIONS) - 1} ({', '.join(ACTIONS)})")
@@ -102,7 +114,7 @@ def validate_action(action, mask_shape: tuple[int, int]) -> tuple[Action, np.nda
     mask = action.get("mask")
     if mask is None:
         if act.interactive:
-            raise ValueError(f"{act.name} needs an interaction mask of shape {mask_shape}")
+            raise ValueError(f"{act.name} needs an interaction mask of shape {tuple(mask_shape)}")
         return act, None
     raw_mask, mask = mask, _as_array(mask)
     if mask is None:
@@ -110,8 +122,11 @@ def validate_action(action, mask_shape: tuple[int, int]) -> tuple[Action, np.nda
             f"mask must be a {tuple(mask_shape)} bool or integer 0/1 array, got {_describe(raw_mask)}"
             " (not convertible to a numpy array)"
         )
+    if batched and mask.shape == (1, *mask_shape):
+        mask = mask[0]
     if mask.shape != tuple(mask_shape):
-        raise ValueError(f"mask has shape {mask.shape}, expected {tuple(mask_shape)}")
+        batch = f" (or {(1, *mask_shape)}, a batch of one)" if batched else ""
+        raise ValueError(f"mask has shape {mask.shape}, expected {tuple(mask_shape)}{batch}")
     if np.issubdtype(mask.dtype, np.floating):
         if np.isnan(mask).any():
             raise ValueError("mask contains NaN")

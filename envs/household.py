@@ -20,26 +20,29 @@ Two layers, one direction of data:
 from __future__ import annotations
 
 import math
+import operator
+from collections.abc import Mapping
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 import torch
 from gymnasium import spaces
+from gymnasium.vector.utils import batch_space
 from mani_skill.envs.sapien_env import BaseEnv
 from mani_skill.sensors.camera import CameraConfig
-from mani_skill.utils import sapien_utils
+from mani_skill.utils import common, sapien_utils
 from mani_skill.utils.registration import register_env
 from mani_skill.utils.structs.types import SimConfig
 
 from vsgm_bench.envs import robot as _robot  # noqa: F401  (registers the agent)
 from vsgm_bench.envs.actions import (
-    ACTIONS,
     HEADINGS,
     HORIZON_STEP,
     INTERACTION_DISTANCE,
     Action,
     NavState,
+    action_space,
     rank_instances,
     validate_action,
 )
@@ -51,7 +54,7 @@ from vsgm_bench.envs.camera import (
     head_camera_config,
     mask_centroid_point,
 )
-from vsgm_bench.envs.catalog import STATE_FLAGS, load_catalog
+from vsgm_bench.envs.catalog import STATE_FLAGS, Catalog, load_catalog
 from vsgm_bench.envs.floor_plans import WALL_HEIGHT, FloorPlan, load_floor_plan, room_type_of
 from vsgm_bench.envs.robot import EYE_HEIGHT, HORIZON_LIMITS, HouseholdRobot
 from vsgm_bench.envs.scene_builder import MAX_INSTANCES, HouseholdSceneBuilder, instance_class_names
@@ -84,7 +87,10 @@ class HouseholdSimEnv(BaseEnv):
 
     The ManiSkill layer, for ManiSkill users (batched torch observations, one sub-scene); most users
     want its numpy face ``HouseholdEnv`` (``VSGM-Household-v0``) or a task env. Tasks and the expert
-    read and change object states through ``world``.
+    read and change object states through ``world``. Its action is the benchmark's
+    (``single_action_space``; ``action_space`` is ManiSkill's batched layout of it, and ``step`` takes
+    either), and ``get_state_dict`` holds the whole episode, the world's state with the physics
+    (docs/WORLD.md).
 
     Args:
         floor_plan: AI2-THOR-style floor plan number (1-30, 201-230, 301-330, 401-430).
@@ -102,6 +108,8 @@ class HouseholdSimEnv(BaseEnv):
         self, *args, floor_plan: int = 1, width: int = 300, height: int = 300, render_size: int = 480, **kwargs
     ):
         room_type_of(floor_plan)
+        if kwargs.get("num_envs", 1) != 1:
+            raise ValueError(f"the household sim has one sub-scene (num_envs=1), got num_envs={kwargs['num_envs']}")
         kwargs.setdefault("obs_mode", "rgb+depth+segmentation")
         missing = [t for t in SIM_TEXTURES if t not in kwargs["obs_mode"].split("+")]
         if missing:
@@ -120,6 +128,13 @@ class HouseholdSimEnv(BaseEnv):
         kwargs.setdefault("sim_backend", "physx_cpu")
         kwargs.setdefault("render_backend", "cpu")
         super().__init__(*args, robot_uids="vsgm_household_robot", **kwargs)
+        # BaseEnv gives the env its agent's action space (the robot's joint targets, which only the
+        # sim sets); what the env takes is ALFRED's action.
+        self.single_action_space = action_space(self.image_size)
+        """The unbatched action: ``Dict(action=Discrete(13), mask=MultiBinary((H, W)))``."""
+        self.action_space = batch_space(self.single_action_space, n=self.num_envs)
+        """The batched action (ManiSkill's layout): an id of shape (1,), a mask of shape (1, H, W).
+        ``step`` takes either."""
 
     @property
     def layout(self) -> FloorPlan:
@@ -197,10 +212,23 @@ class HouseholdSimEnv(BaseEnv):
         self.last_result = ActionResult(True)
 
     def reset(self, seed: int | list[int] | None = None, options: dict | None = None):
-        """ManiSkill's reset (``options``: ``reconfigure``, ``required_objects``), then the world's
-        ``visible`` flags from the first frame."""
+        """ManiSkill's reset (``options``: ``reconfigure``, ``required_objects``, or
+        ``reset_to_env_states`` with a state of ``get_state_dict``), then the world's ``visible``
+        flags from the first frame (a restored state brings its own). ValueError for a seed that is no
+        integer in [0, 2**32) (or a list of one) and for a malformed ``required_objects``."""
+        if isinstance(seed, list | tuple):
+            if len(seed) != self.num_envs:
+                raise ValueError(f"a list of seeds needs one per sub-scene ({self.num_envs}), got {len(seed)}")
+            seed = [as_integer(one, "seed", SEED_LIMIT) for one in seed]
+        elif seed is not None:
+            seed = as_integer(seed, "seed", SEED_LIMIT)
+        if options is not None and not isinstance(options, Mapping):
+            raise ValueError(f"options must be a dict, got {type(options).__name__}")
+        if "required_objects" in (options or {}):
+            check_required_objects(options["required_objects"], self.scene_builder.catalog)
         obs, info = super().reset(seed=seed, options=options)
-        self._update_visibility(obs)
+        if "reset_to_env_states" not in (options or {}):
+            self._update_visibility(obs)
         return obs, info
 
     def _apply_nav(self) -> None:
@@ -217,10 +245,11 @@ class HouseholdSimEnv(BaseEnv):
         return obs, reward, terminated, truncated, info
 
     def _step_action(self, action):
-        """Executes one ALFRED action (a validated ``{"action": Action, "mask": bool array}``)."""
-        act, mask = action["action"], action.get("mask")
-        self.last_result = self._execute(Action(int(act)), mask)
-        steps = SETTLE_STEPS if Action(int(act)).interactive else NAV_SETTLE_STEPS
+        """Executes one ALFRED action, ``{"action": id, "mask": (H, W) bool array}`` or a batch of one
+        (``action_space``); ValueError for a malformed one (``validate_action``), before anything moves."""
+        act, mask = validate_action(action, self.image_size, batched=True)
+        self.last_result = self._execute(act, mask)
+        steps = SETTLE_STEPS if act.interactive else NAV_SETTLE_STEPS
         for _ in range(steps):
             self.scene.step()
         self.world.finish_settling()
@@ -350,10 +379,138 @@ class HouseholdSimEnv(BaseEnv):
         self.nav = NavState(nav.i, nav.j, nav.heading, nav.horizon)
         self._apply_nav()
 
+    # ------------------------------------------------------------------ state
+    def get_state_dict(self):
+        """ManiSkill's state (the scene's physics: poses and velocities of the bodies, joint positions)
+        and the rest of the episode's state, batched (1, D) as ManiSkill's: ``nav``, the robot's grid
+        pose (i, j, heading, horizon), and ``world``, every object's ``HouseholdWorld.state_dict``
+        vector (flags, temperature, parent, held, logs, rest pose, sleep, joint drive). Restoring it
+        (``set_state_dict``, ``reset_to_env_states``) and stepping on equals never having left; see
+        docs/WORLD.md for what it covers and what not."""
+        state = super().get_state_dict()
+        nav = self.nav
+        state["nav"] = torch.tensor([[nav.i, nav.j, nav.heading, nav.horizon]], dtype=torch.float64)
+        state["world"] = {k: torch.from_numpy(v)[None] for k, v in self.world.state_dict().items()}
+        return state
+
+    def set_state_dict(self, state: dict, env_idx: torch.Tensor | None = None):
+        """Restores a ``get_state_dict`` state of this floor plan: the world's object states (and what
+        shows them), then ManiSkill's physics, then sleep for the bodies that slept, the robot's pose
+        (and the held object in its hand), and the frame that the next action's mask refers to."""
+        for key in ("nav", "world"):
+            if key not in state:
+                raise ValueError(
+                    f"the state has no {key!r}: a physics-only state cannot restore the household "
+                    "(use one from this env's get_state_dict)"
+                )
+        nav = np.asarray(common.to_numpy(state["nav"]), dtype=np.float64).reshape(-1)
+        if nav.shape != (4,) or not np.isfinite(nav).all() or (nav[:3] != np.round(nav[:3])).any():
+            raise ValueError(f"state['nav'] must be (i, j, heading, horizon) with integer i, j, heading, got {nav}")
+        if not 0 <= nav[2] < len(HEADINGS):
+            raise ValueError(f"state['nav'] has heading {nav[2]:g}, expected 0..{len(HEADINGS) - 1}")
+        world = {k: np.asarray(common.to_numpy(v), dtype=np.float64).reshape(-1) for k, v in state["world"].items()}
+        now = self.scene.get_sim_state()
+        for group in ("actors", "articulations"):
+            unknown = sorted(set(state.get(group, {})) - set(now.get(group, {})))
+            if unknown:
+                raise ValueError(f"the state's {group} are not this scene's: {', '.join(unknown[:3])} ...")
+        self.world.set_state_dict(world)
+        physics = self._moved_physics(state)
+        joints = physics.pop("articulations")
+        super().set_state_dict(physics, env_idx)
+        for name, value in joints.items():
+            self._set_joints(self.scene.articulations[name], torch.as_tensor(value).reshape(1, -1))
+        self.world.put_back_to_rest(world)
+        self.nav = NavState(int(nav[0]), int(nav[1]), int(nav[2]), float(nav[3]))
+        x, y = self.layout.grid_point(self.nav.i, self.nav.j)
+        self.agent.hold(float(x), float(y), self.nav.yaw, math.radians(self.nav.horizon))
+        self.world.follow_hand(self.agent.hand_pose())
+        self.last_result = ActionResult(True)
+        self._last_obs = self.get_obs()
+
+    def _moved_physics(self, state: dict) -> dict[str, dict[str, torch.Tensor]]:
+        """The actors and articulations of ``state`` whose physics differs from the scene's now. The
+        others are left alone: in PhysX, setting a body to the pose it reads back is no no-op (the
+        pose is kept about the centre of mass, and the round trip moves it in the last bits)."""
+        now = self.scene.get_sim_state()
+        moved = {}
+        for group in ("actors", "articulations"):
+            moved[group] = {
+                name: value
+                for name, value in state.get(group, {}).items()
+                if not torch.equal(torch.as_tensor(value).double().reshape(-1), now[group][name].double().reshape(-1))
+            }
+        return moved
+
+    @staticmethod
+    def _set_joints(articulation, state: torch.Tensor) -> None:
+        """Sets a fixed-root articulation's joints from its ManiSkill state ([root pose, root velocities,
+        qpos, qvel]), leaving the root alone: every articulation here (the robot, the furniture) stands
+        fixed, and a root pose read back and set again would move it in the last bits."""
+        dof = articulation.max_dof
+        articulation.set_qpos(state[:, -2 * dof : -dof].float())
+        articulation.set_qvel(state[:, -dof:].float())
+
+    def set_state(self, state, env_idx: torch.Tensor | None = None):
+        """ManiSkill's flat-vector form of ``set_state_dict`` (the vector of ``get_state``). ManiSkill's
+        own rebuilds only the physics from the vector; this one rebuilds the whole state dict, in the
+        order of this floor plan's ``get_state_dict``, so that the vector restores all of it."""
+        flat = torch.as_tensor(common.to_numpy(state))
+        flat = flat[None] if flat.ndim == 1 else flat
+        template = self.get_state_dict()
+        state_dict, width = _unflatten(template, flat, 0)
+        if flat.shape != (1, width):
+            raise ValueError(f"the state vector has shape {tuple(flat.shape)}; this floor plan's has (1, {width})")
+        self.set_state_dict(state_dict, env_idx)
+
     # ------------------------------------------------------------------ evaluation
     def evaluate(self):
         false = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
         return dict(success=false, fail=false.clone())
+
+
+SEED_LIMIT = 2**32
+"""Seeds are integers in [0, 2**32), as gymnasium's and ManiSkill's generators take them."""
+
+
+def as_integer(raw: Any, name: str, limit: int | None = None) -> int:
+    """``raw`` as an integer >= 0 (and < ``limit``), else ValueError naming ``name``: ints, numpy
+    integers and integer 0-d arrays pass (``operator.index``); bools, floats, strings and None do not."""
+    if isinstance(raw, bool) or "bool" in str(getattr(raw, "dtype", "")):
+        raise ValueError(f"{name} must be an integer, got the bool {raw!r}")
+    try:
+        value = operator.index(raw)
+    except TypeError:
+        raise ValueError(f"{name} must be an integer, got {raw!r} of type {type(raw).__name__}") from None
+    if value < 0 or (limit is not None and value >= limit):
+        bound = f"in [0, {limit})" if limit is not None else ">= 0"
+        raise ValueError(f"{name} must be an integer {bound}, got {value}")
+    return value
+
+
+def check_required_objects(required: Any, catalog: Catalog) -> None:
+    """The ``required_objects`` reset option: catalog object class -> integer count >= 0, else ValueError."""
+    if not isinstance(required, Mapping):
+        raise ValueError(f"required_objects must be a dict of class -> count, got {type(required).__name__}")
+    known = set(catalog.names("object"))
+    for cls_name, count in required.items():
+        if cls_name not in known:
+            raise ValueError(f"required_objects names {cls_name!r}, which is no object class of the catalog")
+        as_integer(count, f"required_objects[{cls_name!r}]")
+
+
+def _unflatten(template: dict, flat: torch.Tensor, start: int) -> tuple[dict, int]:
+    """The inverse of ManiSkill's ``flatten_state_dict`` for a state dict laid out as ``template``:
+    the dict of column blocks of ``flat`` from column ``start``, and the column after the last."""
+    out = {}
+    for key, value in template.items():
+        if isinstance(value, dict):
+            out[key], start = _unflatten(value, flat, start)
+            continue
+        width = value.shape[-1] if value.ndim > 1 else 1
+        out[key] = flat[:, start : start + width]
+        start += width
+    return out, start
 
 
 def _observation_space(mode: str, height: int, width: int, num_classes: int) -> spaces.Dict:
@@ -417,7 +574,7 @@ class HouseholdEnv(gym.Env):
         self.mask_shape = (height, width)
         self.class_names = instance_class_names()
         self.observation_space = _observation_space(obs_mode, height, width, len(self.class_names))
-        self.action_space = spaces.Dict(action=spaces.Discrete(len(ACTIONS)), mask=spaces.MultiBinary([height, width]))
+        self.action_space = action_space(self.mask_shape)
 
     @property
     def world(self) -> HouseholdWorld:
@@ -431,10 +588,17 @@ class HouseholdEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Starts an episode. ``options``: ``floor_plan`` (rebuilds the room when it changes),
-        ``required_objects`` (class -> minimum count, for task samplers)."""
+        ``required_objects`` (class -> minimum count, for task samplers). ValueError for a seed that is
+        no integer in [0, 2**32) and for malformed options."""
+        if seed is not None:
+            seed = as_integer(seed, "seed", SEED_LIMIT)
         super().reset(seed=seed)
+        if options is not None and not isinstance(options, Mapping):
+            raise ValueError(f"options must be a dict, got {type(options).__name__}")
         options = dict(options or {})
-        if "floor_plan" in options and self.sim.set_floor_plan(int(options.pop("floor_plan"))):
+        if "required_objects" in options:
+            check_required_objects(options["required_objects"], self.world.catalog)
+        if "floor_plan" in options and self.sim.set_floor_plan(as_integer(options.pop("floor_plan"), "floor_plan")):
             options["reconfigure"] = True
         raw, _ = self.sim.reset(seed=seed, options=options)
         return self._observation(raw), self._info()

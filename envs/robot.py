@@ -121,10 +121,18 @@ class HouseholdRobot(BaseAgent):
 
     def teleport(self, x: float, y: float, yaw: float, pitch: float) -> None:
         """Puts the robot exactly at a pose and holds it there (joint targets = pose)."""
-        qpos = torch.tensor([[x, y, yaw, pitch]], dtype=torch.float32, device=self.device)
+        qpos = self._joint_targets(x, y, yaw, pitch)
         self.robot.set_qpos(qpos)
         self.robot.set_qvel(torch.zeros_like(qpos))
         self.set_action(qpos)
+
+    def hold(self, x: float, y: float, yaw: float, pitch: float) -> None:
+        """Sets the joint targets of a pose without moving the joints (a restored state brings their
+        positions, as the physics left them after the last action)."""
+        self.set_action(self._joint_targets(x, y, yaw, pitch))
+
+    def _joint_targets(self, x: float, y: float, yaw: float, pitch: float) -> torch.Tensor:
+        return torch.tensor([[x, y, yaw, pitch]], dtype=torch.float32, device=self.device)
 
     def hand_pose(self) -> sapien.Pose:
         """World pose at which the held object is carried."""

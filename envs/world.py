@@ -12,7 +12,10 @@ the rendering.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from itertools import accumulate
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -34,6 +37,41 @@ SETTLE_STEPS = 25
 FREE_MARGIN = 0.01
 """Clearance of a free spot: its box collides with another object's box when the two are closer
 than this along every axis."""
+
+TEMPERATURES = ("RoomTemp", "Hot", "Cold")
+"""AI2-THOR's object temperatures; a saved object state numbers them in this order."""
+
+POSE_SIZE = 7
+"""A pose in a saved object state: position (3), then quaternion (w, x, y, z)."""
+
+OBJECT_STATE_LAYOUT: tuple[tuple[str, int], ...] = (
+    ("flags", len(STATE_FLAGS)),
+    ("temperature", 1),
+    ("parent", 1),
+    ("active", 1),
+    ("held", 1),
+    ("logs", 3),
+    ("rest_pose", 1 + POSE_SIZE),
+    ("hold_offset", 1 + POSE_SIZE),
+    ("asleep", 1),
+    ("joint", 2),
+)
+"""One object's saved state (``HouseholdWorld.state_dict``), part by part: its ``STATE_FLAGS`` (0/1),
+its temperature (index in ``TEMPERATURES``), its parent receptacle (instance id, 0: none), whether it
+is active, whether it is the held object, whether it is in the world's ``heated``, ``cooled`` and
+``cleaned`` logs, its rest pose and its hold offset (each a presence bit, then the pose), whether its
+body sleeps, and an articulated object's joint value and whether a drive holds the joint there."""
+
+OBJECT_STATE_PARTS: Mapping[str, slice] = MappingProxyType(
+    {
+        name: slice(start - size, start)
+        for (name, size), start in zip(OBJECT_STATE_LAYOUT, accumulate(size for _, size in OBJECT_STATE_LAYOUT))
+    }
+)
+"""Where each part of ``OBJECT_STATE_LAYOUT`` lies in an object's state vector."""
+
+OBJECT_STATE_SIZE = sum(size for _, size in OBJECT_STATE_LAYOUT)
+"""Length of one object's saved state vector."""
 
 
 @dataclass(frozen=True)
@@ -146,6 +184,11 @@ def set_collisions(entity, enabled: bool) -> None:
         shape.set_collision_groups([1, 1, 0, 0] if enabled else [0, 0, 0, 0])
 
 
+def _collides(entity) -> bool:
+    """Whether a rigid actor's collision shapes are on (``set_collisions``)."""
+    return any(shape.get_collision_groups()[0] for shape in _rigid_body(entity).get_collision_shapes())
+
+
 def set_kinematic(entity, kinematic: bool) -> None:
     body = _rigid_body(entity)
     body.kinematic = kinematic
@@ -211,6 +254,116 @@ class HouseholdWorld:
                 set_visible(obj.water, False)
             if obj.articulated:
                 self._close_and_free(obj)
+
+    # ------------------------------------------------------------------ saved state
+    def state_dict(self) -> dict[str, np.ndarray]:
+        """The episode's state of every object, beyond the scene's physics: object id ->
+        (``OBJECT_STATE_SIZE``,) float64 vector laid out as ``OBJECT_STATE_LAYOUT`` (float64 holds
+        the float32 poses and the joint values bit-exactly). ``set_state_dict`` puts it back."""
+        return {object_id: self._object_state(obj) for object_id, obj in self.objects.items()}
+
+    def _object_state(self, obj: WorldObject) -> np.ndarray:
+        part = OBJECT_STATE_PARTS
+        vector = np.zeros(OBJECT_STATE_SIZE)
+        vector[part["flags"]] = [obj.flags[flag] for flag in STATE_FLAGS]
+        vector[part["temperature"]] = TEMPERATURES.index(obj.temperature)
+        vector[part["parent"]] = self.objects[obj.parent].instance_id if obj.parent is not None else 0
+        vector[part["active"]] = obj.active
+        vector[part["held"]] = obj.object_id == self.held
+        vector[part["logs"]] = [obj.object_id in log for log in (self.heated, self.cooled, self.cleaned)]
+        vector[part["rest_pose"]] = _pose_entry(obj.rest_pose)
+        vector[part["hold_offset"]] = _pose_entry(self._held_offsets.get(obj.object_id))
+        vector[part["asleep"]] = self._resting_body(obj) and _rigid_body(obj.entity).is_sleeping
+        if obj.articulated:
+            vector[part["joint"]] = [obj.joint_value, bool(obj.entity.active_joints[0].stiffness[0] > 0)]
+        return vector
+
+    def _resting_body(self, obj: WorldObject) -> bool:
+        """Whether the object is a dynamic body in the scene: a free object, active and not carried."""
+        return not obj.fixed and obj.active and obj.object_id not in self._held_offsets
+
+    def set_state_dict(self, state: Mapping[str, np.ndarray]) -> None:
+        """Puts back every object's state from a ``state_dict`` of this floor plan, and makes the scene
+        show it: stains, glow, lamp lights and running water from the flags; visibility, body type
+        and collisions from whether an object is active and carried; the joint drives that hold
+        what was opened. ValueError when the state's objects are not this world's or a vector is
+        malformed. Poses and velocities are the scene's physics state, to be set after this (which
+        wakes the bodies it touches); then ``put_back_to_rest`` puts back to sleep what slept."""
+        missing, extra = sorted(set(self.objects) - set(state)), sorted(set(state) - set(self.objects))
+        if missing or extra:
+            raise ValueError(
+                f"the saved world state is not of this floor plan: {len(missing)} of its objects are missing "
+                f"({', '.join(missing[:3])}{', ...' if len(missing) > 3 else ''}), {len(extra)} are unknown "
+                f"({', '.join(extra[:3])}{', ...' if len(extra) > 3 else ''})"
+            )
+        vectors = {object_id: _state_vector(object_id, state[object_id]) for object_id in self.objects}
+        by_instance = {obj.instance_id: obj.object_id for obj in self.objects.values()}
+        part = OBJECT_STATE_PARTS
+        held = [object_id for object_id, vector in vectors.items() if vector[part["held"]][0]]
+        if len(held) > 1:
+            raise ValueError(f"the saved world state holds {len(held)} objects at once: {', '.join(held)}")
+        temperatures, parents = {}, {}
+        for object_id, vector in vectors.items():
+            temperatures[object_id] = TEMPERATURES[_index(vector[part["temperature"]][0], len(TEMPERATURES), object_id)]
+            parent = _index(vector[part["parent"]][0], max(by_instance) + 1, object_id)  # ids are 1..n
+            parents[object_id] = by_instance[parent] if parent else None
+        self.held = held[0] if held else None
+        self._held_offsets = {
+            object_id: _pose_of(vector[part["hold_offset"]])
+            for object_id, vector in vectors.items()
+            if vector[part["hold_offset"]][0]
+        }
+        logs = [{object_id for object_id, v in vectors.items() if v[part["logs"]][k]} for k in range(3)]
+        self.heated, self.cooled, self.cleaned = logs
+        for object_id, obj in self.objects.items():
+            vector = vectors[object_id]
+            obj.flags = {flag: bool(value) for flag, value in zip(STATE_FLAGS, vector[part["flags"]])}
+            obj.temperature = temperatures[object_id]
+            obj.parent = parents[object_id]
+            obj.active = bool(vector[part["active"]][0])
+            obj.rest_pose = _pose_of(vector[part["rest_pose"]]) if vector[part["rest_pose"]][0] else None
+            self._show_flags(obj)
+            if obj.articulated:
+                joint_value, driven = vector[part["joint"]]
+                joint = obj.entity.active_joints[0]
+                held_at = float(joint.drive_target[0]) if joint.stiffness[0] > 0 else None
+                # a drive set again wakes the articulation and what rests on it: only what differs
+                if driven and held_at != np.float32(joint_value):
+                    self._hold_joint(obj, float(joint_value))
+                elif not driven and held_at is not None:
+                    self._close_and_free(obj)
+                obj.joint_value = float(joint_value)
+            elif not obj.fixed:
+                carried = object_id in self._held_offsets
+                kinematic = carried or not obj.active
+                collides = obj.active and not carried
+                # switching wakes the body, and new collision groups wake what it touches: only what differs
+                if _rigid_body(obj.entity).kinematic != kinematic:
+                    set_kinematic(obj.entity, kinematic)
+                if _collides(obj.entity) != collides:
+                    set_collisions(obj.entity, collides)
+                set_visible(obj.entity, obj.active)
+
+    def put_back_to_rest(self, state: Mapping[str, np.ndarray]) -> None:
+        """After the physics of ``state`` is set (which wakes the bodies it sets): the bodies that
+        slept when ``state`` was saved sleep again, where the physics state put them (a sleeping body
+        reads back the pose it was given), so that a save/restore round trip moves nothing."""
+        asleep = OBJECT_STATE_PARTS["asleep"]
+        for object_id, obj in self.objects.items():
+            body_asleep = self._resting_body(obj) and _state_vector(object_id, state[object_id])[asleep][0]
+            if body_asleep and not _rigid_body(obj.entity).is_sleeping:
+                _rigid_body(obj.entity).put_to_sleep()
+
+    @staticmethod
+    def _show_flags(obj: WorldObject) -> None:
+        """Makes the scene show an object's flags: its stains, its glow, a lamp's light, a faucet's water."""
+        obj.materials.set_dirty(obj.flags["isDirty"])
+        on = obj.flags["isToggled"]
+        obj.materials.set_lit(on)
+        if obj.light is not None:
+            obj.light.color = list(LAMP_LIGHT) if on else [0.0, 0.0, 0.0]
+        if obj.water is not None:
+            set_visible(obj.water, on)
 
     # ------------------------------------------------------------------ placement
     def park(self, obj: WorldObject, slot: int) -> None:
@@ -542,6 +695,36 @@ class HouseholdWorld:
 
 LAMP_LIGHT = (2.5, 2.3, 1.8)
 """Point-light colour of a switched-on lamp."""
+
+
+def _pose_entry(pose: sapien.Pose | None) -> list[float]:
+    """A pose as a saved state stores it: a presence bit, then position and quaternion (zeros for None)."""
+    if pose is None:
+        return [0.0] * (1 + POSE_SIZE)
+    return [1.0, *pose.p, *pose.q]
+
+
+def _pose_of(entry: np.ndarray) -> sapien.Pose:
+    """The pose of a present ``_pose_entry``."""
+    return sapien.Pose(entry[1:4], entry[4 : 1 + POSE_SIZE])
+
+
+def _state_vector(object_id: str, value) -> np.ndarray:
+    """One object's saved state as a float64 vector; ValueError naming the object when it is malformed."""
+    vector = np.asarray(value, dtype=np.float64)
+    if vector.shape != (OBJECT_STATE_SIZE,) or not np.isfinite(vector).all():
+        raise ValueError(
+            f"the saved state of {object_id} must be {OBJECT_STATE_SIZE} finite numbers "
+            f"(OBJECT_STATE_LAYOUT), got shape {vector.shape}"
+        )
+    return vector
+
+
+def _index(value: float, count: int, object_id: str) -> int:
+    """A saved index in [0, count); ValueError naming the object otherwise."""
+    if value != int(value) or not 0 <= value < count:
+        raise ValueError(f"the saved state of {object_id} has index {value}, expected an integer in [0, {count})")
+    return int(value)
 
 
 def _yaw_quaternion(pose: sapien.Pose) -> list[float]:

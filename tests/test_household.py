@@ -421,6 +421,28 @@ def test_malformed_actions_raise_and_leave_the_env_usable(env, action, message):
     assert info["last_action_success"] and env.observation_space.contains(obs)
 
 
+@pytest.mark.parametrize(
+    "seed, options, message",
+    [
+        (-1, None, r"seed must be an integer in \[0, 4294967296\), got -1"),
+        (1.5, None, "seed must be an integer, got 1.5 of type float"),
+        (True, None, "seed must be an integer, got the bool True"),
+        (0, [1], "options must be a dict, got list"),
+        (0, {"floor_plan": 1.5}, "floor_plan must be an integer, got 1.5"),
+        (0, {"floor_plan": None}, "floor_plan must be an integer, got None"),
+        (0, {"required_objects": {"Nope": 1}}, "'Nope', which is no object class"),
+        (0, {"required_objects": {"Apple": -1}}, r"required_objects\['Apple'\] must be an integer >= 0, got -1"),
+        (0, {"required_objects": [1]}, "required_objects must be a dict of class -> count"),
+    ],
+)
+def test_malformed_resets_raise_and_leave_the_env_usable(env, seed, options, message):
+    start(env, "Bathroom")
+    with pytest.raises(ValueError, match=message):
+        env.reset(seed=seed, options=options)
+    obs, info = env.reset(seed=np.int64(0))
+    assert info["floor_plan"] == ROOMS["Bathroom"] and env.observation_space.contains(obs)
+
+
 # ---------------------------------------------------------------------------------------------- determinism
 
 
