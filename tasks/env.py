@@ -28,7 +28,7 @@ from gymnasium import spaces
 
 from vsgm_bench.envs.actions import HORIZON_STEP, Action, NavState
 from vsgm_bench.envs.floor_plans import SPLITS, UNSEEN, FloorPlan
-from vsgm_bench.envs.household import MAX_STEPS, HouseholdEnv
+from vsgm_bench.envs.household import MAX_STEPS, SEED_LIMIT, HouseholdEnv, as_integer
 from vsgm_bench.envs.placement import DIRTY_PROBABILITY, INSTANCE_PROBABILITIES
 from vsgm_bench.envs.world import HouseholdWorld
 from vsgm_bench.tasks.definitions import TASK_TYPES, TaskParams, TaskType, goal_conditions_met
@@ -385,7 +385,7 @@ class AlfredTaskEnv(gym.Env):
         self.household.close()
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        super().reset(seed=seed)
+        super().reset(seed=None if seed is None else as_integer(seed, "seed", SEED_LIMIT))
         options = dict(options or {})
         self.episode = self._sample() if options.pop("sample", False) else self._choose(options)
         obs, info = self.household.reset(

@@ -116,3 +116,13 @@ def test_integer_episode_options_pick_that_episode(task_env):
 def test_bad_episode_arguments_are_value_errors(episode, message):
     with pytest.raises(ValueError, match=message):
         gym.make("VSGM-PickPlace-v0", episode=episode)
+
+
+@pytest.mark.parametrize(
+    "seed, message",
+    [(-1, r"seed must be an integer in \[0, 4294967296\), got -1"), (1.5, "got 1.5 of type float"), ("a", "got 'a'")],
+)
+def test_bad_task_env_seeds_are_value_errors(task_env, seed, message):
+    with pytest.raises(ValueError, match=message):
+        task_env.reset(seed=seed, options={"episode": 0})
+    task_env.reset(seed=0, options={"episode": 0})
