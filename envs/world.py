@@ -22,14 +22,16 @@ import numpy as np
 import sapien
 
 from vsgm_bench.envs.boxes import boxes_overlap, point_box_distance
-from vsgm_bench.envs.catalog import STATE_FLAGS, Catalog, ObjectClass
+from vsgm_bench.envs.catalog import STATE_FLAGS, Catalog, ObjectClass, Zone
 from vsgm_bench.envs.objects import JOINT_DAMPING, StateMaterials, load_manifest
 
 PARK_Z = -5.0
 """Height at which objects that are not in the episode wait, hidden and without collisions."""
 
-REST_TOLERANCE = 0.003
-"""An object that moved less than this while settling was at rest where it was put."""
+REST_TOLERANCE = 0.01
+"""An object that moved less than this while settling was at rest where it was put: the solver
+nudges a body a few millimetres out of a curved receptacle (a round in a bowl) or a neighbour's
+convex hull, differently from one replay to the next; such a body goes back to its pose."""
 
 SETTLE_STEPS = 25
 """Physics substeps run after an interaction (0.25 s at 100 Hz), so put objects come to rest."""
@@ -72,6 +74,12 @@ OBJECT_STATE_PARTS: Mapping[str, slice] = MappingProxyType(
 
 OBJECT_STATE_SIZE = sum(size for _, size in OBJECT_STATE_LAYOUT)
 """Length of one object's saved state vector."""
+
+SLICE_GAP = 0.005
+"""Space between neighbouring pieces of a sliced object, which lie side by side."""
+
+ZONE_FLOOR_TOLERANCE = 0.01
+"""How far a piece's bottom may be from a zone's floor and still rest on it."""
 
 
 @dataclass(frozen=True)
@@ -167,11 +175,43 @@ class WorldObject:
 
 def box_at(cls_name: str, pose: sapien.Pose) -> np.ndarray:
     """(2, 3) world axis-aligned bounds of a class's closed visuals placed at ``pose``."""
-    low, high = np.asarray(load_manifest()[cls_name]["bounds"])
-    corners = np.array([[x, y, z] for x in (low[0], high[0]) for y in (low[1], high[1]) for z in (low[2], high[2])])
+    return placed_box(np.asarray(load_manifest()[cls_name]["bounds"]), pose)
+
+
+def placed_box(bounds: np.ndarray, pose: sapien.Pose) -> np.ndarray:
+    """(2, 3) world axis-aligned bounds of the (2, 3) local box ``bounds`` placed at ``pose``."""
+    (x0, y0, z0), (x1, y1, z1) = bounds
+    corners = np.array([[x, y, z] for x in (x0, x1) for y in (y0, y1) for z in (z0, z1)])
     matrix = pose.to_transformation_matrix()
     world = corners @ matrix[:3, :3].T + matrix[:3, 3]
     return np.stack([world.min(axis=0), world.max(axis=0)])
+
+
+def zone_walls(cls: ObjectClass, zone: Zone, link_pose: sapien.Pose) -> list[np.ndarray]:
+    """World boxes of the class's own colliding box and cylinder parts that reach into ``zone``
+    above its floor (a basin's side wall, a screen on a stand), with the zone's link at
+    ``link_pose``: a put there would stand in them."""
+    link = next(link for link in cls.links if link.name == zone.link)
+    region = np.array([[*zone.min[:2], zone.min[2] + 1e-3], zone.max])
+    walls = []
+    for part in link.parts:
+        bounds = part_bounds(part)
+        if bounds is None or part.get("collide") is False or part.get("role") == "stain":
+            continue
+        if boxes_overlap(bounds, region):
+            walls.append(placed_box(bounds, link_pose))
+    return walls
+
+
+def part_bounds(part: dict[str, Any]) -> np.ndarray | None:
+    """(2, 3) bounds of a catalog box or cylinder part in its link's frame (None for other shapes)."""
+    size = np.asarray(part["size"], dtype=float)
+    if part["shape"] == "cylinder":
+        size = np.array([2 * size[0], 2 * size[0], size[1]])
+    elif part["shape"] != "box":
+        return None
+    at = np.asarray(part.get("at", (0.0, 0.0, 0.0)), dtype=float)
+    return np.stack([at - size / 2, at + size / 2])
 
 
 def _rigid_body(entity) -> sapien.physx.PhysxRigidBodyComponent:
@@ -446,13 +486,17 @@ class HouseholdWorld:
         below the zone's top. Objects that do not fit (a spatula in a mug) are not put: leaning on
         a rim is an unstable rest that physics resolves differently from run to run. Free means its
         box overlaps no other object's box. Without ``rng`` the candidates are a grid and the one
-        nearest ``near`` wins (a put lands where the robot is looking).
+        nearest ``near`` wins (a put lands where the robot is looking) among those also clear of
+        the receptacle's own walls (``zone_walls``): two zones of the catalog reach into them (a
+        sink basin's side, a TV stand's screen). Sampled start placements keep to the zones as
+        they are, which the listed episodes were drawn from.
         """
         low, high = np.asarray(load_manifest()[obj.cls.name]["bounds"])
         exclude = {obj.object_id} | {o.object_id for o in self.contents(obj.object_id)}
         occupied = self._occupied_boxes(exclude | {receptacle.object_id})
         candidates = []
-        for zmin, zmax, link_pose in self.zones_world(receptacle):
+        for zone, (zmin, zmax, link_pose) in zip(receptacle.cls.receptacle.zones, self.zones_world(receptacle)):
+            walls = zone_walls(receptacle.cls, zone, link_pose) if rng is None else []
             if high[2] - low[2] > zmax[2] - zmin[2]:
                 continue
             for quarter in [int(rng.integers(4))] if rng is not None else [0, 1]:
@@ -473,8 +517,8 @@ class HouseholdWorld:
                 local_q = sapien.Pose(q=[math.cos(quarter * math.pi / 4), 0, 0, math.sin(quarter * math.pi / 4)])
                 for px, py in points:
                     pose = link_pose * sapien.Pose([px, py, zmin[2]]) * local_q
-                    candidates.append(pose)
-        free = [p for p in candidates if not self._collides(obj, p, occupied)]
+                    candidates.append((pose, walls))
+        free = [p for p, walls in candidates if not self._collides(obj, p, occupied + walls)]
         if not free:
             return None
         if near is None:
@@ -492,6 +536,11 @@ class HouseholdWorld:
             return
         for object_id, offset in self._held_offsets.items():
             self.objects[object_id].entity.set_pose(hand * offset)
+
+    def inside(self, receptacle_id: str) -> list[WorldObject]:
+        """Everything in or on a receptacle, containers there included with what they hold: what
+        a microwave heats, a fridge cools and a running faucet rinses (one rule for the three)."""
+        return [item for obj in self.contents(receptacle_id) for item in self._carried(obj)]
 
     def _carried(self, root: WorldObject) -> list[WorldObject]:
         """The object and, recursively, everything in or on it."""
@@ -559,7 +608,7 @@ class HouseholdWorld:
         held_offset = self._held_offsets[held.object_id]
         for obj in carried:
             relative = held_offset.inv() * self._held_offsets[obj.object_id]
-            self.release(obj, pose * relative, obj.parent if obj is not held else receptacle.object_id)
+            self.release(obj, pose * relative, obj.parent if obj is not held else receptacle.object_id, asleep=True)
         held.flags["isPickedUp"] = False
         self.held = None
         self._held_offsets.clear()
@@ -643,7 +692,7 @@ class HouseholdWorld:
         elif name in ("StoveBurner", "Toaster"):
             self._change_temperature(target, "Hot", None)
         elif name == "Faucet" and target.host is not None:
-            for obj in self.contents(target.host):
+            for obj in self.inside(target.host):
                 if "dirtyable" in obj.cls.affordances:
                     obj.flags["isDirty"] = False
                     obj.materials.set_dirty(False)
@@ -656,14 +705,13 @@ class HouseholdWorld:
                     obj.flags["isFilledWithLiquid"] = True
 
     def _change_temperature(self, receptacle: WorldObject, temperature: str, log: set[str] | None) -> None:
-        """Heats or cools everything in a receptacle (and in containers inside it)."""
-        for obj in self.contents(receptacle.object_id):
-            for item in self._carried(obj):
-                item.temperature = temperature
-                if temperature == "Hot" and "cookable" in item.cls.affordances:
-                    item.flags["isCooked"] = True
-                if log is not None:
-                    log.add(item.object_id)
+        """Heats or cools everything ``inside`` a receptacle."""
+        for item in self.inside(receptacle.object_id):
+            item.temperature = temperature
+            if temperature == "Hot" and "cookable" in item.cls.affordances:
+                item.flags["isCooked"] = True
+            if log is not None:
+                log.add(item.object_id)
 
     def slice(self, target: WorldObject) -> ActionResult:
         held = self.objects.get(self.held) if self.held else None
@@ -673,24 +721,69 @@ class HouseholdWorld:
             return ActionResult(False, f"{target.object_id} is not sliceable", target.object_id)
         if target.flags["isSliced"] or not target.pieces:
             return ActionResult(False, f"{target.object_id} is already sliced", target.object_id)
-        origin = target.exact_pose()
-        low, high = np.asarray(load_manifest()[target.cls.name]["bounds"])
-        length = float(high[0] - low[0])
-        count = len(target.pieces)
-        yaw_only = sapien.Pose(q=_yaw_quaternion(origin))
-        for k, piece_id in enumerate(target.pieces):
-            offset = (k - (count - 1) / 2) * max(length / count, 0.03)
-            pose = sapien.Pose(origin.p) * yaw_only * sapien.Pose([offset, 0.0, 0.004])
-            piece = self.objects[piece_id]
-            self.release(piece, pose, target.parent)
-            piece.temperature = target.temperature
+        spots = self._slice_spots(target)
+        supports = self._supports(target)
         target.flags["isSliced"] = True
         target.active = False
         set_visible(target.entity, False)
         set_kinematic(target.entity, True)
         set_collisions(target.entity, False)
         target.entity.set_pose(sapien.Pose([0, 0, PARK_Z - 1]))
+        others = self._occupied_boxes(set(target.pieces))
+        for piece_id, spot in zip(target.pieces, spots):
+            piece = self.objects[piece_id]
+            pose, parent = spot, target.parent
+            if supports and not self._rests_at(piece, spot, supports[0], others):
+                free = ((self.find_free_spot(piece, support, near=spot.p), support) for support in supports)
+                pose, parent = next(((p, s.object_id) for p, s in free if p is not None), (spot, target.parent))
+                others.append(box_at(piece.cls.name, pose))
+            self.release(piece, pose, parent, asleep=True)
+            piece.temperature = target.temperature
         return ActionResult(True, target=target.object_id)
+
+    def _supports(self, obj: WorldObject) -> list[WorldObject]:
+        """The receptacle ``obj`` is in, the one that receptacle is in, and so on outwards."""
+        chain = []
+        while obj.parent is not None:
+            obj = self.objects[obj.parent]
+            chain.append(obj)
+        return chain
+
+    def _slice_spots(self, target: WorldObject) -> list[sapien.Pose]:
+        """Where the pieces of ``target`` should rest: upright and side by side, ``SLICE_GAP``
+        apart, in the grid (columns along the object's x, rows along its y) whose longer side is
+        the shortest (a loaf's slices stand in a row along the loaf, an apple's rounds lie two by
+        two), centred where the object stood, turned like it, on the surface it stood on."""
+        low, high = np.asarray(load_manifest()[target.cls.slices_into[0]]["bounds"])
+        count = len(target.pieces)
+        pitch = (high - low)[:2] + SLICE_GAP
+
+        def grid(columns: int) -> np.ndarray:
+            return np.array([columns, math.ceil(count / columns)])
+
+        columns = min(range(1, count + 1), key=lambda c: float(np.max(grid(c) * pitch)))
+        shape = grid(columns)
+        origin = target.exact_pose()
+        floor = box_at(target.cls.name, origin)[0, 2]
+        frame = sapien.Pose([origin.p[0], origin.p[1], floor], _yaw_quaternion(origin))
+        centre = (low + high) / 2
+        spots = []
+        for k in range(count):
+            x, y = (np.array([k % columns, k // columns]) - (shape - 1) / 2) * pitch - centre[:2]
+            spots.append(frame * sapien.Pose([x, y, -low[2]]))
+        return spots
+
+    def _rests_at(self, obj: WorldObject, pose: sapien.Pose, support: WorldObject, others: list[np.ndarray]) -> bool:
+        """Whether ``obj`` at ``pose`` stands on the floor of a zone of ``support``, inside it, clear
+        of its walls and of the boxes ``others``."""
+        for zone, (zmin, zmax, link_pose) in zip(support.cls.receptacle.zones, self.zones_world(support)):
+            if self._collides(obj, pose, others + zone_walls(support.cls, zone, link_pose)):
+                continue
+            local = box_at(obj.cls.name, link_pose.inv() * pose)
+            on_floor = abs(local[0, 2] - zmin[2]) < ZONE_FLOOR_TOLERANCE
+            if on_floor and np.all(local[0, :2] >= zmin[:2]) and np.all(local[1] <= zmax):
+                return True
+        return False
 
 
 LAMP_LIGHT = (2.5, 2.3, 1.8)

@@ -274,6 +274,14 @@ class TaskType:
 ALL_ROOMS = frozenset(ROOM_NUMBERS)
 """ALFRED's four room types."""
 
+NOT_A_PARENT = frozenset({"Toaster"})
+"""Receptacle classes no type draws as its parent: ALFRED's trajectory generation removes Toaster
+from the receptacle candidates of every type."""
+
+SLICED_OBJECTS = frozenset({"Apple", "Bread", "Lettuce", "Potato", "Tomato"})
+"""The classes sliced variants slice: those of ALFRED's data. Its ``VAL_ACTION_OBJECTS['Sliceable']``
+also names Egg, but AI2-THOR's egg cracks rather than slices, and no ALFRED trajectory has one."""
+
 _PLACED = "an object of the target class is directly in a receptacle of the parent class"
 
 TASK_TYPES: dict[str, TaskType] = {
@@ -287,7 +295,7 @@ TASK_TYPES: dict[str, TaskType] = {
             alfred_sliced=28,
             object_count=1,
             conditions=_simple,
-            sampling=SamplingRules(),
+            sampling=SamplingRules(invalid_parents=NOT_A_PARENT),
             planner_goal=_placed_goal,
             goal_templates=(
                 "Put {a} {obj} {prep} the {recep}.",
@@ -306,7 +314,7 @@ TASK_TYPES: dict[str, TaskType] = {
             alfred_sliced=157,
             object_count=1,
             conditions=_movable,
-            sampling=SamplingRules(movable_receptacles=MOVABLE_RECEPTACLES),
+            sampling=SamplingRules(invalid_parents=NOT_A_PARENT, movable_receptacles=MOVABLE_RECEPTACLES),
             planner_goal=_movable_goal,
             goal_templates=(
                 "Put {a} {mrecep} with {a2} {obj} in it {prep} the {recep}.",
@@ -330,7 +338,7 @@ TASK_TYPES: dict[str, TaskType] = {
             alfred_sliced=22,
             object_count=2,
             conditions=_two,
-            sampling=SamplingRules(invalid_parents=frozenset({"CoffeeMachine", "Toaster"})),
+            sampling=SamplingRules(invalid_parents=NOT_A_PARENT | {"CoffeeMachine"}),
             planner_goal=_two_goal,
             goal_templates=(
                 "Put two {objs} {prep} the {recep}.",
@@ -374,7 +382,7 @@ TASK_TYPES: dict[str, TaskType] = {
             alfred_sliced=351,
             object_count=1,
             conditions=partial(_changed_then_placed, "heated"),
-            sampling=SamplingRules(role="Heatable", invalid_parents=frozenset({"Microwave"})),
+            sampling=SamplingRules(role="Heatable", invalid_parents=NOT_A_PARENT | {"Microwave"}),
             planner_goal=partial(_changed_then_placed_goal, "isHot"),
             goal_templates=(
                 "Put a heated {obj} {prep} the {recep}.",
@@ -398,7 +406,7 @@ TASK_TYPES: dict[str, TaskType] = {
             alfred_sliced=254,
             object_count=1,
             conditions=partial(_changed_then_placed, "cooled"),
-            sampling=SamplingRules(role="Coolable", invalid_parents=frozenset({"Fridge"})),
+            sampling=SamplingRules(role="Coolable", invalid_parents=NOT_A_PARENT | {"Fridge"}),
             planner_goal=partial(_changed_then_placed_goal, "isCool"),
             goal_templates=(
                 "Put a chilled {obj} {prep} the {recep}.",
@@ -422,7 +430,7 @@ TASK_TYPES: dict[str, TaskType] = {
             alfred_sliced=92,
             object_count=1,
             conditions=partial(_changed_then_placed, "cleaned"),
-            sampling=SamplingRules(role="Cleanable", invalid_parents=frozenset({"SinkBasin"})),
+            sampling=SamplingRules(role="Cleanable", invalid_parents=NOT_A_PARENT | {"SinkBasin"}),
             planner_goal=partial(_changed_then_placed_goal, "isClean"),
             goal_templates=(
                 "Put a clean {obj} {prep} the {recep}.",

@@ -28,7 +28,7 @@ from vsgm_bench.tasks.definitions import TASK_TYPES, TaskParams
 from vsgm_bench.tasks.expert import ExpertFailed, ExpertRunner, Subgoal, expert_mask
 from vsgm_bench.tasks.language import Describer
 from vsgm_bench.tasks.planner import PlanningFailed
-from vsgm_bench.tasks.sampler import SampledTask, TaskSampler, accept
+from vsgm_bench.tasks.sampler import SampledTask, TaskSampler, accept, rule_violations
 
 LIST_VERSION = 1
 EPISODES_DIR = "episodes"
@@ -183,6 +183,23 @@ def listed_per_type(path: Path) -> dict[str, int]:
     return _counts(_read(path))
 
 
+def slot_stream(seed: int, split: str, task_type: str, slot: int) -> np.random.Generator:
+    """The random stream of one listed slot (the ``slot``-th episode of a type): each slot has its
+    own, so an interrupted list resumes exactly and a repaired slot draws as a fresh one would."""
+    return np.random.default_rng([seed, SPLITS.index(split), list(TASK_TYPES).index(task_type), slot])
+
+
+def _draw(
+    env, split: str, sampler: TaskSampler, task_type: str, rng: np.random.Generator, slot: int
+) -> tuple[SampledTask, Episode] | None:
+    """One try at a slot: the sampled task and its solved episode, or None."""
+    task = sampler.sample(task_type, rng)
+    if task is None:
+        return None
+    episode = solve_episode(env, split, task, int(rng.integers(2**31)), slot)
+    return None if episode is None else (task, episode)
+
+
 def generate_split(
     split: str,
     per_type: int,
@@ -205,22 +222,20 @@ def generate_split(
         sampler.record(SampledTask(episode.floor_plan, episode.params, episode.required_objects))
     env = gym.make("VSGM-Household-v0").unwrapped
     try:
-        for type_index, task_type in enumerate(TASK_TYPES):
+        for task_type in TASK_TYPES:
             if task_types is not None and task_type not in task_types:
                 continue
             count = sum(e.params.task_type == task_type for e in episodes)
             tries = 0
             rng = None
             while count < per_type and tries < max_tries * per_type:
-                if rng is None:  # one stream per listed slot, so an interrupted run resumes exactly
-                    rng = np.random.default_rng([seed, SPLITS.index(split), type_index, count])
+                if rng is None:
+                    rng = slot_stream(seed, split, task_type, count)
                 tries += 1
-                task = sampler.sample(task_type, rng)
-                if task is None:
+                drawn = _draw(env, split, sampler, task_type, rng, count)
+                if drawn is None:
                     continue
-                episode = solve_episode(env, split, task, int(rng.integers(2**31)), count)
-                if episode is None:
-                    continue
+                task, episode = drawn
                 sampler.record(task)
                 episodes.append(episode)
                 count += 1
@@ -246,6 +261,85 @@ def verify(env, episodes: list[Episode], progress: Callable[[Episode, bool], Non
         if progress is not None:
             progress(episode, solved)
     return failed
+
+
+def replays_cleanly(env, episode: Episode) -> bool:
+    """Whether every listed expert action still succeeds and the replay ends solved."""
+    from vsgm_bench.tasks.definitions import goal_satisfied
+
+    env.reset(
+        seed=episode.seed, options={"floor_plan": episode.floor_plan, "required_objects": episode.required_objects}
+    )
+    for action, target, _ in episode.expert_actions:
+        mask = None if target is None else expert_mask(env.sim, target)
+        if not env.step({"action": action, "mask": mask})[-1]["last_action_success"]:
+            return False
+    return goal_satisfied(env.world, episode.params)
+
+
+@dataclass(frozen=True)
+class Repair:
+    """What ``repair`` did to a list, by episode id."""
+
+    replanned: tuple[str, ...]
+    """Episodes whose expert replay no longer ran cleanly: the same task, planned again."""
+    redrawn: tuple[str, ...]
+    """Episodes whose parameters broke a sampling rule, or whose task the expert no longer solves:
+    their slot drawn again."""
+    unsolved: tuple[str, ...]
+    """Episodes left as they were: their slot found no solved episode in ``max_tries`` draws."""
+
+
+def repair(
+    split: str, progress: Callable[[Episode], None] | None = None, out: Path | None = None, max_tries: int = 40
+) -> Repair:
+    """Brings a split's list up to today's rules, slot by slot, after a change to the sampler's
+    rules (``sampler.rule_violations``) or the world's (an expert replay that no longer runs
+    cleanly, ``replays_cleanly``). A replay that fails is planned again: the same floor plan, seed,
+    parameters and objects, with the expert's new actions, subgoals and instructions. A slot whose
+    episode breaks a rule, or whose task the expert no longer solves, is drawn again from its own
+    stream (``slot_stream``), the sampler counting the episodes listed before it, as a fresh
+    generation would. Every other episode stays byte-identical."""
+    import gymnasium as gym
+
+    path = out or episodes_path(split)
+    data = json.loads(path.read_text())
+    meta = {key: data[key] for key in ("split", "seed", "per_type")}
+    episodes = _read(path)
+    env = gym.make("VSGM-Household-v0").unwrapped
+    replanned, redrawn, unsolved = [], [], []
+    try:
+        for k, episode in enumerate(episodes):
+            slot = int(episode.id.rsplit("/", 1)[1])
+            broken = bool(rule_violations(episode.params))
+            if not broken and replays_cleanly(env, episode):
+                fresh = episode
+            elif not broken and (planned := _replan(env, split, episode, slot)) is not None:
+                fresh = planned
+                replanned.append(episode.id)
+            else:
+                sampler = TaskSampler(split)
+                for earlier in episodes[:k]:
+                    sampler.record(SampledTask(earlier.floor_plan, earlier.params, earlier.required_objects))
+                rng = slot_stream(meta["seed"], split, episode.params.task_type, slot)
+                tries = (_draw(env, split, sampler, episode.params.task_type, rng, slot) for _ in range(max_tries))
+                drawn = next(filter(None, tries), None)
+                fresh = episode if drawn is None else drawn[1]
+                (unsolved if drawn is None else redrawn).append(episode.id)
+            if fresh is not episode:
+                episodes[k] = fresh
+                _write_atomic(path, episodes, meta)
+            if progress is not None:
+                progress(fresh)
+    finally:
+        env.close()
+    return Repair(tuple(replanned), tuple(redrawn), tuple(unsolved))
+
+
+def _replan(env, split: str, episode: Episode, slot: int) -> Episode | None:
+    """The listed task planned again by the expert, or None when it no longer solves it."""
+    task = SampledTask(episode.floor_plan, episode.params, episode.required_objects)
+    return solve_episode(env, split, task, episode.seed, slot)
 
 
 def replay(env, episode: Episode):

@@ -22,7 +22,7 @@ from vsgm_bench.envs.catalog import Catalog, load_catalog
 from vsgm_bench.envs.floor_plans import load_floor_plan, room_type_of, split_floor_plans
 from vsgm_bench.envs.objects import load_manifest
 from vsgm_bench.envs.world import HouseholdWorld
-from vsgm_bench.tasks.definitions import TASK_TYPES, TaskParams, TaskType, goal_conditions_met
+from vsgm_bench.tasks.definitions import SLICED_OBJECTS, TASK_TYPES, TaskParams, TaskType, goal_conditions_met
 
 INJECT_NOISE = 10
 """ALFRED's noise on the inverse-frequency counts."""
@@ -72,7 +72,7 @@ class TaskSampler:
             if cls.kind != "object" or room not in cls.rooms:
                 continue
             if sliced:
-                if "sliceable" not in cls.affordances:
+                if "sliceable" not in cls.affordances or cls.name not in SLICED_OBJECTS:
                     continue
                 target = self.catalog[cls.slices_into[0]]
             else:
@@ -148,6 +148,18 @@ class TaskSampler:
 
     def _present(self, room: str) -> set[str]:
         return {c.name for c in self.catalog if c.kind == "object" and room in c.rooms}
+
+
+def rule_violations(params: TaskParams) -> list[str]:
+    """The sampling rules a listed episode's parameters break (``SamplingRules.invalid_parents``,
+    ``SLICED_OBJECTS``): none for an episode the sampler draws today. Lists made before a rule was
+    adopted are repaired slot by slot (``tasks.episodes.replan``)."""
+    broken = []
+    if params.parent_target in TASK_TYPES[params.task_type].sampling.invalid_parents:
+        broken.append(f"{params.parent_target} is never the parent of {params.task_type}")
+    if params.object_sliced and params.object_target not in SLICED_OBJECTS:
+        broken.append(f"{params.object_target} is never sliced (ALFRED slices {', '.join(sorted(SLICED_OBJECTS))})")
+    return broken
 
 
 def fits(catalog: Catalog, obj: str, receptacle: str) -> bool:

@@ -707,6 +707,37 @@ def episodes_verify(
         env.close()
 
 
+@episodes_app.command("repair")
+def episodes_repair(
+    split: list[str] = typer.Option(["valid_seen"], "--split", help="Splits to repair (repeat)."),
+) -> None:
+    """Brings listed episodes up to today's sampling and world rules, slot by slot: an expert
+    replay that fails is planned again, a slot whose parameters break a rule (or whose task the
+    expert no longer solves) is drawn again; every other episode stays byte-identical.
+    docs/TASKS.md, 'Sampler and fixed episode lists'."""
+    from tqdm import tqdm
+
+    import vsgm_bench  # noqa: F401
+    from vsgm_bench.runtime import configure_threads
+    from vsgm_bench.tasks.episodes import load_episodes, repair
+
+    for name in split:
+        _check_split(name)
+    configure_threads()
+    for name in split:
+        with tqdm(total=len(load_episodes(name)), desc=f"repair {name}", unit="episode") as bar:
+            done = repair(name, progress=lambda e: bar.update())
+        typer.echo(
+            f"{name}: {len(done.replanned)} planned again, {len(done.redrawn)} drawn again, "
+            f"{len(done.unsolved)} left unsolved"
+        )
+        for label, ids in (("planned again", done.replanned), ("drawn again", done.redrawn)):
+            for episode_id in ids:
+                typer.echo(f"  {label}: {episode_id}")
+        if done.unsolved:
+            fail(f"{len(done.unsolved)} {name} episodes could not be repaired: {', '.join(done.unsolved)}")
+
+
 @episodes_app.command("list")
 def episodes_list(split: str = typer.Option("valid_seen")) -> None:
     """Counts a split's listed episodes per task type, sliced or not."""
