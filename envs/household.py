@@ -473,15 +473,21 @@ SEED_LIMIT = 2**32
 """Seeds are integers in [0, 2**32), as gymnasium's and ManiSkill's generators take them."""
 
 
-def as_integer(raw: Any, name: str, limit: int | None = None) -> int:
-    """``raw`` as an integer >= 0 (and < ``limit``), else ValueError naming ``name``: ints, numpy
-    integers and integer 0-d arrays pass (``operator.index``); bools, floats, strings and None do not."""
+def integer_of(raw: Any, name: str, expected: str = "an integer") -> int:
+    """``raw`` as an int, else ValueError "``name`` must be ``expected``, got ...": ints, numpy
+    integers and integer 0-d arrays or tensors pass (``operator.index``); bools (which pass it),
+    floats, strings, None and timedelta64 do not."""
     if isinstance(raw, bool) or "bool" in str(getattr(raw, "dtype", "")):
-        raise ValueError(f"{name} must be an integer, got the bool {raw!r}")
+        raise ValueError(f"{name} must be {expected}, got the bool {raw!r}")
     try:
-        value = operator.index(raw)
+        return operator.index(raw)
     except TypeError:
-        raise ValueError(f"{name} must be an integer, got {raw!r} of type {type(raw).__name__}") from None
+        raise ValueError(f"{name} must be {expected}, got {raw!r} of type {type(raw).__name__}") from None
+
+
+def as_integer(raw: Any, name: str, limit: int | None = None) -> int:
+    """``raw`` as an integer >= 0 (and < ``limit``), else ValueError naming ``name`` (``integer_of``)."""
+    value = integer_of(raw, name)
     if value < 0 or (limit is not None and value >= limit):
         bound = f"in [0, {limit})" if limit is not None else ">= 0"
         raise ValueError(f"{name} must be an integer {bound}, got {value}")

@@ -15,7 +15,6 @@ Each env id has its own small subclass of ``AlfredTaskEnv``, generated from its 
 
 from __future__ import annotations
 
-import operator
 import string
 import textwrap
 from collections.abc import Sequence
@@ -28,7 +27,7 @@ from gymnasium import spaces
 
 from vsgm_bench.envs.actions import HORIZON_STEP, Action, NavState
 from vsgm_bench.envs.floor_plans import SPLITS, UNSEEN, FloorPlan
-from vsgm_bench.envs.household import MAX_STEPS, SEED_LIMIT, HouseholdEnv, as_integer
+from vsgm_bench.envs.household import MAX_STEPS, SEED_LIMIT, HouseholdEnv, as_integer, integer_of
 from vsgm_bench.envs.placement import DIRTY_PROBABILITY, INSTANCE_PROBABILITIES
 from vsgm_bench.envs.world import HouseholdWorld
 from vsgm_bench.tasks.definitions import TASK_TYPES, TaskParams, TaskType, goal_conditions_met
@@ -156,16 +155,8 @@ def subgoal_targets(episode: Episode) -> tuple[SubgoalTarget, ...]:
 
 def episode_index(raw: Any, count: int, name: str) -> int:
     """``raw`` as an index into a selection of ``count`` episodes; ValueError naming ``name`` when it
-    is no integer (``operator.index`` takes ints, numpy integers and integer 0-d arrays or tensors,
-    and refuses floats, None, strings, numpy bools and timedelta64; bools, which pass it, are
-    refused here) or out of range."""
-    expected = f"an integer index in [0, {count})"
-    if isinstance(raw, bool) or "bool" in str(getattr(raw, "dtype", "")):
-        raise ValueError(f"{name} must be {expected}, got the bool {raw!r}")
-    try:
-        index = operator.index(raw)
-    except TypeError:
-        raise ValueError(f"{name} must be {expected}, got {raw!r} of type {type(raw).__name__}") from None
+    is no integer (``integer_of``) or out of range."""
+    index = integer_of(raw, name, f"an integer index in [0, {count})")
     if not 0 <= index < count:
         raise ValueError(f"episode {index} is out of range: the selection has {count} episodes")
     return index

@@ -18,6 +18,7 @@ Results name an episode by ``episode_name``, its listed name (``tasks.episodes.E
 from __future__ import annotations
 
 from collections import defaultdict
+from collections.abc import Callable
 from dataclasses import MISSING, asdict, dataclass, fields
 from enum import StrEnum
 from typing import Any, TypeVar
@@ -207,13 +208,18 @@ class SubgoalResult:
         return _from_row(cls, row)
 
 
+def groups_and_all(results: list[R], key: Callable[[R], str]) -> list[tuple[str, list[R]]]:
+    """The results grouped by ``key``, with all of them as ``"all"``, in the order of the names."""
+    groups: dict[str, list[R]] = defaultdict(list)
+    for result in results:
+        groups[key(result)].append(result)
+        groups["all"].append(result)
+    return sorted(groups.items())
+
+
 def aggregate_subgoals(results: list[SubgoalResult]) -> dict[str, dict[str, float]]:
     """Per subgoal type: SR and PLW SR (Σ plw / Σ expert length), plus ``"all"``; ``prefix_failed``
     counts the evaluations whose expert prefix failed (failures in SR)."""
-    groups: dict[str, list[SubgoalResult]] = defaultdict(list)
-    for result in results:
-        groups[result.kind].append(result)
-        groups["all"].append(result)
     return {
         kind: {
             "evaluations": len(group),
@@ -221,5 +227,5 @@ def aggregate_subgoals(results: list[SubgoalResult]) -> dict[str, dict[str, floa
             "sr": sum(r.success for r in group) / len(group),
             "plw_sr": sum(r.plw for r in group) / max(sum(r.expert_length for r in group), 1),
         }
-        for kind, group in sorted(groups.items())
+        for kind, group in groups_and_all(results, lambda r: r.kind)
     }

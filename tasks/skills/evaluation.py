@@ -9,13 +9,13 @@ empty plan). ``evaluate_skill_agent`` runs an agent on listed episodes of a spli
 
 from __future__ import annotations
 
-from collections import defaultdict
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
 from vsgm_bench.agents.base import Agent, AgentTask, make_agent
 from vsgm_bench.evaluation import agent_task
+from vsgm_bench.metrics import groups_and_all
 from vsgm_bench.tasks.episodes import MIXED_ENV_ID, load_episodes
 from vsgm_bench.tasks.skills.env import EB_RESOLUTION, SkillEnv, make_skill_env
 
@@ -111,10 +111,6 @@ def aggregate_skill_results(results: list[SkillEpisodeResult]) -> dict[str, dict
     """EB-ALFRED's headline figures per task type and over ``"all"``: success rate, mean progress
     (the mean of the episodes' s/ts, as EB averages ``task_progress``), mean invalid actions and
     mean skills per episode."""
-    groups: dict[str, list[SkillEpisodeResult]] = defaultdict(list)
-    for result in results:
-        groups[result.task_type].append(result)
-        groups["all"].append(result)
     return {
         kind: {
             "episodes": len(group),
@@ -123,5 +119,5 @@ def aggregate_skill_results(results: list[SkillEpisodeResult]) -> dict[str, dict
             "invalid_actions": sum(r.invalid_actions for r in group) / len(group),
             "steps": sum(r.steps for r in group) / len(group),
         }
-        for kind, group in sorted(groups.items())
+        for kind, group in groups_and_all(results, lambda r: r.task_type)
     }
