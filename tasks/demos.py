@@ -7,8 +7,10 @@ it through ``DemoDataset``. A dataset is a folder in ManiSkill's trajectory conv
     OUT/trajectories.json   env_info {env_id, env_kwargs, max_episode_steps}, source_type, source_desc,
                             format, action_names, class_names, and episodes: per trajectory episode_id,
                             episode_seed, reset_kwargs, control_mode, elapsed_steps, success, info (last
-                            step), file, and the language (goal, instructions) and ALFRED-style plan
-                            (plan.high_pddl: subgoals with their target classes; plan.low_actions).
+                            step), file, and the language (goal, instructions: the first annotation,
+                            which training reads; annotations: every one, with its repeat_idx) and the
+                            ALFRED-style plan (plan.high_pddl: subgoals with their target classes;
+                            plan.low_actions).
     OUT/traj_{id}.h5        group traj_{id}, T = elapsed_steps:
         obs/rgb [T+1,H,W,3] uint8, obs/depth [T+1,H,W] uint16 (mm, as ManiSkill stores camera depth),
         obs/segmentation [T+1,H,W] int32 (instance ids), obs/instance_class [T+1,256] int32, obs/instance_state
@@ -120,7 +122,9 @@ class DemoDataset(Dataset):
     """A generated demo folder as a torch ``Dataset`` of trajectories, read lazily from HDF5.
 
     Item ``i`` is a dict: ``episode_id``, ``id``, ``task_type``, ``goal``, ``instructions`` (one per
-    subgoal), the chosen observation sequences as tensors of length T+1 (``rgb`` uint8 [T+1,H,W,3],
+    subgoal; the first annotation's), ``annotations`` (every one: ``repeat_idx``, ``goal``,
+    ``instructions``; empty in datasets written before episodes had several), the chosen
+    observation sequences as tensors of length T+1 (``rgb`` uint8 [T+1,H,W,3],
     ``depth`` float32 metres [T+1,H,W], ``segmentation`` int32 [T+1,H,W], ``instance_class``,
     ``instance_state``, ``camera_pose``, ``camera_intrinsics``, ``agent_pose``, ``held``) and the step sequences of
     length T: ``actions`` (int64 action ids), ``high_idx``, ``target_class`` (int64, -1 for moves),
@@ -220,6 +224,7 @@ class DemoDataset(Dataset):
             "task_type": entry["task_type"],
             "goal": entry["goal"],
             "instructions": list(entry["instructions"]),
+            "annotations": [{**a, "instructions": list(a["instructions"])} for a in entry.get("annotations", [])],
         }
         with _reading(self.root / entry["file"]):
             for key in self.obs_keys:

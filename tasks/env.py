@@ -3,7 +3,8 @@
 Each env is the household world with an episode on it: by default one of the split's fixed
 episodes (``options={"episode": k}``, or drawn with the reset seed), or a freshly sampled and
 expert-verified one (``options={"sample": True}``). Observations add the goal description and the
-step-by-step instructions; every step's ``info`` carries the goal conditions ``(s, ts)``,
+step-by-step instructions of one of the episode's annotations (``options={"repeat_idx": r}``,
+ALFRED's ``repeat_idx``; the first by default); every step's ``info`` carries the goal conditions ``(s, ts)``,
 ``success``, the current subgoal index, ``last_action_success`` and ``error``. Episodes end as in
 ALFRED: on Stop, after ``max_steps`` (1000) steps (truncation), or after ``max_fails`` (10) failed
 actions.
@@ -254,6 +255,8 @@ class TaskStepInfo:
     """ALFRED's name of the episode's type."""
     expert_length: int
     """ALFRED's L*: the listed expert's number of actions."""
+    repeat_idx: int
+    """The episode's annotation the observations give (ALFRED's ``repeat_idx``)."""
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -379,6 +382,8 @@ class AlfredTaskEnv(gym.Env):
         super().reset(seed=None if seed is None else as_integer(seed, "seed", SEED_LIMIT))
         options = dict(options or {})
         self.episode = self._sample() if options.pop("sample", False) else self._choose(options)
+        self.annotation = self.episode.annotation(options.get("repeat_idx", 0))
+        self.repeat_idx = int(options.get("repeat_idx", 0))
         obs, info = self.household.reset(
             seed=self.episode.seed,
             options={"floor_plan": self.episode.floor_plan, "required_objects": self.episode.required_objects},
@@ -406,7 +411,7 @@ class AlfredTaskEnv(gym.Env):
         return self._with_language(obs), reward, terminated, truncated, info
 
     def _with_language(self, obs: dict[str, Any]) -> dict[str, Any]:
-        return {**obs, "goal": self.episode.goal, "instructions": tuple(self.episode.instructions)}
+        return {**obs, "goal": self.annotation.goal, "instructions": self.annotation.instructions}
 
     def restart_limits(self) -> None:
         """Gives the agent ``max_steps`` steps and ``max_fails`` failures of its own from here: the step
@@ -431,6 +436,7 @@ class AlfredTaskEnv(gym.Env):
             episode_name=self.episode.id,
             task_type=self.params.task_type,
             expert_length=self.episode.expert_length,
+            repeat_idx=self.repeat_idx,
         )
 
     def _task_info(self, info: dict[str, Any]) -> dict[str, Any]:

@@ -2,7 +2,9 @@
 
 A list (``assets/episodes/<split>.json``) holds, per episode: the task parameters, floor plan and
 reset seed, the objects the room must contain, the expert's subgoals and low-level actions (its
-length is ALFRED's L*), and the language. Every run of the benchmark evaluates the same episodes.
+length is ALFRED's L*), and the language: ``language.ANNOTATIONS`` annotations (goal and step-by-step
+instructions), as an ALFRED trajectory has about three, each evaluated once (ALFRED's
+``repeat_idx``). Every run of the benchmark evaluates the same episodes.
 ``generate_split`` rebuilds a list from its split name and a seed: episodes are sampled
 (``tasks.sampler``), placed, checked (goal not met at the start) and solved by the expert; only
 solved ones are listed. Generation is resumable: the file is rewritten atomically after each
@@ -14,7 +16,7 @@ from __future__ import annotations
 import json
 import warnings
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -26,11 +28,13 @@ from vsgm_bench.envs.floor_plans import SPLITS
 from vsgm_bench.files import write_text
 from vsgm_bench.tasks.definitions import TASK_TYPES, TaskParams
 from vsgm_bench.tasks.expert import ExpertFailed, ExpertRunner, Subgoal, expert_mask
-from vsgm_bench.tasks.language import Describer
+from vsgm_bench.tasks.language import ANNOTATIONS, Annotation, Annotator
 from vsgm_bench.tasks.planner import PlanningFailed
 from vsgm_bench.tasks.sampler import SampledTask, TaskSampler, accept, rule_violations
 
-LIST_VERSION = 1
+LIST_VERSION = 2
+"""2: each episode lists its ``annotations``; version 1 listed one goal and its instructions, read as
+the first annotation (``vsgm-bench episodes annotate`` writes the others)."""
 EPISODES_DIR = "episodes"
 MIXED_ENV_ID = "VSGM-Mixed-v0"
 """The task env that holds every listed episode of a split, by its index in the list
@@ -51,12 +55,32 @@ class Episode:
     """(action id, target object id or None, subgoal index) per low-level step."""
     subgoals: tuple[Subgoal, ...]
     """The expert's subgoals, GotoLocations with the pose it reached; one instruction each."""
-    goal: str
-    instructions: tuple[str, ...]
+    annotations: tuple[Annotation, ...]
+    """The language, by ``repeat_idx``."""
 
     @property
     def expert_length(self) -> int:
         return len(self.expert_actions)
+
+    @property
+    def goal(self) -> str:
+        """The first annotation's goal (``repeat_idx`` 0)."""
+        return self.annotations[0].goal
+
+    @property
+    def instructions(self) -> tuple[str, ...]:
+        """The first annotation's instructions (``repeat_idx`` 0)."""
+        return self.annotations[0].instructions
+
+    def annotation(self, repeat_idx: int) -> Annotation:
+        """Annotation ``repeat_idx``; ValueError naming the episode's count when it has none of that index."""
+        if isinstance(repeat_idx, bool) or not isinstance(repeat_idx, int | np.integer):
+            raise ValueError(f"repeat_idx is an integer, got {repeat_idx!r} of type {type(repeat_idx).__name__}")
+        if not 0 <= repeat_idx < len(self.annotations):
+            raise ValueError(
+                f"repeat_idx {repeat_idx} is out of range: {self.id} has {len(self.annotations)} annotation(s)"
+            )
+        return self.annotations[int(repeat_idx)]
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -68,12 +92,13 @@ class Episode:
             "required_objects": self.required_objects,
             "expert_actions": [list(a) for a in self.expert_actions],
             "subgoals": [s.to_dict() for s in self.subgoals],
-            "goal": self.goal,
-            "instructions": list(self.instructions),
+            "annotations": [a.to_dict() for a in self.annotations],
         }
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Episode:
+        """Reads ``to_dict``'s entry back; a version-1 entry's goal and instructions are its one annotation."""
+        annotations = data["annotations"] if "annotations" in data else [data]
         return cls(
             id=data["id"],
             split=data["split"],
@@ -83,8 +108,7 @@ class Episode:
             required_objects=dict(data["required_objects"]),
             expert_actions=tuple(tuple(a) for a in data["expert_actions"]),
             subgoals=tuple(Subgoal.from_dict(s) for s in data["subgoals"]),
-            goal=data["goal"],
-            instructions=tuple(data["instructions"]),
+            annotations=tuple(Annotation.from_dict(a) for a in annotations),
         )
 
 
@@ -92,12 +116,17 @@ def episodes_path(split: str, folder: Path | None = None) -> Path:
     return (folder or assets_dir() / EPISODES_DIR) / f"{split}.json"
 
 
+READABLE_VERSIONS = (1, LIST_VERSION)
+"""List versions the loader reads (``Episode.from_dict`` reads a version-1 entry as one annotation)."""
+
+
 def _read(path: Path) -> list[Episode]:
     if not path.exists():
         return []
     data = json.loads(path.read_text())
-    if data.get("version") != LIST_VERSION:
-        raise ValueError(f"{path} is episode-list version {data.get('version')}, expected {LIST_VERSION}")
+    if data.get("version") not in READABLE_VERSIONS:
+        readable = ", ".join(map(str, READABLE_VERSIONS))
+        raise ValueError(f"{path} is episode-list version {data.get('version')}, expected one of {readable}")
     return [Episode.from_dict(e) for e in data["episodes"]]
 
 
@@ -143,7 +172,7 @@ def solve_episode(env, split: str, task, seed: int, index: int) -> Episode | Non
     env.reset(seed=seed, options={"floor_plan": task.floor_plan, "required_objects": task.required_objects})
     if not accept(env.world, task):
         return None
-    describer = Describer(env.world, seed, split)
+    annotator = Annotator(env.world, seed, split)
     runner = ExpertRunner(env)
     try:
         with warnings.catch_warnings():
@@ -167,8 +196,7 @@ def solve_episode(env, split: str, task, seed: int, index: int) -> Episode | Non
         task.required_objects,
         tuple((int(s.action), s.target, s.high_idx) for s in trajectory.steps),
         tuple(trajectory.subgoals),
-        describer.goal(p),
-        tuple(describer.instructions(trajectory.subgoals)),
+        annotator.annotations(p, trajectory.subgoals),
     )
 
 
@@ -334,6 +362,59 @@ def repair(
     finally:
         env.close()
     return Repair(tuple(replanned), tuple(redrawn), tuple(unsolved))
+
+
+@dataclass(frozen=True)
+class Annotated:
+    """What ``annotate`` did to a list, by episode id."""
+
+    annotated: tuple[str, ...]
+    """Episodes given annotations up to ``language.ANNOTATIONS``."""
+    first_differs: tuple[str, ...]
+    """Of those, the episodes whose first annotation, written again, differs from the listed one
+    (the listed one is kept): their expert replay does not end in the world it was listed from."""
+
+
+def annotate(
+    split: str, progress: Callable[[Episode], None] | None = None, out: Path | None = None, count: int = ANNOTATIONS
+) -> Annotated:
+    """Gives every episode of a split's list ``count`` annotations, keeping those it has: the others
+    are written as ``solve_episode`` writes them, from describers made at the episode's start state
+    and asked after the replay of its expert actions (``Annotator``). The list is rewritten (as
+    version ``LIST_VERSION``) after each episode, so an interrupted run resumes where it stopped;
+    nothing else in an entry changes."""
+    import gymnasium as gym
+
+    path = out or episodes_path(split)
+    data = json.loads(path.read_text())
+    meta = {key: data[key] for key in ("split", "seed", "per_type")}
+    episodes = _read(path)
+    env = gym.make("VSGM-Household-v0").unwrapped
+    annotated, differs = [], []
+    try:
+        for k, episode in enumerate(episodes):
+            if len(episode.annotations) < count:
+                env.reset(
+                    seed=episode.seed,
+                    options={"floor_plan": episode.floor_plan, "required_objects": episode.required_objects},
+                )
+                annotator = Annotator(env.world, episode.seed, split, count)
+                for action, target, _ in episode.expert_actions:
+                    mask = None if target is None else expert_mask(env.sim, target)
+                    env.step({"action": action, "mask": mask})
+                written = annotator.annotations(episode.params, episode.subgoals)
+                if written[0] != episode.annotations[0]:
+                    differs.append(episode.id)
+                episodes[k] = replace(episode, annotations=episode.annotations + written[len(episode.annotations) :])
+                annotated.append(episode.id)
+                _write_atomic(path, episodes, meta)
+            if progress is not None:
+                progress(episodes[k])
+    finally:
+        env.close()
+    if data.get("version") != LIST_VERSION:
+        _write_atomic(path, episodes, meta)
+    return Annotated(tuple(annotated), tuple(differs))
 
 
 def _replan(env, split: str, episode: Episode, slot: int) -> Episode | None:

@@ -186,7 +186,8 @@ def test_the_evaluator_counts_t_by_its_accounting(pick_place):
 def test_run_carries_the_accounting_into_results_json(tmp_path):
     runner = CliRunner()
     out = tmp_path / "run"
-    args = ["run", "--agent", "expert", "--tasks", "VSGM-PickPlace-v0", "--episodes", "1", "--out", str(out)]
+    args = ["run", "--agent", "expert", "--tasks", "VSGM-PickPlace-v0", "--episodes", "1", "--annotations", "1"]
+    args += ["--out", str(out)]
     result = runner.invoke(app, [*args, "--accounting", "alfred"])
     assert result.exit_code == 0, result.output
     report = json.loads((out / "results.json").read_text())

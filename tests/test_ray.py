@@ -103,7 +103,7 @@ def ray_head(tmp_path, monkeypatch, request):
 @pytest.mark.slow
 def test_ray_tasks_on_a_loopback_head_match_the_serial_run(ray_head):
     port, head = ray_head
-    jobs = select_jobs(["pick_and_place_simple"], "valid_seen", 2, "expert", None, False)
+    jobs = select_jobs(["pick_and_place_simple"], "valid_seen", 2, "expert", None, False, annotations=1)
     on_ray = [r for r, _ in run_jobs(jobs, ray_address=f"127.0.0.1:{port}")]
     listening = _listening({p.pid for p in _tree(psutil.Process(head.pid))} | {os.getpid()})
     serial = [r for r, _ in run_jobs(jobs, workers=1)]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import time
 
 import gymnasium as gym
@@ -18,6 +19,7 @@ from vsgm_bench.envs.scene_builder import instance_class_names
 from vsgm_bench.evaluation import evaluate_episode
 from vsgm_bench.replay import EpisodeRecorder, replay_file_name
 from vsgm_bench.runner import run_jobs, select_jobs
+from vsgm_bench.tasks.episodes import load_episodes
 
 runner = CliRunner()
 
@@ -194,7 +196,7 @@ def test_agent_graphs_map_and_mask_are_logged(graph_replay):
     assert views["Attention per node"] == "BarChart" and views["Spatial semantic map"] == "2D"
 
 
-def test_run_writes_one_replay_per_episode(tmp_path):
+def test_run_writes_one_replay_per_evaluation(tmp_path):
     result = runner.invoke(
         app,
         [
@@ -203,6 +205,8 @@ def test_run_writes_one_replay_per_episode(tmp_path):
             "VSGM-PickPlace-v0",
             "--episodes",
             "1",
+            "--annotations",
+            "2",
             "--out",
             str(tmp_path / "run"),
             "--replay",
@@ -210,17 +214,23 @@ def test_run_writes_one_replay_per_episode(tmp_path):
         ],
     )
     assert result.exit_code == 0, result.output
-    (replay,) = (tmp_path / "replays").iterdir()
-    assert replay.name == "valid_seen__pick_and_place_simple-Tomato-None-Fridge-13__0.rrd"
-    assert RrdReader(replay).recordings()[0].recording_id == "valid_seen/pick_and_place_simple-Tomato-None-Fridge-13/0"
+    first, second = sorted((tmp_path / "replays").iterdir())
+    assert first.name == "valid_seen__pick_and_place_simple-Tomato-None-Fridge-13__0__repeat0.rrd"
+    assert second.name == "valid_seen__pick_and_place_simple-Tomato-None-Fridge-13__0__repeat1.rrd"
+    assert RrdReader(first).recordings()[0].recording_id == "valid_seen/pick_and_place_simple-Tomato-None-Fridge-13/0"
+    languages = [_rows(path, "/language", "TextDocument:text")[0][1] for path in (first, second)]
+    goals = [a.goal for a in load_episodes("valid_seen")[0].annotations[:2]]
+    assert all(f"**Goal:** {goal}" in str(text) for goal, text in zip(goals, languages))
+    rows = json.loads((tmp_path / "run" / "results.json").read_text())["episodes"]
+    assert [row["repeat_idx"] for row in rows] == [0, 1]
 
 
 def test_replay_file_names_are_filesystem_safe():
     assert (
         replay_file_name("valid_seen/look_at_obj_in_light-Book-None-DeskLamp-301/0")
-        == "valid_seen__look_at_obj_in_light-Book-None-DeskLamp-301__0.rrd"
+        == "valid_seen__look_at_obj_in_light-Book-None-DeskLamp-301__0__repeat0.rrd"
     )
-    assert replay_file_name("a b:c/1") == "a_b_c__1.rrd"
+    assert replay_file_name("a b:c/1", 2) == "a_b_c__1__repeat2.rrd"
 
 
 @pytest.mark.slow
@@ -233,10 +243,11 @@ def test_workers_record_replays(tmp_path):
         None,
         False,
         replay_dir=str(tmp_path),
+        annotations=1,
     )
     results = run_jobs(jobs, workers=2)
     for result, _ in results:
-        replay = tmp_path / replay_file_name(result.episode_name)
+        replay = tmp_path / replay_file_name(result.episode_name, result.repeat_idx)
         steps = [step for step, _ in _rows(replay, "/camera/rgb", "EncodedImage:blob")]
         assert steps == list(range(result.steps + 1))
 

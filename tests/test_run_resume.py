@@ -22,7 +22,7 @@ from typer.testing import CliRunner
 from vsgm_bench.cli import app
 from vsgm_bench.files import exclusive_lock, temp_path, temp_pattern
 from vsgm_bench.metrics import Accounting, EpisodeResult, SubgoalResult
-from vsgm_bench.replay import EpisodeRecorder, recording_error, replay_file_name
+from vsgm_bench.replay import EpisodeRecorder, recording_error
 from vsgm_bench.runner import (
     EPISODES_NAME,
     JOBS_DIR,
@@ -41,7 +41,7 @@ from vsgm_bench.tasks.episodes import load_episodes
 
 cli = CliRunner()
 
-COMMAND = ["run", "--agent", "random", "--tasks", "all", "--episodes", "1", "--subgoals"]
+COMMAND = ["run", "--agent", "random", "--tasks", "all", "--episodes", "1", "--annotations", "1", "--subgoals"]
 JOBS = len(TASK_TYPES)
 """COMMAND's jobs: one episode per task type."""
 
@@ -63,7 +63,7 @@ class FakeEvaluation:
             raise Interrupted(f"stopped after {self.stop_after} jobs")
         self.calls.append(job.episode_index)
         if job.replay_dir is not None:
-            (Path(job.replay_dir) / replay_file_name(job.episode_name)).write_bytes(b"")
+            (Path(job.replay_dir) / job.replay_name).write_bytes(b"")
         episode = load_episodes(job.split)[job.episode_index]
         index = job.episode_index
         result = EpisodeResult(
@@ -97,7 +97,7 @@ def test_a_rerun_resumes_where_the_run_stopped_and_ends_as_an_uninterrupted_run(
     evaluation.stop_after = 3
     stopped = _run(tmp_path / "cut")
     assert isinstance(stopped.exception, Interrupted)
-    assert sorted(p.name for p in (tmp_path / "cut" / JOBS_DIR).iterdir()) == sorted(f"{i}.json" for i in order[:3])
+    assert sorted(p.name for p in (tmp_path / "cut" / JOBS_DIR).iterdir()) == sorted(f"{i}-0.json" for i in order[:3])
     assert not (tmp_path / "cut" / RESULTS_NAME).exists() and not (tmp_path / "cut" / EPISODES_NAME).exists()
 
     evaluation.calls.clear()
@@ -118,7 +118,7 @@ def test_a_rerun_resumes_where_the_run_stopped_and_ends_as_an_uninterrupted_run(
 def test_the_previous_results_are_removed_when_a_run_starts(tmp_path, evaluation):
     out = tmp_path / "run"
     assert _run(out).exit_code == 0
-    (out / JOBS_DIR / f"{evaluation.calls[-1]}.json").unlink()
+    (out / JOBS_DIR / f"{evaluation.calls[-1]}-0.json").unlink()
     evaluation.stop_after = len(evaluation.calls)
     assert isinstance(_run(out).exception, Interrupted)
     assert not (out / RESULTS_NAME).exists() and not (out / EPISODES_NAME).exists()
@@ -148,7 +148,7 @@ def test_another_command_on_the_folder_is_refused_unless_overwrite(tmp_path, eva
     replaced = cli.invoke(app, [*command, "--overwrite"])
     assert replaced.exit_code == 0, replaced.output
     jobs = len(evaluation.calls)
-    assert sorted(p.name for p in (out / JOBS_DIR).iterdir()) == sorted(f"{i}.json" for i in evaluation.calls)
+    assert sorted(p.name for p in (out / JOBS_DIR).iterdir()) == sorted(f"{i}-0.json" for i in evaluation.calls)
     assert len(json.loads((out / RESULTS_NAME).read_text())["episodes"]) == jobs
     assert json.loads((out / RUN_NAME).read_text())["replay"] is None
     assert list(replays.iterdir()) == [], "the replaced run's replays are left"
@@ -212,6 +212,7 @@ def _settings(**changes) -> RunSettings:
         subgoals=False,
         replay=None,
         accounting=Accounting.BENCHMARK,
+        annotations=1,
     )
     return RunSettings.create(**values | changes)
 
@@ -241,11 +242,11 @@ def test_a_start_removes_the_temp_files_of_killed_writers(tmp_path):
     stale = [
         out / f".{RESULTS_NAME}.99999.tmp",
         out / JOBS_DIR / f".{jobs[0].episode_index}.json.99999.tmp",
-        replays / f".{replay_file_name(jobs[1].episode_name)}.99999.tmp",
+        replays / f".{jobs[1].replay_name}.99999.tmp",
     ]
     for path in stale:
         path.write_bytes(b"partial")
-    whole = replays / replay_file_name(jobs[0].episode_name)
+    whole = replays / jobs[0].replay_name
     whole.write_bytes(b"")
     assert start_run(out, settings) == (jobs, {})
     assert [path for path in stale if path.exists()] == [] and whole.exists()
@@ -289,6 +290,7 @@ def test_the_cli_killed_twice_and_rerun_ends_as_an_uninterrupted_run(tmp_path):
     """Random agent, two episodes per task type, with replays: SIGKILLed twice at random moments,
     each after at least one more episode has finished, then rerun to the end."""
     command = [sys.executable, "-m", "vsgm_bench.cli", "run", "--agent", "random", "--tasks", "all", "--episodes", "2"]
+    command += ["--annotations", "1"]
     environment = {**os.environ, "OMP_NUM_THREADS": "1"}
 
     logs = []

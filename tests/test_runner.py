@@ -45,6 +45,8 @@ def test_expert_run_scores_full_marks(tmp_path):
             "valid_seen",
             "--episodes",
             "1",
+            "--annotations",
+            "1",
             "--out",
             str(out),
             "--subgoals",
@@ -79,14 +81,14 @@ def test_run_rejects_bad_arguments_in_one_line(args, message):
 
 def test_jobs_carry_the_split_list_index_and_the_listed_name():
     types = ["look_at_obj_in_light", "pick_and_place_simple"]
-    jobs = select_jobs(types, "valid_unseen", 2, "expert", None, False)
+    jobs = select_jobs(types, "valid_unseen", 2, "expert", None, False, annotations=1)
     listed = load_episodes("valid_unseen")
     assert [j.episode_index for j in jobs] == select_episodes("valid_unseen", types, 2)
     assert [listed[j.episode_index].params.task_type for j in jobs] == [types[0]] * 2 + [types[1]] * 2
     assert [j.episode_name for j in jobs] == [listed[j.episode_index].id for j in jobs]
-    assert len(select_jobs(types, "valid_unseen", None, "expert", None, False)) == sum(
-        e.params.task_type in types for e in listed
-    )
+    every = select_jobs(types, "valid_unseen", None, "expert", None, False)
+    assert len(every) == sum(len(e.annotations) for e in listed if e.params.task_type in types)
+    assert [j.repeat_idx for j in every[:3]] == [0, 1, 2] and len({j.episode_index for j in every[:3]}) == 1
 
 
 def test_the_process_pool_keeps_the_items_order():
@@ -123,7 +125,9 @@ def test_pool_workers_exit_when_their_parent_dies():
 
 
 def test_two_workers_match_the_serial_run():
-    jobs = select_jobs(["pick_and_place_simple", "look_at_obj_in_light"], "valid_seen", 1, "random", None, False)
+    jobs = select_jobs(
+        ["pick_and_place_simple", "look_at_obj_in_light"], "valid_seen", 1, "random", None, False, annotations=1
+    )
     serial = [r for r, _ in run_jobs(jobs, workers=1)]
     parallel = [r for r, _ in run_jobs(jobs, workers=2)]
     assert serial == parallel
@@ -133,7 +137,10 @@ def test_report_merges_runs_into_a_table_and_a_plot(tmp_path):
     for agent in ("expert", "random"):
         result = runner.invoke(
             app,
-            ["run", "--agent", agent, "--tasks", "VSGM-Examine-v0", "--episodes", "1", "--out", str(tmp_path / agent)],
+            [
+                *("run", "--agent", agent, "--tasks", "VSGM-Examine-v0", "--episodes", "1", "--annotations", "1"),
+                *("--out", str(tmp_path / agent)),
+            ],
         )
         assert result.exit_code == 0, result.output
     result = runner.invoke(

@@ -96,7 +96,7 @@ def test_the_sampler_reads_its_constraints_from_the_table(monkeypatch):
 
 
 def test_step_info_is_the_documented_info_keys():
-    info = TaskStepInfo((1, 3), False, 2, "PutObject", 0, 5, "valid_seen/x/0", "pick_and_place_simple", 11)
+    info = TaskStepInfo((1, 3), False, 2, "PutObject", 0, 5, "valid_seen/x/0", "pick_and_place_simple", 11, 2)
     assert info.to_dict() == {
         "goal_conditions": (1, 3),
         "success": False,
@@ -107,6 +107,7 @@ def test_step_info_is_the_documented_info_keys():
         "episode_name": "valid_seen/x/0",
         "task_type": "pick_and_place_simple",
         "expert_length": 11,
+        "repeat_idx": 2,
     }
 
 

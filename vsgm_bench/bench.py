@@ -219,7 +219,7 @@ def bench_agent(
     from vsgm_bench.tasks.episodes import MIXED_ENV_ID
 
     kwargs = {"checkpoint": checkpoint} if checkpoint else {}
-    jobs = select_jobs(["pick_and_place_simple"], "valid_seen", episodes, agent, checkpoint, False)
+    jobs = select_jobs(["pick_and_place_simple"], "valid_seen", episodes, agent, checkpoint, False, annotations=1)
     env = gym.make(MIXED_ENV_ID, split=jobs[0].split, width=width, height=height).unwrapped
     samples: list[float] = []
     results = []
@@ -254,7 +254,7 @@ def bench_throughput(progress=None) -> dict:
     from vsgm_bench.runner import RAY_LOCAL, run_jobs, select_jobs
     from vsgm_bench.tasks.definitions import TASK_TYPES
 
-    jobs = select_jobs(list(TASK_TYPES), "valid_seen", 2, "expert", None, False)
+    jobs = select_jobs(list(TASK_TYPES), "valid_seen", 2, "expert", None, False, annotations=1)
     runs = {}
     for label, workers, address in (("1 worker", 1, None), ("2 workers", 2, None), ("Ray local", 1, RAY_LOCAL)):
         begin = time.perf_counter()

@@ -246,6 +246,7 @@ def record_trajectory(env, index: int, settings: DemoSettings, path: Path) -> di
             },
             "goal": episode.goal,
             "instructions": list(episode.instructions),
+            "annotations": [{"repeat_idx": k, **a.to_dict()} for k, a in enumerate(episode.annotations)],
             "plan": {
                 "high_pddl": [
                     {

@@ -79,6 +79,9 @@ class EpisodeResult:
     """t, as ``accounting`` counts it."""
     accounting: Accounting = Accounting.BENCHMARK
     """How ``steps`` was counted; rows written before accountings existed are ``BENCHMARK``'s."""
+    repeat_idx: int = 0
+    """The annotation the agent was given (ALFRED's ``repeat_idx``); rows written before episodes
+    had several annotations read as 0, the one they had."""
 
     def __post_init__(self):
         object.__setattr__(self, "accounting", Accounting(self.accounting))
@@ -192,6 +195,8 @@ class SubgoalResult:
     """An action of the expert's prefix failed, so the agent never acted and the subgoal counts as
     failed (``eval_subgoals.py``: "expert initialization failed"); rows written before this field
     existed read as False."""
+    repeat_idx: int = 0
+    """The annotation the agent was given (ALFRED's ``repeat_idx``; 0 in rows written before there were several)."""
 
     @property
     def plw(self) -> float:
