@@ -8,7 +8,8 @@ Baselines: MOCA (Singh et al., ICCV 2021, arXiv:2012.03208) and ALFRED's Seq2Seq
 al., CVPR 2020, arXiv:1912.01734).
 """
 
-from vsgm_bench.agents import skill_agents  # noqa: F401  (registers skill-expert, skill-random)
+# registers llm, skill-expert, skill-random and skill-bc; text-expert and text-random
+from vsgm_bench.agents import llm_agent, skill_agents, skill_bc, text_agents  # noqa: F401
 from vsgm_bench.agents.base import AGENTS, Agent, make_agent, register_agent, register_learned_agents  # noqa: F401
 
 register_learned_agents()

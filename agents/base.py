@@ -11,11 +11,23 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from enum import StrEnum
 from typing import Any, Protocol
 
 import numpy as np
 
 from vsgm_bench.envs.actions import ACTIONS, Action
+
+
+class ActionLevel(StrEnum):
+    """The interface an agent acts through (``vsgm-bench run --level``)."""
+
+    LOW = "low"
+    """ALFRED's 13 actions with interaction masks, in a task env (``tasks.env``)."""
+    SKILL = "skill"
+    """EB-ALFRED's text skills, in the skill env (``tasks.skills.env.SkillEnv``; docs/SKILLS.md)."""
+    TEXT = "text"
+    """ALFWorld's text commands, in the text env (``tasks.skills.text.TextEnv``; docs/SKILLS.md)."""
 
 
 @dataclass(frozen=True)
@@ -26,6 +38,8 @@ class AgentRequirements:
     """The observation channels the agent reads (through its perception)."""
     privileged: bool = False
     """Whether the agent is handed the env itself (the planning expert); no agent under test is."""
+    level: ActionLevel = ActionLevel.LOW
+    """The interface the agent acts through."""
 
 
 @dataclass(frozen=True)
@@ -54,6 +68,42 @@ class GraphView:
     """GraphEmbed's weight α of each node at this step (Eq. 2), if the policy read the graph."""
 
 
+class ChatError(StrEnum):
+    """Why a language model's reply gave no plan to run (``agents/llm_agent.py``)."""
+
+    MALFORMED_JSON = "malformed_json"
+    """The reply is not a JSON object (EmbodiedBench's ``json.JSONDecodeError`` in ``VLMPlanner.json_to_action``)."""
+    MISSING_PLAN = "missing_plan"
+    """The JSON has no ``executable_plan`` list of ``{action_id: int, ...}`` entries (EB's other exceptions)."""
+    UNKNOWN_ID = "unknown_id"
+    """A plan's action id is outside the skill list (EB's invalid action)."""
+    TIMEOUT = "timeout"
+    """No reply within the client's timeout."""
+    HTTP_ERROR = "http_error"
+    """The server could not be reached or answered with an HTTP error status."""
+
+
+@dataclass(frozen=True)
+class ChatExchange:
+    """One chat-completions request of a language-model agent and what came of it."""
+
+    messages: tuple[dict[str, Any], ...]
+    """The request's messages, images replaced by a placeholder that gives their size."""
+    reply: str | None
+    """The model's raw reply text; for an HTTP error the server's body or the transport error; None
+    after a timeout."""
+    error: ChatError | None
+    """Why the reply gave no plan; or ``UNKNOWN_ID`` with a non-empty ``plan`` when the plan was cut
+    before its first unknown id (EB's rule); None when the whole plan is usable."""
+    seconds: float
+    """Wall-clock time of the request."""
+    plan: tuple[int, ...]
+    """The skill ids the agent runs from this reply (empty when none; with ``error`` None, the model's
+    empty plan, which ends the episode as EB's does)."""
+    retried: tuple[ChatExchange, ...] = ()
+    """The failed exchanges that the same ``act()`` made before this one, oldest first."""
+
+
 @dataclass
 class AgentDebug:
     """What a replay shows of an agent's internals after a decision; every field is optional."""
@@ -70,6 +120,8 @@ class AgentDebug:
     """(s, s) int32: the dominant class of each spatial-map cell, -1 where empty."""
     expert_step: int | None = None
     """The planning expert's position in its listed actions."""
+    chat: ChatExchange | None = None
+    """The exchange this act() made; None when it answered from its current plan."""
 
 
 class Agent(Protocol):
@@ -104,6 +156,15 @@ def register_agent(name: str):
         return cls
 
     return decorate
+
+
+def agent_level(name: str) -> ActionLevel:
+    """The level the registered agent ``name`` acts through (its class's ``requirements``; the
+    learned agents, made by factories, act at the low level)."""
+    if name not in AGENTS:
+        raise ValueError(f"unknown agent {name!r}; registered agents: {', '.join(sorted(AGENTS))}")
+    requirements = getattr(AGENTS[name], "requirements", None)
+    return ActionLevel.LOW if requirements is None else requirements.level
 
 
 def make_agent(name: str, **kwargs) -> Agent:

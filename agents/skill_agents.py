@@ -7,14 +7,18 @@ skill left to run (EB-ALFRED's empty plan, which ends the episode).
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Callable
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
-from vsgm_bench.agents.base import AgentDebug, AgentRequirements, AgentTask, register_agent
-from vsgm_bench.envs.actions import Action
+from vsgm_bench.agents.base import ActionLevel, AgentDebug, AgentRequirements, AgentTask, register_agent
+from vsgm_bench.envs.actions import Action, NavState
 from vsgm_bench.envs.world import WorldObject
+from vsgm_bench.tasks.expert import expert_mask, view_for
 from vsgm_bench.tasks.skills.env import SkillEnv
+from vsgm_bench.tasks.skills.executor import SLICE_BONUS, in_closed_receptacle
 from vsgm_bench.tasks.skills.names import Skill, Verb, type_name
 
 INTERACTION_VERBS = {
@@ -28,13 +32,27 @@ INTERACTION_VERBS = {
 """The skill of each low-level interaction but PutObject (``put down the object in hand``)."""
 BY_INSTANCE = frozenset({Verb.FIND, Verb.OPEN, Verb.CLOSE})
 """The verbs whose target may be an instance name (EB's find, open and close); the others name a type."""
+TRANSIENT_FLAGS = frozenset({"visible", "isPickedUp"})
+"""Flags that say where an object is seen or held, not its state: two objects of a class that differ
+only in these are equivalent for the task."""
+TYPE_CHOICES = frozenset({Action.PickupObject, Action.SliceObject})
+"""The interactions whose skill names a type, so that the executor chooses the object (EB's nearest):
+the expert checks that choice first. A toggle is played as planned (the appliance must be the one
+that holds the object)."""
+RELOCATION_RADIUS = 2.0
+"""How near (metres) to a planned object the objects lie whose ``find`` the expert previews, when a
+type's skill would take another object from where the robot stands."""
+RELOCATION_CANDIDATES = 6
+"""How many of those objects (nearest first) it previews at most, from each pose."""
+RELOCATION_FINDS = 2
+"""The most ``find`` skills the expert plays in a row to reach such a pose."""
 
 
 @register_agent("skill-random")
 class SkillRandomAgent:
     """Uniform over the episode's skills."""
 
-    requirements = AgentRequirements(frozenset({"skills"}))
+    requirements = AgentRequirements(frozenset({"skills"}), level=ActionLevel.SKILL)
 
     def __init__(self, seed: int = 0):
         self.rng = np.random.default_rng(seed)
@@ -59,9 +77,17 @@ class SkillExpertAgent:
     there too) and, for a put, when the receptacle is not the remembered one. As the low-level
     expert, it takes the object a type's ``pick up`` chose in place of the planned one (the two
     swap their roles in the plan) and skips opening what is open.
+
+    A type's skill (pick up, slice, turn on/off) acts on the object the executor ranks first
+    (``tasks.skills.executor``, EB's ``thor_connector.py`` ``get_obj_id_from_name``), which need not
+    be the planned one. Before each, the expert ranks the candidates as the executor will: when the
+    executor's choice is equivalent for the task (same class and state, not yet used by the plan),
+    the two swap roles beforehand, slices included; when it is not (a sibling slice beside the
+    cooled one), the expert looks for a ``find`` of a nearby object after which the planned object
+    is the executor's choice, previewing where that ``find`` goes (``tasks.expert.view_for``).
     """
 
-    requirements = AgentRequirements(frozenset({"skills"}), privileged=True)
+    requirements = AgentRequirements(frozenset({"skills"}), privileged=True, level=ActionLevel.SKILL)
 
     def reset(self, task: AgentTask) -> None:
         if not isinstance(task.env, SkillEnv):
@@ -79,10 +105,28 @@ class SkillExpertAgent:
         """The object id the last ``pick up`` was for."""
         self.found: str | None = None
         """The object id of the last ``find`` this agent inserted before an interaction."""
+        self.used: set[str] = set()
+        """The objects the plan acted on so far (no longer interchangeable with their equals)."""
+        self.route: deque[WorldObject] = deque()
+        """The objects still to ``find`` on the way to a pose for the next pick up or slice."""
+        self.adjusted = False
+        """Whether the current plan step already changed course (a swap of roles or a route of
+        finds): once per step, so that the expert never goes round in circles."""
         self.skills_run = 0
 
     def _object(self, object_id: str) -> WorldObject:
         return self.env.world.objects[self.alias.get(object_id, object_id)]
+
+    def _swap(self, planned: str, other: str) -> None:
+        """``other`` takes the role of the object ``planned`` stands for, and that one ``other``'s
+        role; a whole's slices swap with it, piece by piece."""
+        current = self.alias.get(planned, planned)
+        role = next((key for key, value in self.alias.items() if value == other), other)
+        self.alias[planned] = other
+        self.alias[role] = current
+        world = self.env.world.objects
+        for mine, theirs in zip(world[current].pieces, world[other].pieces, strict=False):
+            self._swap(mine, theirs)
 
     def _take_role(self) -> None:
         """After a pick up that took another object than the planned one, the two swap roles."""
@@ -90,15 +134,172 @@ class SkillExpertAgent:
         self.picking = None
         if held is None or planned is None:
             return
-        current = self.alias.get(planned, planned)
-        if held == current:
-            return
-        role = next((key for key, value in self.alias.items() if value == held), held)
-        self.alias[planned] = held
-        self.alias[role] = current
+        self.used.add(held)
+        if held != self.alias.get(planned, planned):
+            self._swap(planned, held)
+
+    def _equivalent(self, obj: WorldObject, planned: WorldObject) -> bool:
+        """Whether ``obj`` may take the role of ``planned``: the same class, the same state, and not
+        used by the plan yet."""
+        world = self.env.world
+
+        def state(o: WorldObject) -> tuple:
+            flags = frozenset(f for f, on in o.flags.items() if on and f not in TRANSIENT_FLAGS)
+            logs = tuple(o.object_id in log for log in (world.heated, world.cooled, world.cleaned))
+            return o.cls.name, o.cls.kind, flags, o.temperature, logs
+
+        return obj.object_id not in self.used and state(obj) == state(planned)
+
+    def _choice(self, action: Action, obj: WorldObject, found: WorldObject | None) -> WorldObject | None:
+        """The object the executor's pick up or slice (``action``, one of ``TYPE_CHOICES``) of
+        ``obj``'s type acts on from the current pose (``SkillExecutor._pick_up``, ``_slice``), with
+        ``found`` as the last ``find``'s object; None when there is none."""
+        executor, name = self.env.executor, type_name(obj.object_id)
+        if action == Action.PickupObject:
+            ranked = executor._ranked(name, by_instance=False, visible_first=True, accept=lambda o: o.cls.pickupable)
+            seen = next((o for o in ranked if o is found and self.env.sim.sees(o)), None)
+            return seen or (ranked[0] if ranked else None)
+        bonus = 0.0 if executor.sliced else SLICE_BONUS  # the slice skill sets ``sliced`` before it ranks
+        ranked = sorted(
+            executor._ranked(name, by_instance=False),
+            key=lambda o: executor._rank(o, False) - (bonus if o.cls.kind == "slice" else 0.0),
+        )
+        return ranked[0] if ranked else None
+
+    def _find_goes_to(self, obj: WorldObject) -> WorldObject | None:
+        """The object a ``find`` of ``obj``'s name goes to (``SkillExecutor._find``: the best-ranked
+        one in sight, else the best-ranked one)."""
+        executor = self.env.executor
+        ranked = executor._ranked(executor.names.name_of(obj.object_id), by_instance=True, visible_first=True)
+        return next((o for o in ranked if self.env.sim.sees(o)), ranked[0] if ranked else None)
+
+    def _moves(self, obj: WorldObject) -> list[tuple[WorldObject, NavState]]:
+        """The objects near ``obj`` whose ``find`` walks somewhere from the current pose (their name
+        is theirs and ranks them first, and none of its objects is in sight), with the pose it walks
+        to (``tasks.expert.view_for``, as ``SkillExecutor._find``); nearest first, at most
+        ``RELOCATION_CANDIDATES``."""
+        sim, world, executor = self.env.sim, self.env.world, self.env.executor
+        centre = obj.world_aabb().mean(axis=0)
+        nearby = sorted(
+            (
+                o
+                for o in world.active()
+                if type_name(o.object_id) != type_name(obj.object_id)
+                and o.object_id != world.held
+                and not in_closed_receptacle(world, o)
+                and o.distance_to(centre) <= RELOCATION_RADIUS
+            ),
+            key=lambda o: o.distance_to(centre),
+        )
+        moves = []
+        for candidate in nearby:
+            ranked = executor._ranked(executor.names.name_of(candidate.object_id), by_instance=True, visible_first=True)
+            if not ranked or ranked[0] is not candidate or any(sim.sees(o) for o in ranked):
+                continue
+            view = view_for(sim, candidate, limit=None)
+            if view is not None:
+                moves.append((candidate, view))
+            if len(moves) == RELOCATION_CANDIDATES:
+                break
+        return moves
+
+    def _route(
+        self, done: Callable[[], list[WorldObject] | None], obj: WorldObject, finds: int
+    ) -> list[WorldObject] | None:
+        """At most ``finds`` objects near ``obj`` (``_moves``) to ``find`` one after the other, then
+        the finds that ``done`` asks for at the pose reached (None from ``done``: not there yet);
+        each pose is previewed (privileged). None when no such route exists."""
+        sim = self.env.sim
+        here = replace(sim.nav)
+        for candidate, view in self._moves(obj):
+            sim.preview(view)
+            rest = done()
+            if rest is None and finds > 1:
+                rest = self._route(done, obj, finds - 1)
+            sim.preview(here)
+            if rest is not None:
+                return [candidate, *rest]
+        return None
 
     def _find(self, obj: WorldObject) -> Skill:
         return Skill(Verb.FIND, self.env.executor.names.name_of(obj.object_id))
+
+    def _typed(self, action: Action, object_id: str) -> Skill | None:
+        """The ``find`` that a pick up or slice of ``object_id`` needs first (None: it is due now).
+        A slice swaps roles beforehand with the executor's choice where that is equivalent; a pick
+        up takes an equivalent choice and swaps afterwards (``_take_role``)."""
+        sim, executor = self.env.sim, self.env.executor
+        obj = self._object(object_id)
+        choice = self._choice(action, obj, executor.found)
+        if action == Action.SliceObject and choice not in (None, obj) and not self.adjusted:
+            if self._equivalent(choice, obj):
+                self.adjusted = True
+                self._swap(object_id, choice.object_id)
+                obj = choice
+        if choice is not None and sim.sees(choice) and (choice is obj or self._equivalent(choice, obj)):
+            return None
+        if self.found == obj.object_id:
+            return None
+        self.found = obj.object_id
+        if not sim.sees(obj):
+            goes_to = self._find_goes_to(obj)
+            if goes_to is not None and (goes_to is obj or self._equivalent(goes_to, obj)):
+                return self._find(obj)
+        self.adjusted = True
+        self.route.extend(self._route(lambda: self._acts_on(action, obj), obj, RELOCATION_FINDS) or [obj])
+        return self._find(self.route.popleft())
+
+    def _acts_on(self, action: Action, obj: WorldObject) -> list[WorldObject] | None:
+        """At the current (previewed) pose, after a ``find`` of something else: the finds still
+        needed for the executor's pick up or slice to act on ``obj`` (none: it does now; ``obj``:
+        a find of its own name walks to it), or None when neither holds."""
+        if self.env.sim.sees(obj) and self._choice(action, obj, None) is obj:
+            return []
+        return [obj] if self._find_goes_to(obj) is obj else None
+
+    def _put_first(self, receptacle: WorldObject) -> Skill | None:
+        """The ``find`` that the put into ``receptacle`` needs first (None: it is due now): of the
+        receptacle when it is not the remembered one; of a route's first object when the held
+        object, which the plan picks up again, would land out of every view from here."""
+        if self.env.executor.receptacle is not receptacle:
+            if self.found == receptacle.object_id:
+                return None
+            self.found = receptacle.object_id
+            return self._find(receptacle)
+        if self.adjusted or not self._picked_again() or self._put_lands_in_view(receptacle):
+            return None
+        self.adjusted = True
+
+        def lands_in_view() -> list[WorldObject] | None:
+            seen = self.env.sim.sees(receptacle) and self._put_lands_in_view(receptacle)
+            return [receptacle] if seen else None
+
+        route = self._route(lambda: lands_in_view(), receptacle, RELOCATION_FINDS)
+        if route is None:
+            return None
+        self.route.extend(route[1:])
+        return self._find(route[0])
+
+    def _picked_again(self) -> bool:
+        """Whether a later step of the plan picks up the held object."""
+        held = self.env.world.held
+        return held is not None and any(
+            action == Action.PickupObject and self._object(object_id).object_id == held
+            for action, object_id in list(self.plan)[1:]
+        )
+
+    def _put_lands_in_view(self, receptacle: WorldObject) -> bool:
+        """Whether the held object, put into ``receptacle`` from the current pose, is then seen from
+        here or from some grid pose (``tasks.expert.view_for``). A privileged look ahead: the put runs
+        on the household sim and its state is restored after (``get_state_dict``/``set_state_dict``);
+        a put that fails counts as in view (the executor reports it)."""
+        sim = self.env.sim
+        held = self.env.world.objects[self.env.world.held]
+        saved = sim.get_state_dict()
+        sim.step({"action": int(Action.PutObject), "mask": expert_mask(sim, receptacle.object_id)})
+        seen = not sim.last_result.success or sim.sees(held) or view_for(sim, held, limit=None) is not None
+        sim.set_state_dict(saved)
+        return seen
 
     def _next_skill(self) -> Skill | None:
         env = self.env
@@ -111,15 +312,28 @@ class SkillExpertAgent:
             if action == Action.OpenObject and obj.flags["isOpen"]:
                 self.plan.popleft()
                 continue
-            ready = env.executor.receptacle is obj if action == Action.PutObject else env.sim.sees(obj)
-            if not ready and self.found != obj.object_id:
-                self.found = obj.object_id
-                return self._find(obj)
+            verb = Verb.PUT_DOWN if action == Action.PutObject else INTERACTION_VERBS[action]
+            if self.route:
+                return self._find(self.route.popleft())
+            if action == Action.PutObject:
+                first = self._put_first(obj)
+                if first is not None:
+                    return first
+            elif action not in TYPE_CHOICES:
+                if not env.sim.sees(obj) and self.found != obj.object_id:
+                    self.found = obj.object_id
+                    return self._find(obj)
+            else:
+                first = self._typed(action, object_id)
+                if first is not None:
+                    return first
+                obj = self._object(object_id)
             self.plan.popleft()
             self.found = None
+            self.adjusted = False
             if action == Action.PutObject:
                 return Skill(Verb.PUT_DOWN)
-            verb = INTERACTION_VERBS[action]
+            self.used.add(obj.object_id)
             if action == Action.PickupObject:
                 self.picking = object_id
             name = env.executor.names.name_of(obj.object_id) if verb in BY_INSTANCE else type_name(obj.object_id)

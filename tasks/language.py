@@ -8,6 +8,10 @@ mug next to the bread", "the knife left of the sink"). Everything is drawn from
 ``numpy.random.default_rng(seed)``, so an episode's text is fixed by its seed. The last
 ``HELD_OUT`` paraphrases of every list are held out of the seen splits: only the unseen splits use
 them.
+
+An episode has ``ANNOTATIONS`` annotations, as an ALFRED trajectory has about three
+(``turk_annotations.anns``, evaluated once each by ``repeat_idx``): ``Annotator`` writes them, each
+from its own seed (``annotation_seed``).
 """
 
 from __future__ import annotations
@@ -16,12 +20,17 @@ import math
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
+from vsgm_bench.envs.catalog import Catalog
 from vsgm_bench.envs.world import HouseholdWorld
 from vsgm_bench.tasks.definitions import TASK_TYPES, TaskParams
 from vsgm_bench.tasks.expert import Subgoal
+
+ANNOTATIONS = 3
+"""Language annotations per listed episode (ALFRED's trajectories have about three; ``repeat_idx`` 0-2)."""
 
 HELD_OUT = 1
 """Paraphrases per list reserved for the unseen splits."""
@@ -144,10 +153,9 @@ def _article(word: str) -> str:
     return "an" if word[:1].lower() in "aeiou" else "a"
 
 
-def _prep(world: HouseholdWorld, receptacle_cls: str | None) -> str:
-    if receptacle_cls is None:
-        return "on"
-    rule = world.catalog[receptacle_cls].receptacle
+def preposition(catalog: Catalog, receptacle: str | None) -> str:
+    """``in`` a container, ``on`` a surface (none: ``on``)."""
+    rule = None if receptacle is None else catalog[receptacle].receptacle
     return "in" if rule is not None and rule.type == "container" else "on"
 
 
@@ -160,6 +168,54 @@ def _plural(noun: str) -> str:
     return noun[:-1] + "ies" if noun.endswith("y") and noun[-2:-1] not in "aeiou" else noun + "s"
 
 
+@dataclass(frozen=True)
+class Noun:
+    """A noun phrase for the goal templates: singular, plural, and the article in front of it."""
+
+    singular: str
+    plural: str
+    article: str
+
+    @classmethod
+    def of(cls, words: str) -> Noun:
+        return cls(words, _plural(words), _article(words))
+
+    @classmethod
+    def headed(cls, head: str, rest: str) -> Noun:
+        """A head noun with a trailing modifier ("tool" + "to cut bread with")."""
+        return cls(f"{head} {rest}", f"{_plural(head)} {rest}", _article(head))
+
+
+def goal_text(
+    params: TaskParams,
+    phrasing: Phrasing,
+    catalog: Catalog,
+    obj: Noun | None = None,
+    recep: str | None = None,
+    lamp: str | None = None,
+    mrecep: str | None = None,
+) -> str:
+    """An episode's goal from its task type's templates (``Describer.goal``'s), with any of the
+    target, receptacle, lamp and movable receptacle phrases given instead of their names (the
+    others are drawn from ``phrasing``, in the order ``Describer.goal`` draws them): the capability
+    subsets name a target by its use or colour this way (``tasks.skills.subsets``)."""
+    obj = obj or Noun.of(phrasing.name(params.object_class))
+    template = phrasing.pick(TASK_TYPES[params.task_type].goal_templates)
+    words = {
+        "obj": obj.singular,
+        "objs": obj.plural,
+        "a": obj.article,
+        "recep": recep or phrasing.name(params.parent_target or "CounterTop"),
+        "prep": preposition(catalog, params.parent_target),
+        "lamp": lamp or phrasing.name(params.toggle_target or "DeskLamp"),
+    }
+    if params.mrecep_target:
+        mrecep = mrecep or phrasing.name(params.mrecep_target)
+        words.update(mrecep=mrecep, a2=obj.article, a3=_article(mrecep))
+    text = template.format(**words)
+    return text[0].upper() + text[1:]
+
+
 class Describer:
     """Writes an episode's goal and instructions from its parameters, subgoals and start state."""
 
@@ -170,22 +226,7 @@ class Describer:
         self.start_position = {o.object_id: o.pose().p.copy() for o in world.active()}
 
     def goal(self, params: TaskParams) -> str:
-        p = self.phrasing
-        obj = p.name(params.object_class)
-        template = p.pick(TASK_TYPES[params.task_type].goal_templates)
-        words = {
-            "obj": obj,
-            "objs": _plural(obj),
-            "a": _article(obj),
-            "recep": p.name(params.parent_target or "CounterTop"),
-            "prep": _prep(self.world, params.parent_target),
-            "lamp": p.name(params.toggle_target or "DeskLamp"),
-        }
-        if params.mrecep_target:
-            mrecep = p.name(params.mrecep_target)
-            words.update(mrecep=mrecep, a2=_article(obj), a3=_article(mrecep))
-        text = template.format(**words)
-        return text[0].upper() + text[1:]
+        return goal_text(params, self.phrasing, self.world.catalog)
 
     def refer(self, object_id: str, view_yaw: float | None = None) -> str:
         """A noun phrase for an object; with a relation when its class has several instances."""
@@ -198,7 +239,7 @@ class Describer:
         parent = self.start_parent.get(object_id)
         if parent:
             parent_cls = self.world.objects[parent].cls.name
-            relations.append(f"{_prep(self.world, parent_cls)} the {self.phrasing.name(parent_cls)}")
+            relations.append(f"{preposition(self.world.catalog, parent_cls)} the {self.phrasing.name(parent_cls)}")
         here = self.start_position.get(object_id)
         neighbours = (
             [
@@ -244,7 +285,7 @@ class Describer:
                 "obj": obj_phrase,
                 "target": self.phrasing.name(self._place_of(target)),
                 "recep": self.phrasing.name(recep_cls) if recep_cls else "",
-                "prep": _prep(self.world, recep_cls),
+                "prep": preposition(self.world.catalog, recep_cls),
                 "from_recep": f"from the {self.phrasing.name(recep_cls)}" if recep_cls and not located else "",
             }
             text = " ".join(template.format(**words).split())
@@ -257,3 +298,41 @@ class Describer:
         while parent is not None and not self.world.objects[parent].fixed:
             parent = self.start_parent.get(parent)
         return self.world.objects[parent].cls.name if parent else obj.cls.name
+
+
+@dataclass(frozen=True)
+class Annotation:
+    """One language annotation of an episode (an ALFRED ``turk_annotations.anns`` entry)."""
+
+    goal: str
+    """The goal description (ALFRED's ``task_desc``)."""
+    instructions: tuple[str, ...]
+    """One step-by-step instruction per subgoal (ALFRED's ``high_descs``)."""
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"goal": self.goal, "instructions": list(self.instructions)}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Annotation:
+        return cls(data["goal"], tuple(data["instructions"]))
+
+
+def annotation_seed(seed: int, repeat_idx: int) -> int:
+    """The language seed of annotation ``repeat_idx`` of the episode of reset seed ``seed``: the
+    first is the seed itself (the one annotation the lists had before there were several); the
+    others are drawn from (seed, repeat_idx)."""
+    if repeat_idx == 0:
+        return seed
+    return int(np.random.default_rng([seed, repeat_idx]).integers(2**31))
+
+
+class Annotator:
+    """Writes an episode's annotations: made on the world at the episode's start state (each
+    ``Describer`` notes where objects start), asked once the expert has run (as the lists were
+    written: a twin is found among the objects of the world then, slices included)."""
+
+    def __init__(self, world: HouseholdWorld, seed: int, split: str, count: int = ANNOTATIONS):
+        self.describers = [Describer(world, annotation_seed(seed, k), split) for k in range(count)]
+
+    def annotations(self, params: TaskParams, subgoals: Sequence[Subgoal]) -> tuple[Annotation, ...]:
+        return tuple(Annotation(d.goal(params), tuple(d.instructions(subgoals))) for d in self.describers)

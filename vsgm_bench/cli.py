@@ -16,6 +16,7 @@ import typer
 from typer.core import TyperGroup
 
 if TYPE_CHECKING:
+    from vsgm_bench.agents.base import ActionLevel
     from vsgm_bench.metrics import Accounting
     from vsgm_bench.runner import RunSettings
 
@@ -416,6 +417,12 @@ def run(
     tasks: list[str] = typer.Option(["all"], "--tasks", help="Task types (ALFRED names or env ids), or all."),
     split: str = typer.Option("valid_seen"),
     episodes: int | None = typer.Option(None, min=1, help="Episodes per task type (default: all listed)."),
+    annotations: int | None = typer.Option(
+        None,
+        "--annotations",
+        min=1,
+        help="Evaluate each episode once per annotation, its first N (default: all listed, 3: ALFRED's repeat_idx).",
+    ),
     workers: int = typer.Option(1, min=1),
     out: Path = typer.Option(Path("runs/latest")),
     subgoals: bool = typer.Option(False, "--subgoals", help="Also run ALFRED's subgoal evaluation."),
@@ -440,6 +447,26 @@ def run(
         help="Replace the run in --out (its records, results and replays) instead of resuming it or "
         "refusing a command with other settings.",
     ),
+    level: str = typer.Option(
+        "low",
+        "--level",
+        metavar="low|skill|text",
+        help="The interface the agent acts through: ALFRED's 13 actions (low), EB-ALFRED's skills (skill) or "
+        "ALFWorld's text commands (text); docs/SKILLS.md.",
+    ),
+    subset: str | None = typer.Option(
+        None, "--subset", help="Skill/text level: a capability subset's entries (docs/SKILLS.md) instead of the list."
+    ),
+    resolution: int | None = typer.Option(
+        None,
+        "--resolution",
+        min=32,
+        help="Skill/text level: head-camera size in pixels (square; default EB-ALFRED's 500, ALFWorld's 300).",
+    ),
+    llm_base_url: str | None = typer.Option(
+        None, "--llm-base-url", help="The llm agent: an OpenAI-compatible server, e.g. http://127.0.0.1:8000/v1."
+    ),
+    llm_model: str | None = typer.Option(None, "--llm-model", help="The llm agent: the model name the server serves."),
 ) -> None:
     """Evaluates an agent on a split's fixed episodes; writes results.json and episodes.csv. Resumes
     the interrupted run of the same command in --out, skipping the episodes already done."""
@@ -449,6 +476,8 @@ def run(
     _check_split(split)
     _check_agent(agent, checkpoint)
     chosen_accounting = _accounting(accounting)
+    chosen_level = _level(level, agent, split, subset, subgoals, chosen_accounting, resolution)
+    agent_options = _agent_options(agent, llm_base_url, llm_model)
     if ray is not None:
         try:
             check_ray_address(ray)
@@ -468,6 +497,11 @@ def run(
         subgoals,
         str(replay) if replay is not None else None,
         chosen_accounting,
+        chosen_level,
+        subset,
+        resolution,
+        agent_options,
+        annotations,
     )
     out.mkdir(parents=True, exist_ok=True)
     try:
@@ -481,8 +515,10 @@ def _evaluate_in(out: Path, settings: RunSettings, overwrite: bool, workers: int
     """``run``'s work under the folder's lock: resume or start, evaluate, write the results."""
     from tqdm import tqdm
 
+    from vsgm_bench.agents.base import ActionLevel
     from vsgm_bench.metrics import aggregate
     from vsgm_bench.runner import EPISODES_NAME, RESULTS_NAME, run_in_folder, start_run, table, write_results
+    from vsgm_bench.tasks.skills.evaluation import aggregate_skill_results
 
     jobs, finished = start_run(out, settings, overwrite)
     if finished:
@@ -491,6 +527,10 @@ def _evaluate_in(out: Path, settings: RunSettings, overwrite: bool, workers: int
     with tqdm(total=len(jobs), initial=len(done), desc=f"{settings.agent} on {settings.split}", unit="episode") as bar:
 
         def show_scores():
+            if settings.level != ActionLevel.LOW:
+                so_far = aggregate_skill_results(done)["all"]
+                bar.set_postfix(SR=f"{so_far['success']:.2f}", progress=f"{so_far['progress']:.2f}")
+                return
             so_far = aggregate(done)
             bar.set_postfix(SR=f"{so_far['sr']:.2f}", GC=f"{so_far['gc']:.2f}")
 
@@ -616,6 +656,87 @@ def replay(
 
 episodes_app = typer.Typer(help="Build and show the splits' fixed episode lists.", no_args_is_help=True)
 app.add_typer(episodes_app, name="episodes")
+skills_app = typer.Typer(
+    help="The skill level (docs/SKILLS.md): capability subsets, skill demonstrations, the skill-bc baseline.",
+    no_args_is_help=True,
+)
+app.add_typer(skills_app, name="skills")
+
+
+@skills_app.command("record")
+def skills_record(
+    split: str = typer.Option("train", help="The split whose listed episodes the skill expert plays."),
+    out: Path = typer.Option(Path("skilldemos"), help="Demo folder: one skilldemo_<index>.json per episode."),
+    resolution: int = typer.Option(500, min=32, help="Head-camera size (skills need 10 pixels of a target in sight)."),
+) -> None:
+    """Records the skill expert's skills and EB's feedback on every listed episode of a split, the
+    skill-bc baseline's training data; resumable (recorded episodes are kept and skipped)."""
+    from tqdm import tqdm
+
+    import vsgm_bench.agents  # noqa: F401
+    from vsgm_bench.runtime import configure_threads
+    from vsgm_bench.tasks.episodes import load_episodes
+    from vsgm_bench.tasks.skills.demos import SkillDemoFolderError, record_skill_demos
+
+    _check_split(split)
+    _writable_dir(out)
+    configure_threads()
+    total = len(load_episodes(split))
+    done = len(list(out.glob("skilldemo_*.json")))
+    with tqdm(total=total, initial=min(done, total), desc=f"skill demos of {split}", unit="episode") as bar:
+        try:
+            demos = record_skill_demos(split, out, resolution=resolution, progress=lambda demo: bar.update())
+        except SkillDemoFolderError as err:
+            fail(str(err))
+    typer.echo(f"{out}: {len(demos)} skill demos of {split}, {sum(d.success for d in demos)} solved")
+
+
+@skills_app.command("train")
+def skills_train(
+    demos: Path = typer.Option(..., help="A `vsgm-bench skills record` folder."),
+    out: Path = typer.Option(..., help="Run folder: last.pt, best.pt, skill_bc.pt and training_log.json."),
+    epochs: int = typer.Option(12, min=1),
+    seed: int = typer.Option(0),
+) -> None:
+    """Trains the skill-bc baseline by behaviour cloning on skill demos (resumes from OUT/last.pt);
+    OUT/skill_bc.pt is the checkpoint to ship or pass as --checkpoint."""
+    import vsgm_bench.agents  # noqa: F401
+    from vsgm_bench.agents.skill_bc import train_skill_bc
+    from vsgm_bench.runtime import configure_threads
+
+    if not demos.is_dir():
+        fail(f"{demos} is not a folder of skill demos (make one with `vsgm-bench skills record`)")
+    _writable_dir(out)
+    configure_threads()
+    try:
+        log = train_skill_bc(demos, out, epochs=epochs, seed=seed)
+    except ValueError as err:
+        fail(str(err))
+    best = log["history"][log["best_epoch"] - 1]
+    typer.echo(f"wrote {out / 'skill_bc.pt'} (epoch {best['epoch']}, validation loss {best['valid_loss']:.3f})")
+
+
+@skills_app.command("subsets")
+def skills_subsets(
+    split: list[str] = typer.Option(
+        ["valid_seen", "valid_unseen", "tests_seen", "tests_unseen"], "--split", help="Splits (repeat)."
+    ),
+) -> None:
+    """Writes the six capability subsets of each split (EB-ALFRED's base, common_sense,
+    complex_instruction, spatial, visual_appearance, long_horizon) from its episode list;
+    deterministic: the same list gives a byte-identical file."""
+    import vsgm_bench  # noqa: F401
+    from vsgm_bench.runtime import configure_threads
+    from vsgm_bench.tasks.skills.subsets import SUBSET_SPLITS, generate_subsets, read_subsets
+
+    for name in split:
+        if name not in SUBSET_SPLITS:
+            fail(f"no capability subsets for split {name!r}; they are made for {', '.join(SUBSET_SPLITS)}")
+    configure_threads()
+    for name in split:
+        path = generate_subsets(name)
+        counts = ", ".join(f"{subset} {len(entries)}" for subset, entries in read_subsets(path).items())
+        typer.echo(f"wrote {path}: {counts}")
 
 
 def _accounting(name: str) -> Accounting:
@@ -626,6 +747,58 @@ def _accounting(name: str) -> Accounting:
         return Accounting(name.lower())
     except ValueError:
         fail(f"unknown accounting {name!r}; choose from {', '.join(Accounting)}")
+
+
+def _level(
+    name: str,
+    agent: str,
+    split: str,
+    subset: str | None,
+    subgoals: bool,
+    accounting: Accounting,
+    resolution: int | None,
+) -> ActionLevel:
+    """The ``--level`` named ``name``, checked against the agent's own level and the options that
+    belong to one level only."""
+    from vsgm_bench.agents.base import ActionLevel, agent_level
+    from vsgm_bench.metrics import Accounting
+
+    try:
+        level = ActionLevel(name.lower())
+    except ValueError:
+        fail(f"unknown level {name!r}; choose from {', '.join(ActionLevel)}")
+    own = agent_level(agent)
+    if own != level:
+        fail(f"agent {agent} acts through the {own} level; run it with --level {own}")
+    if level != ActionLevel.LOW:
+        if subgoals:
+            fail(f"--subgoals is ALFRED's subgoal evaluation of the low level; the {level} level has none")
+        if accounting != Accounting.BENCHMARK:
+            fail(f"--accounting counts low-level steps; the {level} level counts its own steps")
+        if subset is not None:
+            from vsgm_bench.tasks.skills.subsets import load_subset
+
+            try:
+                load_subset(split, subset)
+            except ValueError as err:
+                fail(str(err))
+    else:
+        for option, value in (("--subset", subset), ("--resolution", resolution)):
+            if value is not None:
+                fail(f"{option} is an option of the skill and text levels (--level skill or text)")
+    return level
+
+
+def _agent_options(agent: str, base_url: str | None, model: str | None) -> dict[str, str]:
+    """The ``llm`` agent's server options (required for it, refused for any other agent)."""
+    given = {key: value for key, value in (("base_url", base_url), ("model", model)) if value is not None}
+    if agent == "llm":
+        missing = [f"--llm-{key.replace('_', '-')}" for key in ("base_url", "model") if key not in given]
+        if missing:
+            fail(f"the llm agent needs {' and '.join(missing)}")
+    elif given:
+        fail("--llm-base-url and --llm-model are options of the llm agent")
+    return given
 
 
 def _check_split(split: str) -> None:
@@ -736,6 +909,31 @@ def episodes_repair(
                 typer.echo(f"  {label}: {episode_id}")
         if done.unsolved:
             fail(f"{len(done.unsolved)} {name} episodes could not be repaired: {', '.join(done.unsolved)}")
+
+
+@episodes_app.command("annotate")
+def episodes_annotate(
+    split: list[str] = typer.Option(["valid_seen"], "--split", help="Splits to annotate (repeat)."),
+) -> None:
+    """Gives every listed episode ALFRED's three language annotations (goal and step-by-step
+    instructions, each from its own seed), keeping those it has; resumable. docs/TASKS.md,
+    'Language'."""
+    from tqdm import tqdm
+
+    import vsgm_bench  # noqa: F401
+    from vsgm_bench.runtime import configure_threads
+    from vsgm_bench.tasks.episodes import annotate, load_episodes
+
+    for name in split:
+        _check_split(name)
+    configure_threads()
+    for name in split:
+        with tqdm(total=len(load_episodes(name)), desc=f"annotate {name}", unit="episode") as bar:
+            done = annotate(name, progress=lambda e: bar.update())
+        load_episodes.cache_clear()
+        typer.echo(f"{name}: {len(done.annotated)} episodes annotated")
+        for episode_id in done.first_differs:
+            typer.echo(f"  first annotation written again differs (the listed one is kept): {episode_id}")
 
 
 @episodes_app.command("list")

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-from vsgm_bench.agents.base import Agent, AgentTask
+from vsgm_bench.agents.base import ActionLevel, Agent, AgentTask
 from vsgm_bench.envs.actions import Action
 from vsgm_bench.metrics import Accounting, EpisodeResult, SubgoalResult
 
@@ -22,9 +22,15 @@ if TYPE_CHECKING:
     from vsgm_bench.replay import EpisodeRecorder
 
 
-def agent_task(env, agent: Agent, obs: dict[str, Any]) -> AgentTask:
+def agent_task(env, agent: Agent, obs: dict[str, Any], level: ActionLevel = ActionLevel.LOW) -> AgentTask:
     """The episode's ``AgentTask`` for ``agent`` after ``env``'s reset to ``obs``: the env itself
-    only for a privileged agent. ValueError when the agent reads channels the env does not give."""
+    only for a privileged agent. ValueError when the agent acts through another level than the
+    env's ``level``, or reads channels the env does not give."""
+    if agent.requirements.level != level:
+        raise ValueError(
+            f"the agent acts through the {agent.requirements.level} level, this env is the {level} level "
+            f"(vsgm-bench run --level {agent.requirements.level})"
+        )
     missing = agent.requirements.channels - set(env.observation_space.spaces)
     if missing:
         raise ValueError(
@@ -46,6 +52,7 @@ def evaluate_episode(
     seed: int = 0,
     recorder: EpisodeRecorder | None = None,
     accounting: Accounting = Accounting.BENCHMARK,
+    repeat_idx: int = 0,
 ) -> EpisodeResult:
     """Runs ``agent`` on the env's episode ``episode``; ``env`` is a task env (unwrapped).
     ``recorder`` (a ``replay.EpisodeRecorder``) gets the reset, every step with the agent's
@@ -53,7 +60,7 @@ def evaluate_episode(
     action; ALFRED's, all but the action that reached ``max_fails`` (its loop breaks before
     ``t += 1``), and a first-action Stop gives t = 0, an episode ALFRED drops."""
     accounting = Accounting(accounting)
-    obs, info = env.reset(seed=seed, options={"episode": episode})
+    obs, info = env.reset(seed=seed, options={"episode": episode, "repeat_idx": repeat_idx})
     agent.reset(agent_task(env, agent, obs))
     if recorder is not None:
         recorder.log_reset(obs, info)
@@ -73,16 +80,18 @@ def evaluate_episode(
     s, ts = info["goal_conditions"]
     failed_out = steps > 0 and not info["last_action_success"] and info["fails"] >= env.max_fails
     t = accounting.steps(steps, failed_out)
-    return EpisodeResult(env.episode.id, env.params.task_type, s == ts, s, ts, env.episode.expert_length, t, accounting)
+    return EpisodeResult(
+        env.episode.id, env.params.task_type, s == ts, s, ts, env.episode.expert_length, t, accounting, repeat_idx
+    )
 
 
-def evaluate_subgoal(env, agent, episode: int, index: int, seed: int = 0) -> SubgoalResult:
+def evaluate_subgoal(env, agent, episode: int, index: int, seed: int = 0, repeat_idx: int = 0) -> SubgoalResult:
     """ALFRED's subgoal evaluation of subgoal ``index`` of episode ``episode`` (``eval_subgoals.py``
     ``EvalSubgoals.evaluate``): the expert's prefix, then the agent with ``max_steps`` steps and
     ``max_fails`` failures of its own (``env.restart_limits``), until the tracker moves past
     ``index``. A prefix action that fails ends the evaluation as a failure with ``prefix_failed``
     (ALFRED's "expert initialization failed")."""
-    obs, info = env.reset(seed=seed, options={"episode": episode})
+    obs, info = env.reset(seed=seed, options={"episode": episode, "repeat_idx": repeat_idx})
     expert = env.episode.expert_actions
     prefix = [k for k, (_, _, high_idx) in enumerate(expert) if high_idx < index]
     subgoal = env.episode.subgoals[index]
@@ -95,7 +104,9 @@ def evaluate_subgoal(env, agent, episode: int, index: int, seed: int = 0) -> Sub
             follow(obs, action)
         obs, _, _, _, info = env.step(action)
         if not info["last_action_success"]:
-            return SubgoalResult(env.episode.id, index, subgoal.kind, False, expert_length, 0, prefix_failed=True)
+            return SubgoalResult(
+                env.episode.id, index, subgoal.kind, False, expert_length, 0, prefix_failed=True, repeat_idx=repeat_idx
+            )
     env.restart_limits()
     steps, success = 0, False
     while steps < env.max_steps:
@@ -111,4 +122,4 @@ def evaluate_subgoal(env, agent, episode: int, index: int, seed: int = 0) -> Sub
             break
         if terminated or truncated:
             break
-    return SubgoalResult(env.episode.id, index, subgoal.kind, success, expert_length, steps)
+    return SubgoalResult(env.episode.id, index, subgoal.kind, success, expert_length, steps, repeat_idx=repeat_idx)

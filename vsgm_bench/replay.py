@@ -28,6 +28,7 @@ from __future__ import annotations
 import colorsys
 import contextlib
 import re
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -41,6 +42,8 @@ from vsgm_bench.files import atomic_path
 
 APPLICATION_ID = "vsgm-bench"
 TIMELINE = "step"
+SKILL_TIMELINE = "skill"
+"""The skill level's second timeline: skills, where ``step`` counts low-level frames."""
 GRAPH_NAMES = ("prior", "current", "global")
 """The VSGM paper's three semantic graphs, in its order."""
 
@@ -55,10 +58,10 @@ MASK_ID = 1
 """Class id of masked pixels in ``camera/mask`` (0 is transparent)."""
 
 
-def replay_file_name(episode_name: str) -> str:
-    """A file name for an episode id: ``valid_seen/pick_and_place_simple-Tomato-None-Fridge-13/0``
-    becomes ``valid_seen__pick_and_place_simple-Tomato-None-Fridge-13__0.rrd``."""
-    return re.sub(r"[^A-Za-z0-9._-]", "_", episode_name.replace("/", "__")) + ".rrd"
+def replay_file_name(episode_name: str, repeat_idx: int = 0) -> str:
+    """A file name for an episode id and annotation: ``valid_seen/pick_and_place_simple-Tomato-None-Fridge-13/0``
+    with ``repeat_idx`` 1 becomes ``valid_seen__pick_and_place_simple-Tomato-None-Fridge-13__0__repeat1.rrd``."""
+    return re.sub(r"[^A-Za-z0-9._-]", "_", episode_name.replace("/", "__")) + f"__repeat{repeat_idx}.rrd"
 
 
 def class_colors(count: int) -> np.ndarray:
@@ -77,25 +80,34 @@ def class_annotations(class_names: list[str]) -> rr.AnnotationContext:
     return rr.AnnotationContext(infos + [rr.AnnotationInfo(id=len(class_names), label="none", color=(0, 0, 0))])
 
 
+def _rgb_and_map_views(room_size: tuple[float, float] | None) -> tuple[rrb.Spatial2DView, rrb.Spatial2DView]:
+    """The head camera with the action and its mask, and the top-down map framing the room."""
+    bounds = None
+    if room_size is not None:
+        margin = 0.3
+        bounds = rrb.VisualBounds2D(x_range=(-margin, room_size[0] + margin), y_range=(-room_size[1] - margin, margin))
+    return (
+        rrb.Spatial2DView(
+            name="RGB, action and interaction mask",
+            origin="/camera",
+            contents=["/camera/rgb", "/camera/mask", "/camera/action"],
+        ),
+        rrb.Spatial2DView(name="Top-down map and path", origin="/map", visual_bounds=bounds),
+    )
+
+
 def base_blueprint(
     agent_views: dict[str, Any] | None = None, room_size: tuple[float, float] | None = None
 ) -> rrb.Blueprint:
     """Figure 6's layout: cameras and map on top, the agent's internals (only the views in
     ``agent_views``: graph names, ``attention``, ``spatial_map``), then language, logs, progress.
     ``room_size`` (metres) frames the whole room in the map view."""
-    bounds = None
-    if room_size is not None:
-        margin = 0.3
-        bounds = rrb.VisualBounds2D(x_range=(-margin, room_size[0] + margin), y_range=(-room_size[1] - margin, margin))
+    rgb, map_view = _rgb_and_map_views(room_size)
     cameras = rrb.Horizontal(
-        rrb.Spatial2DView(
-            name="RGB, action and interaction mask",
-            origin="/camera",
-            contents=["/camera/rgb", "/camera/mask", "/camera/action"],
-        ),
+        rgb,
         rrb.Spatial2DView(name="Depth", origin="/camera", contents="/camera/depth"),
         rrb.Spatial2DView(name="Segmentation", origin="/camera", contents="/camera/segmentation"),
-        rrb.Spatial2DView(name="Top-down map and path", origin="/map", visual_bounds=bounds),
+        map_view,
     )
     text = rrb.Horizontal(
         rrb.TextDocumentView(name="Language", origin="/language"),
@@ -265,8 +277,14 @@ class EpisodeRecorder:
         )
 
     def _log_observation(self, obs: dict[str, Any], info: dict[str, Any]) -> None:
-        self.image_width = obs["rgb"].shape[1]
-        self.rec.log("camera/rgb", rr.Image(obs["rgb"]).compress(jpeg_quality=JPEG_QUALITY))
+        self._log_frame(obs, info)
+        self._log_subgoal(obs, info)
+
+    def _log_frame(self, obs: dict[str, Any], info: dict[str, Any]) -> None:
+        """The cameras, the robot's pose and the goal conditions (a text view's observation has no camera)."""
+        if "rgb" in obs:
+            self.image_width = obs["rgb"].shape[1]
+            self.rec.log("camera/rgb", rr.Image(obs["rgb"]).compress(jpeg_quality=JPEG_QUALITY))
         if "depth" in obs:
             self.rec.log("camera/depth", rr.DepthImage(obs["depth"], meter=1.0, depth_range=(0.0, 5.0)))
         if "segmentation" in obs:
@@ -275,6 +293,9 @@ class EpisodeRecorder:
             self._log_pose(np.asarray(obs["agent_pose"], dtype=float))
         s, ts = info["goal_conditions"]
         self.rec.log("progress/goal_conditions", rr.Scalars(s / ts if ts else 1.0))
+
+    def _log_subgoal(self, obs: dict[str, Any], info: dict[str, Any]) -> None:
+        """The subgoal progress, and the language with the current instruction when it changes."""
         instructions = list(obs.get("instructions", ()))
         index = int(info["subgoal_index"])
         self.subgoal = info["subgoal"]
@@ -392,6 +413,124 @@ class EpisodeRecorder:
                 "agent/spatial_map",
                 rr.SegmentationImage(np.where(grid < 0, self.none_class, grid).astype(self.class_dtype)),
             )
+
+
+def skill_blueprint(chat: bool, room_size: tuple[float, float] | None = None) -> rrb.Blueprint:
+    """The skill level's layout: the head camera and the map on top; the skill list (and, for an
+    agent that talks to a language model, its last exchange) in the middle; the instruction, the
+    log of skills, feedback and low-level actions, and the progress at the bottom."""
+    cameras = rrb.Horizontal(*_rgb_and_map_views(room_size))
+    middle = [rrb.TextDocumentView(name="Skills (the chosen one in bold)", origin="/skills")]
+    if chat:
+        middle.append(rrb.TextDocumentView(name="Language model: last prompt and reply", origin="/agent/chat"))
+    text = rrb.Horizontal(
+        rrb.TextDocumentView(name="Instruction", origin="/language"),
+        rrb.TextLogView(name="Skills, feedback and actions", origin="/log"),
+        rrb.TimeSeriesView(
+            name="Progress", origin="/progress", axis_y=rrb.ScalarAxis(range=(0.0, 1.05), zoom_lock=True)
+        ),
+        column_shares=[1.5, 2.5, 1.5],
+    )
+    return rrb.Blueprint(
+        rrb.Vertical(cameras, rrb.Horizontal(*middle), text, row_shares=[4, 3, 3]),
+        rrb.TimePanel(timeline=SKILL_TIMELINE, state="collapsed"),
+        collapse_panels=True,
+    )
+
+
+class SkillEpisodeRecorder(EpisodeRecorder):
+    """One skill-level episode (``tasks.skills``; or one of ALFWorld's text view, whose commands
+    stand for skills) as a Rerun recording: ``EpisodeRecorder``'s camera, map and progress for
+    every low-level frame the skills executed, and the skill level's own entities:
+
+    * ``skills``: the episode's skill list with its ids, the chosen skill in bold (in the text
+      view: the admissible commands of each step, the chosen one in bold);
+    * ``log/skills``: each chosen skill and EB's feedback on it (a warning when it failed);
+      ``log/actions`` holds the low-level actions, each tagged with its skill;
+    * ``agent/chat``: the agent's last exchange with a language model (``AgentDebug.chat``);
+    * ``language``: the instruction the agent was given (in the text view with the text observation).
+
+    Timelines: ``step`` counts low-level frames (0 is the reset), ``skill`` counts skills (skill
+    ``k``'s choice, its low-level frames and its feedback are at ``skill = k``).
+    """
+
+    def __init__(self, path: str | Path, episode_name: str, class_names: list[str] | None = None):
+        super().__init__(path, episode_name, class_names)
+        self.goal = ""
+        self.skill_number = 0
+
+    def log_reset(self, obs: dict[str, Any], info: dict[str, Any]) -> None:
+        """The skill env's first observation: the frame, the instruction and the skill list."""
+        self.goal = obs["goal"]
+        self.rec.set_time(SKILL_TIMELINE, sequence=0)
+        super().log_reset(obs, info)
+        self._log_text(obs)
+        self._log_skill_list(obs, None)
+
+    def log_choice(self, obs: dict[str, Any], action: int | str | None, debug: AgentDebug) -> None:
+        """The agent's decision on ``obs``: skill id ``action`` (a text command in the text view;
+        None: it has no skill left)."""
+        if not self.blueprint_sent:
+            self.rec.send_blueprint(skill_blueprint(debug.chat is not None, self.room_size), make_active=True)
+            self.blueprint_sent = True
+        if action is None:
+            self.subgoal = "no skill left"
+        else:
+            self.subgoal = action if isinstance(action, str) else obs["skills"][action]
+        self._log_skill_list(obs, self.subgoal if action is not None else None)
+        self.rec.log(
+            "log/skills",
+            rr.TextLog(f"skill {self.skill_number + 1}: {self.subgoal}", level=rr.TextLogLevel.INFO),
+        )
+        if debug.chat is not None:
+            self.rec.log("agent/chat", rr.TextDocument(_chat_markdown(debug.chat), media_type=rr.MediaType.MARKDOWN))
+
+    def log_low_level_step(self, obs: dict[str, Any], command: dict[str, Any], info: dict[str, Any]) -> None:
+        """One low-level action of the skill being run (``SkillExecutor.observer``)."""
+        self.log_step(obs, command, info)
+
+    def log_feedback(self, obs: dict[str, Any], info: dict[str, Any]) -> None:
+        """The skill env's observation and step info after the skill: EB's feedback (and the text
+        view's new text); the next skill's time starts."""
+        level = rr.TextLogLevel.INFO if info["last_skill_success"] else rr.TextLogLevel.WARN
+        self.rec.log("log/skills", rr.TextLog(info["feedback"], level=level))
+        if "text" in obs:
+            self._log_text(obs)
+        s, ts = info["goal_conditions"]
+        self.rec.log("progress/goal_conditions", rr.Scalars(s / ts if ts else 1.0))
+        self.skill_number += 1
+        self.rec.set_time(SKILL_TIMELINE, sequence=self.skill_number)
+
+    def close(self) -> None:
+        if not self.blueprint_sent:
+            self.rec.send_blueprint(skill_blueprint(False, self.room_size), make_active=True)
+            self.blueprint_sent = True
+        super().close()
+
+    def _log_observation(self, obs: dict[str, Any], info: dict[str, Any]) -> None:
+        self._log_frame(obs, info)
+
+    def _log_skill_list(self, obs: dict[str, Any], chosen: str | None) -> None:
+        listed = obs["skills"] if "skills" in obs else obs["admissible_commands"]
+        lines = [f"{k}. **→ {text}**" if text == chosen else f"{k}. {text}" for k, text in enumerate(listed)]
+        self.rec.log("skills", rr.TextDocument("\n".join(lines) + "\n", media_type=rr.MediaType.MARKDOWN))
+
+    def _log_text(self, obs: dict[str, Any]) -> None:
+        text = f"**Instruction:** {self.goal}\n"
+        if "text" in obs:
+            text += f"\n```\n{obs['text']}\n```\n"
+        self.rec.log("language", rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN))
+
+
+def _chat_markdown(chat: Any) -> str:
+    """The last user message of a ``ChatExchange`` and the model's reply (or its error)."""
+    exchange = asdict(chat)
+    prompt = next((m for m in reversed(exchange["messages"]) if m.get("role") == "user"), {})
+    content = prompt.get("content", "")
+    if not isinstance(content, str):
+        content = "\n".join(part.get("text", "") for part in content if isinstance(part, dict))
+    reply = exchange.get("reply") or f"(no reply: {exchange.get('error')})"
+    return f"**Prompt (last user message)**\n\n```\n{content}\n```\n\n**Reply**\n\n```\n{reply}\n```\n"
 
 
 def _language_markdown(goal: str, instructions: list[str], current: int) -> str:

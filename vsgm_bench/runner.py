@@ -1,9 +1,13 @@
 """The benchmark runner behind ``vsgm-bench run``: agents on a split's fixed episodes.
 
-A job is one listed episode of the selected task types (``tasks.episodes.select_episodes``: the
-first N per type), named by its index in the split's list, the index space of the demo files
-too; each is evaluated in ``VSGM-Mixed-v0`` with ``evaluation.evaluate_episode`` (and, with
-``subgoals``, every subgoal with ``evaluate_subgoal``). ``workers > 1`` runs jobs in spawned
+A job is one evaluation: a listed episode of the selected task types
+(``tasks.episodes.select_episodes``: the first N per type), named by its index in the split's
+list, the index space of the demo files too, with one of its annotations (``repeat_idx``: each
+episode is evaluated once per annotation, as ALFRED's are). At the low level each is evaluated in
+``VSGM-Mixed-v0`` with ``evaluation.evaluate_episode`` (and, with ``subgoals``, every subgoal with
+``evaluate_subgoal``); at the skill level (``ActionLevel.SKILL``) in the skill env over it with
+``tasks.skills.evaluation.evaluate_skill_episode``, on the listed episodes or a capability
+subset's entries (``tasks.skills.subsets``), its results EB-ALFRED's. ``workers > 1`` runs jobs in spawned
 processes (``vsgm_bench.workers``); results are ordered like the serial run's and equal to it;
 ``ray_address`` runs them as Ray tasks, one per episode, on a cluster or a one-machine Ray
 listening on 127.0.0.1. ``accounting`` (``metrics.Accounting``) is how each episode's t is
@@ -13,7 +17,7 @@ aggregates. Outputs: ``results.json`` (config, versions, per-episode rows, aggre
 
 A run's folder is resumable as ``vsgm-bench generate``'s (``vsgm_bench.datasets``): ``run.json``
 holds the settings that define the jobs and their results (``RunSettings``), and each finished
-job is recorded at once, atomically (``vsgm_bench.files``), as ``jobs/{episode index}.json``; the
+job is recorded at once, atomically (``vsgm_bench.files``), as ``jobs/{episode index}-{repeat_idx}.json``; the
 records are the run's state. ``start_run`` refuses a folder that holds a run of other settings
 (unless told to overwrite it), removes the previous results files (so that none is left looking
 current) and the temp files of writers killed mid-write, and returns the jobs already done;
@@ -38,13 +42,15 @@ import platform
 import socket
 from collections.abc import Callable, Iterator
 from contextlib import AbstractContextManager
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from functools import lru_cache
 from pathlib import Path
 from typing import Any, NamedTuple
 
+from vsgm_bench.agents.base import ActionLevel
 from vsgm_bench.files import exclusive_lock, temp_pattern, write_json, write_text
 from vsgm_bench.metrics import Accounting, EpisodeResult, SubgoalResult, aggregate_by_type, aggregate_subgoals
+from vsgm_bench.tasks.skills.evaluation import SkillEpisodeResult, aggregate_skill_results
 from vsgm_bench.workers import init_process, map_in_processes
 
 RESULTS_NAME = "results.json"
@@ -52,7 +58,7 @@ EPISODES_NAME = "episodes.csv"
 RUN_NAME = "run.json"
 """A run folder's ``RunSettings``."""
 JOBS_DIR = "jobs"
-"""A run folder's sub-folder of job records, one ``{episode index}.json`` per finished job."""
+"""A run folder's sub-folder of job records, one ``{episode index}-{repeat_idx}.json`` per finished job."""
 SUBGOAL_COLUMNS = (
     "GotoLocation",
     "PickupObject",
@@ -80,24 +86,52 @@ class Job:
     checkpoint: str | None
     subgoals: bool
     replay_dir: str | None = None
-    """Write the episode's Rerun replay (``replay.replay_file_name(episode_name)``) into this folder."""
+    """Write the episode's Rerun replay (``replay_name``) into this folder."""
     accounting: Accounting = Accounting.BENCHMARK
     """How the episode's t is counted (``evaluate_episode``'s ``accounting``)."""
+    level: ActionLevel = ActionLevel.LOW
+    """The interface the agent acts through: a task env, or the skill env over it."""
+    instruction: str | None = None
+    """At the skill level, a capability subset's instruction, observed in place of the listed goal."""
+    resolution: int | None = None
+    """At the skill level, the head camera's size in pixels (square); None: the skill env's default."""
+    agent_options: tuple[tuple[str, Any], ...] = ()
+    """Keyword arguments of the agent's constructor besides the checkpoint (the ``llm`` agent's server)."""
+    repeat_idx: int = 0
+    """The episode's annotation the agent is given (ALFRED's ``repeat_idx``)."""
+
+    @property
+    def replay_name(self) -> str:
+        """The file name of the job's replay."""
+        from vsgm_bench.replay import replay_file_name
+
+        return replay_file_name(self.episode_name, self.repeat_idx)
 
 
 class JobResult(NamedTuple):
-    """What a job measured: the episode's result and, with ``Job.subgoals``, each subgoal's."""
+    """What a job measured: the episode's result and, with ``Job.subgoals``, each subgoal's. At the
+    skill level, the episode's result is a ``SkillEpisodeResult`` (EB-ALFRED's fields)."""
 
-    episode: EpisodeResult
+    episode: EpisodeResult | SkillEpisodeResult
     subgoals: list[SubgoalResult]
 
     def to_dict(self) -> dict[str, Any]:
-        """The job's record (``jobs/{episode index}.json``)."""
+        """The job's record (``record_path``)."""
         return {"episode": self.episode.to_dict(), "subgoals": [s.to_dict() for s in self.subgoals]}
 
     @classmethod
-    def from_dict(cls, record: dict[str, Any]) -> JobResult:
-        return cls(EpisodeResult.from_dict(record["episode"]), [SubgoalResult.from_dict(s) for s in record["subgoals"]])
+    def from_dict(cls, record: dict[str, Any], level: ActionLevel = ActionLevel.LOW) -> JobResult:
+        """Reads ``to_dict``'s record of a job at ``level`` back."""
+        episode = EPISODE_RESULTS[ActionLevel(level)].from_dict(record["episode"])
+        return cls(episode, [SubgoalResult.from_dict(s) for s in record["subgoals"]])
+
+
+EPISODE_RESULTS: dict[ActionLevel, type[EpisodeResult] | type[SkillEpisodeResult]] = {
+    ActionLevel.LOW: EpisodeResult,
+    ActionLevel.SKILL: SkillEpisodeResult,
+    ActionLevel.TEXT: SkillEpisodeResult,
+}
+"""The episode result of each level."""
 
 
 def select_jobs(
@@ -109,14 +143,51 @@ def select_jobs(
     subgoals: bool,
     replay_dir: str | None = None,
     accounting: Accounting = Accounting.BENCHMARK,
+    level: ActionLevel = ActionLevel.LOW,
+    subset: str | None = None,
+    resolution: int | None = None,
+    agent_options: dict[str, Any] | None = None,
+    annotations: int | None = None,
 ) -> list[Job]:
-    """The first ``per_type`` listed episodes of each task type (all when None), type after type."""
+    """The first ``per_type`` listed episodes of each task type (all when None), type after type,
+    each once per annotation (its first ``annotations``; all when None), ALFRED's evaluations;
+    with a ``subset`` (skill level), the first ``per_type`` of each type among the subset's
+    entries, in the subset's order, each once, with its instruction."""
     from vsgm_bench.tasks.episodes import load_episodes, select_episodes
 
     episodes = load_episodes(split)
+    if subset is None:
+        entries = [
+            (index, None, repeat_idx)
+            for index in select_episodes(split, task_types, per_type)
+            for repeat_idx in range(len(episodes[index].annotations[:annotations]))
+        ]
+    else:
+        from vsgm_bench.tasks.skills.subsets import load_subset
+
+        listed = load_subset(split, subset)
+        entries = []
+        for task_type in dict.fromkeys(task_types):
+            of_type = [e for e in listed if episodes[e.index].params.task_type == task_type]
+            entries += [(e.index, e.instruction, 0) for e in of_type[:per_type]]
+    options = tuple(sorted((agent_options or {}).items()))
     return [
-        Job(split, index, episodes[index].id, agent, checkpoint, subgoals, replay_dir, Accounting(accounting))
-        for index in select_episodes(split, task_types, per_type)
+        Job(
+            split,
+            index,
+            episodes[index].id,
+            agent,
+            checkpoint,
+            subgoals,
+            replay_dir,
+            Accounting(accounting),
+            ActionLevel(level),
+            instruction,
+            resolution,
+            options,
+            repeat_idx,
+        )
+        for index, instruction, repeat_idx in entries
     ]
 
 
@@ -162,6 +233,15 @@ class RunSettings:
     """``checkpoint_sha256(agent, checkpoint)``: a checkpoint rewritten at its path is another one."""
     versions: dict[str, str]
     """``versions()``."""
+    level: ActionLevel = ActionLevel.LOW
+    subset: str | None = None
+    """The skill level's capability subset (``tasks.skills.subsets``); None: the listed episodes."""
+    resolution: int | None = None
+    """The skill level's head-camera size; None: EB-ALFRED's."""
+    agent_options: dict[str, Any] = field(default_factory=dict)
+    """``Job.agent_options`` (never a key or other secret: run.json keeps them)."""
+    annotations: int | None = None
+    """Annotations evaluated per episode (the first N); None: every listed one."""
 
     @classmethod
     def create(
@@ -174,6 +254,11 @@ class RunSettings:
         subgoals: bool,
         replay: str | None,
         accounting: Accounting,
+        level: ActionLevel = ActionLevel.LOW,
+        subset: str | None = None,
+        resolution: int | None = None,
+        agent_options: dict[str, Any] | None = None,
+        annotations: int | None = None,
     ) -> RunSettings:
         """The settings of a run started now: with its checkpoint's digest and this environment's versions."""
         return cls(
@@ -187,6 +272,11 @@ class RunSettings:
             Accounting(accounting),
             checkpoint_sha256(agent, checkpoint),
             versions(),
+            ActionLevel(level),
+            subset,
+            resolution,
+            dict(agent_options or {}),
+            annotations,
         )
 
     def jobs(self) -> list[Job]:
@@ -199,16 +289,33 @@ class RunSettings:
             self.subgoals,
             self.replay,
             self.accounting,
+            self.level,
+            self.subset,
+            self.resolution,
+            self.agent_options,
+            self.annotations,
         )
 
     def to_dict(self) -> dict[str, Any]:
         """``run.json``'s content."""
-        return asdict(self) | {"tasks": list(self.tasks), "accounting": self.accounting.value}
+        return asdict(self) | {
+            "tasks": list(self.tasks),
+            "accounting": self.accounting.value,
+            "level": self.level.value,
+        }
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> RunSettings:
-        """Reads ``to_dict``'s content back; TypeError or ValueError when it is not that."""
-        return cls(**data | {"tasks": tuple(data["tasks"]), "accounting": Accounting(data["accounting"])})
+        """Reads ``to_dict``'s content back (a run.json of before the levels is a low-level run);
+        TypeError or ValueError when it is not that."""
+        return cls(
+            **data
+            | {
+                "tasks": tuple(data["tasks"]),
+                "accounting": Accounting(data["accounting"]),
+                "level": ActionLevel(data.get("level", ActionLevel.LOW)),
+            }
+        )
 
     def config(self, workers: int, ray: str | None) -> dict[str, Any]:
         """results.json's ``config``: the settings without the versions (results.json has its
@@ -233,41 +340,76 @@ class RunSettings:
 
 
 class _JobRunner:
-    """Keeps one ``VSGM-Mixed-v0`` per split in a process (building an env is the expensive part)."""
+    """Keeps one ``VSGM-Mixed-v0`` per split and level in a process (building an env is the
+    expensive part)."""
 
     def __init__(self):
         self.envs = {}
 
-    def __call__(self, job: Job) -> JobResult:
+    def _env(self, job: Job):
         import gymnasium as gym
 
         import vsgm_bench  # noqa: F401
-        from vsgm_bench.agents import make_agent
-        from vsgm_bench.evaluation import evaluate_episode, evaluate_subgoal
         from vsgm_bench.tasks.episodes import MIXED_ENV_ID
 
-        if job.split not in self.envs:
-            self.envs[job.split] = gym.make(MIXED_ENV_ID, split=job.split).unwrapped
-        env = self.envs[job.split]
-        kwargs = {"checkpoint": job.checkpoint} if job.checkpoint else {}
-        agent = make_agent(job.agent, **kwargs)
-        if job.replay_dir is None:
-            result = evaluate_episode(env, agent, job.episode_index, accounting=job.accounting)
-        else:
-            from vsgm_bench.replay import EpisodeRecorder, replay_file_name
+        key = (job.split, job.level, job.resolution)
+        if key not in self.envs:
+            if job.level == ActionLevel.LOW:
+                self.envs[key] = gym.make(MIXED_ENV_ID, split=job.split).unwrapped
+            else:
+                from vsgm_bench.tasks.skills.evaluation import make_level_env
 
-            path = Path(job.replay_dir) / replay_file_name(job.episode_name)
-            with EpisodeRecorder(path, job.episode_name) as recorder:
-                result = evaluate_episode(env, agent, job.episode_index, recorder=recorder, accounting=job.accounting)
+                self.envs[key] = make_level_env(job.level, job.split, job.resolution)
+        return self.envs[key]
+
+    def __call__(self, job: Job) -> JobResult:
+        from vsgm_bench.agents import make_agent
+        from vsgm_bench.evaluation import evaluate_episode, evaluate_subgoal
+
+        env = self._env(job)
+        kwargs = dict(job.agent_options) | ({"checkpoint": job.checkpoint} if job.checkpoint else {})
+        agent = make_agent(job.agent, **kwargs)
+        if job.level != ActionLevel.LOW:
+            return JobResult(self._skill_episode(env, agent, job), [])
+        if job.replay_dir is None:
+            result = evaluate_episode(
+                env, agent, job.episode_index, accounting=job.accounting, repeat_idx=job.repeat_idx
+            )
+        else:
+            from vsgm_bench.replay import EpisodeRecorder
+
+            with EpisodeRecorder(Path(job.replay_dir) / job.replay_name, job.episode_name) as recorder:
+                result = evaluate_episode(
+                    env,
+                    agent,
+                    job.episode_index,
+                    recorder=recorder,
+                    accounting=job.accounting,
+                    repeat_idx=job.repeat_idx,
+                )
         subgoal_results = (
             [
-                evaluate_subgoal(env, make_agent(job.agent, **kwargs), job.episode_index, index)
+                evaluate_subgoal(
+                    env, make_agent(job.agent, **kwargs), job.episode_index, index, repeat_idx=job.repeat_idx
+                )
                 for index in range(len(env.episode.subgoals))
             ]
             if job.subgoals
             else []
         )
         return JobResult(result, subgoal_results)
+
+    @staticmethod
+    def _skill_episode(env, agent, job: Job) -> SkillEpisodeResult:
+        from vsgm_bench.tasks.skills.evaluation import evaluate_skill_episode
+
+        options = {"instruction": job.instruction, "level": job.level, "repeat_idx": job.repeat_idx}
+        if job.replay_dir is None:
+            return evaluate_skill_episode(env, agent, job.episode_index, **options)
+        from vsgm_bench.replay import SkillEpisodeRecorder
+
+        with SkillEpisodeRecorder(Path(job.replay_dir) / job.replay_name, job.episode_name) as recorder:
+            return evaluate_skill_episode(env, agent, job.episode_index, recorder=recorder, **options)
 
     def close(self) -> None:
         for env in self.envs.values():
@@ -433,26 +575,34 @@ def versions() -> dict[str, str]:
 
 def write_results(out: Path, config: dict, results: list[JobResult]) -> dict:
     """Writes episodes.csv (a row per episode), then results.json, each atomically: a results.json
-    means that both are complete. Returns the report."""
+    means that both are complete. Returns the report. At the skill level the aggregates are
+    ``aggregate_skill_results``' (EB-ALFRED's), and a row's ``trace`` (each skill, its feedback and
+    the agent's exchanges with a language model) is in results.json only."""
     episodes = [r.episode for r in results]
     subgoals = [s for r in results for s in r.subgoals]
     rows = [r.to_dict() for r in episodes]
+    skill_level = ActionLevel(config.get("level", ActionLevel.LOW)) != ActionLevel.LOW
     report = {
         "config": config,
         "versions": versions(),
-        "aggregates": aggregate_by_type(episodes),
+        "aggregates": aggregate_skill_results(episodes) if skill_level else aggregate_by_type(episodes),
         "subgoals": aggregate_subgoals(subgoals) if subgoals else {},
         "episodes": rows,
         "subgoal_results": [s.to_dict() for s in subgoals],
     }
     out.mkdir(parents=True, exist_ok=True)
+    columns = [name for name in rows[0] if name not in CSV_OMITTED] if rows else ["episode_name"]
     buffer = io.StringIO(newline="")
-    writer = csv.DictWriter(buffer, fieldnames=list(rows[0]) if rows else ["episode_name"])
+    writer = csv.DictWriter(buffer, fieldnames=columns, extrasaction="ignore")
     writer.writeheader()
     writer.writerows(rows)
     write_text(out / EPISODES_NAME, buffer.getvalue())
     write_json(out / RESULTS_NAME, report)
     return report
+
+
+CSV_OMITTED = frozenset({"trace"})
+"""Row fields that episodes.csv leaves out: a skill episode's trace is a list, not a cell."""
 
 
 class RunFolderError(ValueError):
@@ -480,13 +630,13 @@ def read_settings(out: Path) -> RunSettings | None:
 
 
 def record_path(out: Path, job: Job) -> Path:
-    """Where ``job``'s record is once it has finished."""
-    return out / JOBS_DIR / f"{job.episode_index}.json"
+    """Where ``job``'s record is once it has finished: ``jobs/{episode index}-{repeat_idx}.json``."""
+    return out / JOBS_DIR / f"{job.episode_index}-{job.repeat_idx}.json"
 
 
-def _load_record(path: Path) -> JobResult:
+def _load_record(path: Path, level: ActionLevel) -> JobResult:
     try:
-        return JobResult.from_dict(json.loads(path.read_text()))
+        return JobResult.from_dict(json.loads(path.read_text()), level)
     except (TypeError, KeyError, ValueError, AttributeError):
         raise RunFolderError(f"{path} is not a vsgm-bench job record; use --overwrite, or another --out") from None
 
@@ -494,8 +644,8 @@ def _load_record(path: Path) -> JobResult:
 def read_record(out: Path, job: Job) -> JobResult:
     """``job``'s recorded result; RunFolderError when the record is not one of this job."""
     path = record_path(out, job)
-    result = _load_record(path)
-    if result.episode.episode_name != job.episode_name:
+    result = _load_record(path, job.level)
+    if (result.episode.episode_name, result.episode.repeat_idx) != (job.episode_name, job.repeat_idx):
         raise RunFolderError(
             f"{path} records {result.episode.episode_name}, but episode {job.episode_index} of {job.split} is "
             f"{job.episode_name} now (its list changed); use --overwrite, or another --out"
@@ -511,23 +661,19 @@ def _clear_run(out: Path, previous: RunSettings | None) -> None:
     if previous is not None and previous.replay is not None:
         for path in records:
             try:
-                name = _load_record(path).episode.episode_name
+                episode = _load_record(path, previous.level).episode
             except RunFolderError:
                 continue
-            (Path(previous.replay) / replay_file_name(name)).unlink(missing_ok=True)
+            (Path(previous.replay) / replay_file_name(episode.episode_name, episode.repeat_idx)).unlink(missing_ok=True)
     for path in [*records, out / RESULTS_NAME, out / EPISODES_NAME, out / RUN_NAME]:
         path.unlink(missing_ok=True)
 
 
 def _remove_stale_temp_files(out: Path, jobs: list[Job]) -> None:
     """What writers killed mid-write left: temp files of the folder's files and of the jobs' replays."""
-    from vsgm_bench.replay import replay_file_name
-
     patterns = [(out, temp_pattern(name)) for name in (RESULTS_NAME, EPISODES_NAME, RUN_NAME)]
     patterns.append((out / JOBS_DIR, temp_pattern("*.json")))
-    patterns += [
-        (Path(job.replay_dir), temp_pattern(replay_file_name(job.episode_name))) for job in jobs if job.replay_dir
-    ]
+    patterns += [(Path(job.replay_dir), temp_pattern(job.replay_name)) for job in jobs if job.replay_dir]
     for folder, pattern in patterns:
         for path in folder.glob(pattern):
             path.unlink(missing_ok=True)
@@ -595,8 +741,39 @@ def run_in_folder(
     return results
 
 
+def skill_success_interval(rows: list[dict[str, Any]], resamples: int = 2000) -> tuple[float, float, float]:
+    """Success rate of skill-level result rows with its 95% bootstrap interval (episodes resampled;
+    ``results.hierarchical_bootstrap`` with one group)."""
+    from vsgm_bench.results import hierarchical_bootstrap
+
+    return hierarchical_bootstrap([rows], lambda items: sum(r["success"] for r in items) / len(items), resamples)
+
+
+def skill_table(report: dict) -> str:
+    """EB-ALFRED's figures per task type: success (with its 95% interval), progress, invalid
+    actions and skills per episode."""
+    config = report["config"]
+    subset = config.get("subset") or "listed episodes"
+    lines = [
+        f"| task type ({config['split']}, {subset}) | episodes | success % [95% CI] | progress | "
+        "invalid actions / episode | skills / episode |",
+        "|---|---|---|---|---|---|",
+    ]
+    for kind, row in report["aggregates"].items():
+        rows = [r for r in report["episodes"] if kind == "all" or r["task_type"] == kind]
+        point, low, high = (100 * v for v in skill_success_interval(rows))
+        lines.append(
+            f"| {kind} | {row['episodes']} | {point:.1f} [{low:.1f}, {high:.1f}] | {row['progress']:.3f} | "
+            f"{row['invalid_actions']:.2f} | {row['steps']:.1f} |"
+        )
+    return "\n".join(lines)
+
+
 def table(report: dict) -> str:
-    """The paper's layout: Task SR (GC), PLW SR (PLW GC), and subgoal success per type."""
+    """The paper's layout: Task SR (GC), PLW SR (PLW GC), and subgoal success per type; at the skill
+    and text levels, ``skill_table``."""
+    if report["config"].get("level", ActionLevel.LOW) != ActionLevel.LOW:
+        return skill_table(report)
     split = report["config"]["split"]
     lines = [f"| task type ({split}) | episodes | Task SR (GC) | PLW SR (PLW GC) |", "|---|---|---|---|"]
     for kind, row in report["aggregates"].items():

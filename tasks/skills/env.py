@@ -95,6 +95,8 @@ class SkillEnv(gym.Env):
         self.action_space = spaces.Discrete(len(self.skills))
         self.executor: SkillExecutor | None = None
         self._rgb = None
+        self._instruction: str | None = None
+        """The reset's ``instruction`` option, observed instead of the episode's goal (None: the goal)."""
         self._step_info = SkillStepInfo("", "", True, 0, 0, 0.0, 0)
 
     @property
@@ -118,9 +120,19 @@ class SkillEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Resets the task env (``options`` as its own: ``episode``, ``sample``) and builds the
-        episode's skill list; the action space becomes ``Discrete(len(skill list))``."""
+        episode's skill list; the action space becomes ``Discrete(len(skill list))``.
+
+        ``options["instruction"]`` (a non-empty string) replaces the observed goal text until the
+        next reset, as EB-ALFRED's ``EBAlfEnv._reset_controller`` replaces a trial's ``task_desc``
+        with a subset's instruction (``tasks.skills.subsets``): the task and its goal conditions
+        stay the episode's. ValueError for an instruction that is not a non-empty string."""
+        options = dict(options or {})
+        instruction = options.pop("instruction", None)
+        if instruction is not None and (not isinstance(instruction, str) or not instruction.strip()):
+            raise ValueError(f"options['instruction'] must be a non-empty string, got {instruction!r}")
         super().reset(seed=seed)
         obs, info = self.task_env.reset(seed=seed, options=options)
+        self._instruction = instruction
         self.skills, names = episode_skills(self.world)
         self.action_space = spaces.Discrete(len(self.skills))
         self.executor = SkillExecutor(self.task_env, names)
@@ -165,7 +177,7 @@ class SkillEnv(gym.Env):
     def _observation(self) -> dict[str, Any]:
         return {
             "rgb": self._rgb.copy(),  # a skill without low-level actions has no new frame of its own
-            "goal": self.episode.goal,
+            "goal": self.task_env.annotation.goal if self._instruction is None else self._instruction,
             "skills": tuple(skill.text for skill in self.skills),
             "feedback": self._step_info.feedback,
         }

@@ -10,14 +10,37 @@ empty plan). ``evaluate_skill_agent`` runs an agent on listed episodes of a spli
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass
-from typing import Any
+from dataclasses import asdict, dataclass, fields
+from typing import TYPE_CHECKING, Any
 
-from vsgm_bench.agents.base import Agent, AgentTask, make_agent
+from vsgm_bench.agents.base import ActionLevel, Agent, AgentTask, make_agent
 from vsgm_bench.evaluation import agent_task
 from vsgm_bench.metrics import groups_and_all
 from vsgm_bench.tasks.episodes import MIXED_ENV_ID, load_episodes
 from vsgm_bench.tasks.skills.env import EB_RESOLUTION, SkillEnv, make_skill_env
+
+if TYPE_CHECKING:
+    from vsgm_bench.replay import SkillEpisodeRecorder
+    from vsgm_bench.tasks.skills.text import TextEnv
+
+
+@dataclass(frozen=True)
+class SkillStep:
+    """One decision of the agent in a skill-level episode, as results and replays keep it."""
+
+    skill: str | None
+    """The text of the skill it chose; None: it had no skill left (EB's empty plan)."""
+    feedback: str
+    """EB's feedback on the skill ("" when there was none)."""
+    success: bool
+    low_level_steps: int
+    """The low-level actions the skill executed."""
+    chat: dict[str, Any] | None = None
+    """The agent's exchange with a language model on this decision (``AgentDebug.chat``, as a dict)."""
+
+    @classmethod
+    def from_dict(cls, row: dict[str, Any]) -> SkillStep:
+        return cls(**row)
 
 
 @dataclass(frozen=True)
@@ -39,6 +62,12 @@ class SkillEpisodeResult:
     """Low-level actions the skills executed."""
     empty_plan: bool
     """The agent ran out of skills before the env ended the episode (EB's ``empty_plan``)."""
+    instruction: str = ""
+    """The instruction the agent was given (the listed goal, or a capability subset's)."""
+    trace: tuple[SkillStep, ...] = ()
+    """Every decision: the skill, its feedback and the agent's language-model exchange."""
+    repeat_idx: int = 0
+    """The episode's annotation whose goal the agent was given (ALFRED's ``repeat_idx``)."""
 
     @property
     def progress(self) -> float:
@@ -46,26 +75,68 @@ class SkillEpisodeResult:
         return self.conditions_met / self.conditions_total
 
     def to_dict(self) -> dict[str, Any]:
-        return {**asdict(self), "progress": self.progress}
+        return {**asdict(self), "trace": [asdict(step) for step in self.trace], "progress": self.progress}
+
+    @classmethod
+    def from_dict(cls, row: dict[str, Any]) -> SkillEpisodeResult:
+        """Reads ``to_dict``'s row back (``progress`` is derived)."""
+        names = {f.name for f in fields(cls)}
+        values = {key: value for key, value in row.items() if key in names}
+        return cls(**values | {"trace": tuple(SkillStep.from_dict(step) for step in row.get("trace", ()))})
 
 
-def skill_agent_task(env: SkillEnv, agent: Agent, obs: dict[str, Any]) -> AgentTask:
-    """The episode's ``AgentTask`` at the skill level (``evaluation.agent_task``'s checks): the goal,
-    no step-by-step instructions (EB-ALFRED gives none), the env for a privileged agent."""
-    return agent_task(env, agent, {**obs, "instructions": ()})
+def skill_agent_task(
+    env: SkillEnv, agent: Agent, obs: dict[str, Any], level: ActionLevel = ActionLevel.SKILL
+) -> AgentTask:
+    """The episode's ``AgentTask`` at the skill level, or at ``level`` (the text view's,
+    ``tasks.skills.text``), with ``evaluation.agent_task``'s checks: the goal, no step-by-step
+    instructions (EB-ALFRED and ALFWorld give none), the env for a privileged agent."""
+    return agent_task(env, agent, {**obs, "instructions": ()}, level)
 
 
-def evaluate_skill_episode(env: SkillEnv, agent: Agent, episode: int, seed: int = 0) -> SkillEpisodeResult:
-    """Runs ``agent`` on the skill env's episode ``episode`` (an index into the env's episodes)."""
-    obs, info = env.reset(seed=seed, options={"episode": episode})
-    agent.reset(skill_agent_task(env, agent, obs))
-    empty_plan = False
+def _chat(agent: Agent) -> dict[str, Any] | None:
+    exchange = agent.debug_state().chat
+    return None if exchange is None else asdict(exchange)
+
+
+def evaluate_skill_episode(
+    env: SkillEnv,
+    agent: Agent,
+    episode: int,
+    seed: int = 0,
+    instruction: str | None = None,
+    recorder: SkillEpisodeRecorder | None = None,
+    level: ActionLevel = ActionLevel.SKILL,
+    repeat_idx: int = 0,
+) -> SkillEpisodeResult:
+    """Runs ``agent`` on the skill env's episode ``episode`` (an index into the env's episodes),
+    told the goal of annotation ``repeat_idx``, or ``instruction`` in its place when one is given
+    (a capability subset's).
+    ``recorder`` (a ``replay.SkillEpisodeRecorder``) gets the reset, each decision with its
+    feedback and every low-level frame the skills executed. ``level``: the interface the agent must
+    act through (``ActionLevel.TEXT`` for ALFWorld's text view, whose env has the same step info)."""
+    options: dict[str, Any] = {"episode": episode, "repeat_idx": repeat_idx}
+    if instruction is not None:
+        options["instruction"] = instruction
+    obs, info = env.reset(seed=seed, options=options)
+    agent.reset(skill_agent_task(env, agent, obs, level))
+    if recorder is not None:
+        recorder.log_reset(obs, info)
+        env.executor.observer = recorder.log_low_level_step
+    trace = []
     while True:
         action = agent.act(obs)
+        if recorder is not None:
+            recorder.log_choice(obs, action, agent.debug_state())
         if action is None:
-            empty_plan = True
+            trace.append(SkillStep(None, "", False, 0, _chat(agent)))
             break
+        executed = info["low_level_steps"]
         obs, _, terminated, truncated, info = env.step(action)
+        executed = info["low_level_steps"] - executed
+        trace.append(SkillStep(info["skill"], info["feedback"], info["last_skill_success"], executed, _chat(agent)))
+        if recorder is not None:
+            recorder.log_feedback(obs, info)
         if terminated or truncated:
             break
     s, ts = info["goal_conditions"]
@@ -78,8 +149,25 @@ def evaluate_skill_episode(env: SkillEnv, agent: Agent, episode: int, seed: int 
         info["skill_steps"],
         info["invalid_actions"],
         info["low_level_steps"],
-        empty_plan,
+        trace[-1].skill is None,
+        obs["goal"],
+        tuple(trace),
+        repeat_idx,
     )
+
+
+def make_level_env(level: ActionLevel, split: str, resolution: int | None = None) -> SkillEnv | TextEnv:
+    """The env of ``level`` over ``VSGM-Mixed-v0``'s ``split``: the skill env (EB-ALFRED's skills,
+    its camera ``resolution`` pixels square, EB's 500 by default) or ALFWorld's text view (the task
+    env's 300 by default, ALFWorld's THOR frames). ValueError for the low level, which has its task env."""
+    if level == ActionLevel.SKILL:
+        return make_skill_env(MIXED_ENV_ID, resolution=EB_RESOLUTION if resolution is None else resolution, split=split)
+    if level == ActionLevel.TEXT:
+        from vsgm_bench.tasks.skills.text import make_text_env
+
+        size = {} if resolution is None else {"width": resolution, "height": resolution}
+        return make_text_env(MIXED_ENV_ID, split=split, **size)
+    raise ValueError(f"the {level} level has no skill or text env; its agents act in a task env")
 
 
 def evaluate_skill_agent(
@@ -87,18 +175,21 @@ def evaluate_skill_agent(
     split: str = "valid_seen",
     indices: Sequence[int] | None = None,
     seed: int = 0,
-    resolution: int = EB_RESOLUTION,
+    resolution: int | None = None,
     progress: Callable[[SkillEpisodeResult], None] | None = None,
+    level: ActionLevel = ActionLevel.SKILL,
     **agent_kwargs,
 ) -> list[SkillEpisodeResult]:
     """The agent ``agent_name`` on the listed episodes ``indices`` of ``split`` (indices into the
-    split's list, as ``tasks.episodes.select_episodes`` gives; all when None), one skill env."""
-    env = make_skill_env(MIXED_ENV_ID, resolution=resolution, split=split)
+    split's list, as ``tasks.episodes.select_episodes`` gives; all when None), in one env of
+    ``level`` (``make_level_env``): the skill level, or ALFWorld's text view (``ActionLevel.TEXT``,
+    where ``steps`` count commands and ``invalid_actions`` those that gave "Nothing happens.")."""
+    env = make_level_env(level, split, resolution)
     agent = make_agent(agent_name, **agent_kwargs)
     results = []
     try:
         for index in range(len(load_episodes(split))) if indices is None else indices:
-            result = evaluate_skill_episode(env, agent, index, seed)
+            result = evaluate_skill_episode(env, agent, index, seed, level=level)
             results.append(result)
             if progress is not None:
                 progress(result)

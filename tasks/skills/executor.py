@@ -27,6 +27,7 @@ from __future__ import annotations
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 from vsgm_bench.envs.actions import Action
 from vsgm_bench.envs.world import HouseholdWorld, WorldObject
@@ -48,6 +49,11 @@ SUCCESS_FEEDBACK = "Last action executed successfully."
 """EB-ALFRED's feedback after a skill that succeeded (``EBAlfEnv.get_env_feedback``)."""
 INVALID_FEEDBACK = "Last action is invalid. {reason}"
 """EB-ALFRED's feedback after a skill that failed, with its reason."""
+
+
+LowLevelObserver = Callable[[dict[str, Any], dict[str, Any], dict[str, Any]], None]
+"""Sees each low-level action a skill executes: (the task env's observation after it, the action
+``{"action", "mask"}``, the step's info)."""
 
 
 @dataclass(frozen=True)
@@ -101,6 +107,8 @@ class SkillExecutor:
         """Low-level actions of the skill being run."""
         self.last_obs = None
         """The task env's observation after its last low-level action (None before any)."""
+        self.observer: LowLevelObserver | None = None
+        """Called after each low-level action (a replay's recorder)."""
 
     def run(self, skill: Skill) -> SkillOutcome:
         """Executes ``skill``; its outcome with EB's message."""
@@ -125,9 +133,12 @@ class SkillExecutor:
     def _step(self, action: Action, target: WorldObject | None = None) -> bool:
         """One low-level action (an interaction with ``target``'s segment as mask); its success."""
         mask = None if target is None else expert_mask(self.sim, target.object_id)
-        obs, _, _, _, info = self.task_env.step({"action": int(action), "mask": mask})
+        command = {"action": int(action), "mask": mask}
+        obs, _, _, _, info = self.task_env.step(command)
         self.steps += 1
         self.last_obs = obs
+        if self.observer is not None:
+            self.observer(obs, command, info)
         return bool(info["last_action_success"])
 
     def _rank(self, obj: WorldObject, visible_first: bool) -> float:
