@@ -78,13 +78,17 @@ class SkillExpertAgent:
     expert, it takes the object a type's ``pick up`` chose in place of the planned one (the two
     swap their roles in the plan) and skips opening what is open.
 
-    A type's skill (pick up, slice, turn on/off) acts on the object the executor ranks first
+    A pick up or a slice names a type, and the executor acts on the type's best-ranked object
     (``tasks.skills.executor``, EB's ``thor_connector.py`` ``get_obj_id_from_name``), which need not
-    be the planned one. Before each, the expert ranks the candidates as the executor will: when the
-    executor's choice is equivalent for the task (same class and state, not yet used by the plan),
-    the two swap roles beforehand, slices included; when it is not (a sibling slice beside the
-    cooled one), the expert looks for a ``find`` of a nearby object after which the planned object
-    is the executor's choice, previewing where that ``find`` goes (``tasks.expert.view_for``).
+    be the planned one. Before each, the expert ranks the candidates as the executor will. Where the
+    executor's choice is equivalent for the task (same class and state, not yet used by the plan), it
+    takes the role: before a slice (the whole's slices swap with it), after a pick up. Where it is
+    not (a sibling slice beside the cooled one), the expert plays a route of at most
+    ``RELOCATION_FINDS`` finds of nearby objects to a pose from which the planned object is the
+    executor's choice, or from which a find of its name walks to it; the poses those finds reach are
+    previewed (``tasks.expert.view_for``). Before a put of an object that the plan picks up again,
+    it looks ahead (the put on the sim, whose state is then restored): where the object would land
+    out of every view, it first plays such a route to a pose whose put lands in view.
     """
 
     requirements = AgentRequirements(frozenset({"skills"}), privileged=True, level=ActionLevel.SKILL)
@@ -231,7 +235,7 @@ class SkillExpertAgent:
         sim, executor = self.env.sim, self.env.executor
         obj = self._object(object_id)
         choice = self._choice(action, obj, executor.found)
-        if action == Action.SliceObject and choice not in (None, obj) and not self.adjusted:
+        if action == Action.SliceObject and choice is not None and choice is not obj and not self.adjusted:
             if self._equivalent(choice, obj):
                 self.adjusted = True
                 self._swap(object_id, choice.object_id)
@@ -274,7 +278,7 @@ class SkillExpertAgent:
             seen = self.env.sim.sees(receptacle) and self._put_lands_in_view(receptacle)
             return [receptacle] if seen else None
 
-        route = self._route(lambda: lands_in_view(), receptacle, RELOCATION_FINDS)
+        route = self._route(lands_in_view, receptacle, RELOCATION_FINDS)
         if route is None:
             return None
         self.route.extend(route[1:])

@@ -256,3 +256,39 @@ def test_skill_expert_solves_every_valid_seen_episode():
     results = evaluate_skill_agent("skill-expert", "valid_seen")
     assert len(results) == len(load_episodes("valid_seen"))
     assert [r.episode_name for r in results if not r.success] == []
+
+
+SLICE_ELSEWHERE = "tests_unseen/pick_heat_then_place_in_recep-AppleSliced-None-SinkBasin-9/2"
+"""An episode whose ``slice the Apple`` resolves to the nearest apple, out of sight, while the planned
+one is in sight: the expert must give the role to the apple the executor slices."""
+CHOSEN_SIBLING = (
+    SLICE_ELSEWHERE,
+    "tests_unseen/pick_cool_then_place_in_recep-AppleSliced-None-GarbageCan-29/3",
+    "tests_unseen/pick_clean_then_place_in_recep-TomatoSliced-None-Microwave-9/6",
+    "tests_unseen/pick_clean_then_place_in_recep-DishSponge-None-CounterTop-404/5",
+)
+"""Episodes where a type's skill would take another object than the planned one (a sibling slice
+beside the cooled or cleaned one) or a put would hide the object from every pose, at EB's 500x500."""
+
+
+def episode_number(split: str, name: str) -> int:
+    return next(i for i, episode in enumerate(load_episodes(split)) if episode.id == name)
+
+
+def test_skill_expert_gives_the_role_to_the_apple_the_executor_slices():
+    skill_env = make_skill_env(split="tests_unseen", resolution=RESOLUTION)
+    expert = make_agent("skill-expert")
+    result = evaluate_skill_episode(skill_env, expert, episode_number("tests_unseen", SLICE_ELSEWHERE))
+    skill_env.close()
+    assert result.success and result.invalid_actions == 0, result
+    assert expert.alias["Apple|1"] == "Apple|2"
+    assert {expert.alias[f"Apple|1|AppleSliced_{k}"].split("|")[1] for k in range(1, 5)} == {"2"}
+
+
+@pytest.mark.slow
+def test_skill_expert_acts_on_the_planned_object_of_a_type():
+    skill_env = make_skill_env(split="tests_unseen")  # EB-ALFRED's 500x500, the default
+    for name in CHOSEN_SIBLING:
+        result = evaluate_skill_episode(skill_env, make_agent("skill-expert"), episode_number("tests_unseen", name))
+        assert result.success and result.invalid_actions == 0, result
+    skill_env.close()
