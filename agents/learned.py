@@ -39,10 +39,11 @@ from vsgm_bench.envs.scene_builder import instance_class_names
 
 
 def shipped_checkpoint_path(agent: str) -> Path:
-    """Where the package keeps ``agent``'s default checkpoint (``vsgm-bench export`` writes it)."""
+    """Where the package keeps ``agent``'s default checkpoint (``vsgm-bench export`` writes it):
+    ``assets/checkpoints/<agent>.pt``, a ``-`` of the name written ``_`` (``skill_bc.pt``)."""
     from importlib.resources import files
 
-    return Path(str(files("vsgm_bench.assets"))) / "checkpoints" / f"{agent}.pt"
+    return Path(str(files("vsgm_bench.assets"))) / "checkpoints" / f"{agent.replace('-', '_')}.pt"
 
 
 def shipped_checkpoint(agent: str) -> Path | None:

@@ -223,7 +223,7 @@ def load_skill_bc(checkpoint: str | Path | None = None) -> tuple[SkillBCModel, V
     """The model, vocabulary and payload of a ``skill-bc`` checkpoint (default: the shipped
     ``assets/checkpoints/skill_bc.pt``); ValueError naming the file when it is missing, not a
     checkpoint, one of another agent, or its weights do not fit its config."""
-    path = Path(checkpoint) if checkpoint is not None else shipped_checkpoint_path("skill_bc")
+    path = Path(checkpoint) if checkpoint is not None else shipped_checkpoint_path(AGENT_NAME)
     if checkpoint is None and not path.is_file():
         raise ValueError(
             f"no shipped skill-bc checkpoint at {path}; train one with train_skill_bc and pass checkpoint="

@@ -192,9 +192,8 @@ def test_a_bad_checkpoint_is_a_clear_value_error(tmp_path):
         SkillBCAgent(other)
 
 
-@pytest.mark.skipif(not shipped_checkpoint_path("skill_bc").is_file(), reason="no shipped skill-bc checkpoint")
 def test_the_shipped_checkpoint_loads_by_default_and_is_small():
-    path = shipped_checkpoint_path("skill_bc")
+    path = shipped_checkpoint_path("skill-bc")
     assert os.path.getsize(path) < 5 * 2**20
     agent = SkillBCAgent()
     assert "optimizer" not in load_skill_bc(path)[2] and len(agent.vocab) > 4

@@ -231,3 +231,35 @@ def test_a_text_level_run_and_its_replay(tmp_path):
     listings = _rows(path, "/skills", "TextDocument:text")
     assert any(f"**→ {row['trace'][0]['skill']}**" in listing for listing in listings)
     assert any("-= Welcome to TextWorld, ALFRED! =-" in text for text in _rows(path, "/language", "TextDocument:text"))
+
+
+def test_a_bad_skill_bc_checkpoint_is_a_one_line_error(tmp_path):
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint")
+    command = ["run", "--level", "skill", "--agent", "skill-bc", "--checkpoint", str(bad), "--out", str(tmp_path / "r")]
+    result = cli.invoke(app, command)
+    assert result.exit_code == 2 and str(bad) in result.output and "Traceback" not in result.output
+    assert not (tmp_path / "r").exists(), "nothing starts before the checkpoint is checked"
+
+
+def test_run_json_keeps_the_shipped_skill_bc_checkpoint_digest():
+    from vsgm_bench.agents.learned import shipped_checkpoint_path
+    from vsgm_bench.runner import checkpoint_sha256
+
+    digest = checkpoint_sha256("skill-bc", None)
+    assert digest is not None and digest == checkpoint_sha256("x", str(shipped_checkpoint_path("skill-bc")))
+    assert checkpoint_sha256("skill-random", None) is None
+
+
+def test_report_merges_skill_runs_and_refuses_mixed_levels(skill_run, tmp_path):
+    out, _ = skill_run
+    result = cli.invoke(app, ["report", str(out / "run"), str(out / "run"), "--out", str(tmp_path / "report")])
+    assert result.exit_code == 0, result.output
+    table = (tmp_path / "report" / "report.md").read_text()
+    assert table.count("| skill-expert (valid_seen, skill, listed) | 1 | 100.0 [100.0, 100.0] | 1.000 |") == 2
+    assert (tmp_path / "report" / "report.png").stat().st_size > 0
+    low = json.loads((out / "run" / RESULTS_NAME).read_text())
+    low["config"]["level"] = "low"
+    (tmp_path / "low.json").write_text(json.dumps(low))
+    mixed = cli.invoke(app, ["report", str(out / "run"), str(tmp_path / "low.json"), "--out", str(tmp_path / "m")])
+    assert mixed.exit_code == 2 and "mix the low level" in mixed.output

@@ -76,6 +76,7 @@ def _check_agent(agent: str, checkpoint: Path | None) -> None:
     shipped): checked before any episode starts, so that a bad one is a one-line error."""
     from vsgm_bench.agents import AGENTS
     from vsgm_bench.agents.base import LEARNED_AGENTS
+    from vsgm_bench.agents.skill_bc import AGENT_NAME as SKILL_BC
 
     if agent not in AGENTS:
         fail(f"unknown agent {agent!r}; registered agents: {', '.join(sorted(AGENTS))}")
@@ -86,6 +87,13 @@ def _check_agent(agent: str, checkpoint: Path | None) -> None:
 
         try:
             agent_checkpoint(agent, checkpoint)
+        except ValueError as err:
+            fail(str(err))
+    elif agent == SKILL_BC:
+        from vsgm_bench.agents.skill_bc import load_skill_bc
+
+        try:
+            load_skill_bc(checkpoint)
         except ValueError as err:
             fail(str(err))
 
@@ -559,7 +567,14 @@ def report(
 
     from vsgm_bench.files import write_text
     from vsgm_bench.metrics import Accounting
-    from vsgm_bench.runner import RESULTS_NAME, merge_reports, plot_reports
+    from vsgm_bench.runner import (
+        RESULTS_NAME,
+        is_skill_report,
+        merge_reports,
+        merge_skill_reports,
+        plot_reports,
+        plot_skill_reports,
+    )
 
     reports, labels = [], []
     for path in results:
@@ -572,12 +587,18 @@ def report(
         except (json.JSONDecodeError, KeyError):
             fail(f"{file} is not a vsgm-bench results.json")
         reports.append(data)
-        alfred = data["config"].get("accounting") == Accounting.ALFRED
-        labels.append(f"{data['config']['agent']} ({data['config']['split']}{', ALFRED accounting' if alfred else ''})")
+        config = data["config"]
+        alfred = config.get("accounting") == Accounting.ALFRED
+        detail = f", {config['level']}, {config.get('subset') or 'listed'}" if is_skill_report(data) else ""
+        labels.append(f"{config['agent']} ({config['split']}{detail}{', ALFRED accounting' if alfred else ''})")
+    skill = {is_skill_report(r) for r in reports}
+    if len(skill) > 1:
+        fail("these runs mix the low level with the skill or text level; report each level on its own")
     _writable_dir(out)
-    table_text = merge_reports(reports, labels)
+    merge, plot = (merge_skill_reports, plot_skill_reports) if skill == {True} else (merge_reports, plot_reports)
+    table_text = merge(reports, labels)
     write_text(out / "report.md", table_text)
-    plot_reports(reports, labels, out / "report.png")
+    plot(reports, labels, out / "report.png")
     typer.echo(table_text)
     typer.echo(f"wrote {out / 'report.md'} and {out / 'report.png'}")
 

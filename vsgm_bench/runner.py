@@ -193,12 +193,8 @@ def select_jobs(
 
 def checkpoint_sha256(agent: str, checkpoint: str | None) -> str | None:
     """The SHA-256 of the checkpoint file ``agent`` acts with: ``checkpoint``, else the one shipped
-    for a learned agent; None for an agent that has none."""
+    for a learned agent (``skill-bc`` included); None for an agent that has none."""
     if checkpoint is None:
-        from vsgm_bench.agents.base import LEARNED_AGENTS
-
-        if agent not in LEARNED_AGENTS:
-            return None
         from vsgm_bench.agents.learned import shipped_checkpoint
 
         path = shipped_checkpoint(agent)
@@ -799,6 +795,54 @@ def table(report: dict) -> str:
         if failed:
             lines += ["", f"{failed} subgoal evaluation(s) failed in the expert's prefix (counted as failures)"]
     return "\n".join(lines)
+
+
+def is_skill_report(report: dict) -> bool:
+    """Whether a results.json report is of the skill or text level (EB-ALFRED's figures)."""
+    return report["config"].get("level", ActionLevel.LOW) != ActionLevel.LOW
+
+
+def merge_skill_reports(reports: list[dict], labels: list[str]) -> str:
+    """One markdown table of skill-level runs: a row per run, EB-ALFRED's figures over all its
+    episodes, success with its 95% bootstrap interval."""
+    lines = [
+        "| run | episodes | success % [95% CI] | progress | invalid actions / episode | skills / episode |",
+        "|---|---|---|---|---|---|",
+    ]
+    for label, report in zip(labels, reports):
+        row = report["aggregates"]["all"]
+        point, low, high = (100 * v for v in skill_success_interval(report["episodes"]))
+        lines.append(
+            f"| {label} | {row['episodes']} | {point:.1f} [{low:.1f}, {high:.1f}] | {row['progress']:.3f} | "
+            f"{row['invalid_actions']:.2f} | {row['steps']:.1f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def plot_skill_reports(reports: list[dict], labels: list[str], out: Path) -> Path:
+    """Success per skill-level run with its 95% interval, and mean progress (PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    estimates = np.array([skill_success_interval(r["episodes"]) for r in reports]) * 100
+    progress = [100 * r["aggregates"]["all"]["progress"] for r in reports]
+    y = np.arange(len(reports))
+    fig, ax = plt.subplots(figsize=(8, 0.9 + 0.32 * len(reports)))
+    errors = [estimates[:, 0] - estimates[:, 1], estimates[:, 2] - estimates[:, 0]]
+    ax.barh(y - 0.2, estimates[:, 0], 0.4, xerr=errors, capsize=2, label="success (95% CI)")
+    ax.barh(y + 0.2, progress, 0.4, label="progress")
+    ax.set_yticks(y, labels, fontsize=7)
+    ax.invert_yaxis()
+    ax.set_xlim(0, 105)
+    ax.set_xlabel("%")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out
 
 
 def merge_reports(reports: list[dict], labels: list[str]) -> str:

@@ -59,45 +59,23 @@ class SkillStepInfo:
         return asdict(self)
 
 
-class SkillEnv(gym.Env):
-    """The skill level of a task env: EB-ALFRED's skills, observation, feedback and limits.
+class TaskEnvDriver(gym.Env):
+    """A gymnasium env that drives a task env (``tasks.env.AlfredTaskEnv``) with its own actions:
+    the skill level and ALFWorld's text view. It gives the task env's episode, world, simulation,
+    rendering and closing.
 
     Args:
-        env: a task env (``tasks.env.AlfredTaskEnv``; a made one is unwrapped). The skill env drives
-            it; its own step and failure limits do not apply.
-        max_steps: skills per episode (EB-ALFRED's 30).
-        max_invalid_actions: failed skills that end an episode (EB-ALFRED's 10).
+        env: a task env (a made one is unwrapped).
+        interface: what the subclass is, for the error a wrong ``env`` raises.
     """
 
-    def __init__(self, env: gym.Env, max_steps: int = MAX_SKILL_STEPS, max_invalid_actions: int = MAX_INVALID_ACTIONS):
+    def __init__(self, env: gym.Env, interface: str):
         task_env = env.unwrapped
         if not isinstance(task_env, AlfredTaskEnv):
-            raise ValueError(f"the skill level wraps a task env (AlfredTaskEnv), got {type(task_env).__name__}")
-        if max_steps < 1 or max_invalid_actions < 1:
-            raise ValueError(
-                f"limits must be at least 1, got max_steps={max_steps}, max_invalid_actions={max_invalid_actions}"
-            )
+            raise ValueError(f"the {interface} wraps a task env (AlfredTaskEnv), got {type(task_env).__name__}")
         self.task_env = task_env
-        self.max_steps = max_steps
-        self.max_invalid_actions = max_invalid_actions
         self.metadata = task_env.metadata
         self.render_mode = task_env.render_mode
-        self.observation_space = spaces.Dict(
-            {
-                "rgb": task_env.observation_space["rgb"],
-                "goal": TEXT,
-                "skills": spaces.Sequence(TEXT, stack=False),
-                "feedback": TEXT,
-            }
-        )
-        self.skills: tuple[Skill, ...] = EB_SKILLS
-        """The episode's skills (EB's global ones before the first reset)."""
-        self.action_space = spaces.Discrete(len(self.skills))
-        self.executor: SkillExecutor | None = None
-        self._rgb = None
-        self._instruction: str | None = None
-        """The reset's ``instruction`` option, observed instead of the episode's goal (None: the goal)."""
-        self._step_info = SkillStepInfo("", "", True, 0, 0, 0.0, 0)
 
     @property
     def episode(self):
@@ -117,6 +95,43 @@ class SkillEnv(gym.Env):
 
     def close(self):
         self.task_env.close()
+
+
+class SkillEnv(TaskEnvDriver):
+    """The skill level of a task env: EB-ALFRED's skills, observation, feedback and limits.
+
+    Args:
+        env: a task env (``tasks.env.AlfredTaskEnv``; a made one is unwrapped). The skill env drives
+            it; its own step and failure limits do not apply.
+        max_steps: skills per episode (EB-ALFRED's 30).
+        max_invalid_actions: failed skills that end an episode (EB-ALFRED's 10).
+    """
+
+    def __init__(self, env: gym.Env, max_steps: int = MAX_SKILL_STEPS, max_invalid_actions: int = MAX_INVALID_ACTIONS):
+        super().__init__(env, "skill level")
+        task_env = self.task_env
+        if max_steps < 1 or max_invalid_actions < 1:
+            raise ValueError(
+                f"limits must be at least 1, got max_steps={max_steps}, max_invalid_actions={max_invalid_actions}"
+            )
+        self.max_steps = max_steps
+        self.max_invalid_actions = max_invalid_actions
+        self.observation_space = spaces.Dict(
+            {
+                "rgb": task_env.observation_space["rgb"],
+                "goal": TEXT,
+                "skills": spaces.Sequence(TEXT, stack=False),
+                "feedback": TEXT,
+            }
+        )
+        self.skills: tuple[Skill, ...] = EB_SKILLS
+        """The episode's skills (EB's global ones before the first reset)."""
+        self.action_space = spaces.Discrete(len(self.skills))
+        self.executor: SkillExecutor | None = None
+        self._rgb = None
+        self._instruction: str | None = None
+        """The reset's ``instruction`` option, observed instead of the episode's goal (None: the goal)."""
+        self._step_info = SkillStepInfo("", "", True, 0, 0, 0.0, 0)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Resets the task env (``options`` as its own: ``episode``, ``sample``) and builds the

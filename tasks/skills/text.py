@@ -41,10 +41,10 @@ from gymnasium import spaces
 
 from vsgm_bench.envs.actions import Action
 from vsgm_bench.envs.world import HouseholdWorld, WorldObject
-from vsgm_bench.tasks.env import TEXT, AlfredTaskEnv
+from vsgm_bench.tasks.env import TEXT
 from vsgm_bench.tasks.episodes import MIXED_ENV_ID
 from vsgm_bench.tasks.expert import moves_to, view_for
-from vsgm_bench.tasks.skills.env import SkillStepInfo
+from vsgm_bench.tasks.skills.env import SkillStepInfo, TaskEnvDriver
 from vsgm_bench.tasks.skills.executor import SkillExecutor, in_closed_receptacle
 from vsgm_bench.tasks.skills.names import InstanceNames, Skill, Verb
 
@@ -190,7 +190,7 @@ def is_openable(obj: WorldObject) -> bool:
     return "openable" in obj.cls.affordances
 
 
-class TextEnv(gym.Env):
+class TextEnv(TaskEnvDriver):
     """ALFWorld's text view of a task env: its commands, observation text, admissible commands and limit.
 
     Args:
@@ -205,15 +205,10 @@ class TextEnv(gym.Env):
     """
 
     def __init__(self, env: gym.Env, max_steps: int = MAX_TEXT_STEPS):
-        task_env = env.unwrapped
-        if not isinstance(task_env, AlfredTaskEnv):
-            raise ValueError(f"the text view wraps a task env (AlfredTaskEnv), got {type(task_env).__name__}")
+        super().__init__(env, "text view")
         if max_steps < 1:
             raise ValueError(f"max_steps must be at least 1, got {max_steps}")
-        self.task_env = task_env
         self.max_steps = max_steps
-        self.metadata = task_env.metadata
-        self.render_mode = task_env.render_mode
         self.observation_space = spaces.Dict(
             {
                 "text": OBSERVATION_TEXT,
@@ -235,25 +230,6 @@ class TextEnv(gym.Env):
         self._text = ""
         self._commands: dict[str, Callable[[], str | None]] = {}
         self._step_info = SkillStepInfo("", "", True, 0, 0, 0.0, 0)
-
-    @property
-    def episode(self):
-        """The listed episode (``tasks.episodes.Episode``)."""
-        return self.task_env.episode
-
-    @property
-    def world(self) -> HouseholdWorld:
-        return self.task_env.world
-
-    @property
-    def sim(self):
-        return self.task_env.sim
-
-    def render(self):
-        return self.task_env.render()
-
-    def close(self):
-        self.task_env.close()
 
     # ------------------------------------------------------------------ the world in ALFWorld's words
     def name_of(self, obj: WorldObject) -> str:
