@@ -104,3 +104,12 @@ def test_results_rows_carry_the_repeat_idx(env):
     result = evaluate_episode(env, make_agent("expert"), 0, repeat_idx=2)
     assert result.success and result.repeat_idx == 2
     assert result.to_dict()["repeat_idx"] == 2
+
+
+def test_annotate_cli_checks_every_split_first():
+    from typer.testing import CliRunner
+
+    from vsgm_bench.cli import app
+
+    result = CliRunner().invoke(app, ["episodes", "annotate", "--split", "valid_seen", "--split", "nope"])
+    assert result.exit_code == 2 and "unknown split 'nope'" in result.output and "Traceback" not in result.output

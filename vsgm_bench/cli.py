@@ -901,6 +901,25 @@ def episodes_verify(
         env.close()
 
 
+def _over_lists(splits: list[str], verb: str, work):
+    """``work(split, progress=...)`` on each split's list in turn, with a progress bar per list;
+    yields (split, what ``work`` returned). The splits are checked before any work starts."""
+    from tqdm import tqdm
+
+    import vsgm_bench  # noqa: F401
+    from vsgm_bench.runtime import configure_threads
+    from vsgm_bench.tasks.episodes import load_episodes
+
+    for name in splits:
+        _check_split(name)
+    configure_threads()
+    for name in splits:
+        with tqdm(total=len(load_episodes(name)), desc=f"{verb} {name}", unit="episode") as bar:
+            done = work(name, progress=lambda episode: bar.update())
+        load_episodes.cache_clear()
+        yield name, done
+
+
 @episodes_app.command("repair")
 def episodes_repair(
     split: list[str] = typer.Option(["valid_seen"], "--split", help="Splits to repair (repeat)."),
@@ -909,18 +928,11 @@ def episodes_repair(
     replay that fails is planned again, a slot whose parameters break a rule (or whose task the
     expert no longer solves) is drawn again; every other episode stays byte-identical.
     docs/TASKS.md, 'Sampler and fixed episode lists'."""
-    from tqdm import tqdm
 
     import vsgm_bench  # noqa: F401
-    from vsgm_bench.runtime import configure_threads
-    from vsgm_bench.tasks.episodes import load_episodes, repair
+    from vsgm_bench.tasks.episodes import repair
 
-    for name in split:
-        _check_split(name)
-    configure_threads()
-    for name in split:
-        with tqdm(total=len(load_episodes(name)), desc=f"repair {name}", unit="episode") as bar:
-            done = repair(name, progress=lambda e: bar.update())
+    for name, done in _over_lists(split, "repair", repair):
         typer.echo(
             f"{name}: {len(done.replanned)} planned again, {len(done.redrawn)} drawn again, "
             f"{len(done.unsolved)} left unsolved"
@@ -939,19 +951,11 @@ def episodes_annotate(
     """Gives every listed episode ALFRED's three language annotations (goal and step-by-step
     instructions, each from its own seed), keeping those it has; resumable. docs/TASKS.md,
     'Language'."""
-    from tqdm import tqdm
 
     import vsgm_bench  # noqa: F401
-    from vsgm_bench.runtime import configure_threads
-    from vsgm_bench.tasks.episodes import annotate, load_episodes
+    from vsgm_bench.tasks.episodes import annotate
 
-    for name in split:
-        _check_split(name)
-    configure_threads()
-    for name in split:
-        with tqdm(total=len(load_episodes(name)), desc=f"annotate {name}", unit="episode") as bar:
-            done = annotate(name, progress=lambda e: bar.update())
-        load_episodes.cache_clear()
+    for name, done in _over_lists(split, "annotate", annotate):
         typer.echo(f"{name}: {len(done.annotated)} episodes annotated")
         for episode_id in done.first_differs:
             typer.echo(f"  first annotation written again differs (the listed one is kept): {episode_id}")

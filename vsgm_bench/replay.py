@@ -80,6 +80,13 @@ def class_annotations(class_names: list[str]) -> rr.AnnotationContext:
     return rr.AnnotationContext(infos + [rr.AnnotationInfo(id=len(class_names), label="none", color=(0, 0, 0))])
 
 
+def _progress_view() -> rrb.TimeSeriesView:
+    """The goal-condition and subgoal fractions, on a fixed 0-1 axis."""
+    return rrb.TimeSeriesView(
+        name="Progress", origin="/progress", axis_y=rrb.ScalarAxis(range=(0.0, 1.05), zoom_lock=True)
+    )
+
+
 def _rgb_and_map_views(room_size: tuple[float, float] | None) -> tuple[rrb.Spatial2DView, rrb.Spatial2DView]:
     """The head camera with the action and its mask, and the top-down map framing the room."""
     bounds = None
@@ -112,9 +119,7 @@ def base_blueprint(
     text = rrb.Horizontal(
         rrb.TextDocumentView(name="Language", origin="/language"),
         rrb.TextLogView(name="Actions and subgoals", origin="/log"),
-        rrb.TimeSeriesView(
-            name="Progress", origin="/progress", axis_y=rrb.ScalarAxis(range=(0.0, 1.05), zoom_lock=True)
-        ),
+        _progress_view(),
         column_shares=[2, 2, 1.5],
     )
     rows: list[rrb.Container] = [cameras]
@@ -426,9 +431,7 @@ def skill_blueprint(chat: bool, room_size: tuple[float, float] | None = None) ->
     text = rrb.Horizontal(
         rrb.TextDocumentView(name="Instruction", origin="/language"),
         rrb.TextLogView(name="Skills, feedback and actions", origin="/log"),
-        rrb.TimeSeriesView(
-            name="Progress", origin="/progress", axis_y=rrb.ScalarAxis(range=(0.0, 1.05), zoom_lock=True)
-        ),
+        _progress_view(),
         column_shares=[1.5, 2.5, 1.5],
     )
     return rrb.Blueprint(
