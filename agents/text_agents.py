@@ -14,7 +14,7 @@ import numpy as np
 from vsgm_bench.agents.base import ActionLevel, AgentDebug, AgentRequirements, AgentTask, register_agent
 from vsgm_bench.envs.actions import Action
 from vsgm_bench.envs.world import WorldObject
-from vsgm_bench.tasks.skills.text import TextEnv, is_openable
+from vsgm_bench.tasks.skills.text import NOTHING_HAPPENS, TextEnv, is_openable
 
 TREATMENTS = {"HeatObject": "heat", "CoolObject": "cool", "CleanObject": "clean"}
 """ALFWorld's command of each subgoal that changes the held object's state with an appliance."""
@@ -111,6 +111,8 @@ class TextExpertAgent:
         if command is None:
             return None
         if command not in obs["admissible_commands"]:
+            if obs["text"] == NOTHING_HAPPENS:
+                return None  # a command of the plan failed physically: the rest of it cannot be played
             raise ValueError(f"the expert's command {command!r} is not admissible here: {obs['admissible_commands']}")
         self.commands_run += 1
         return command

@@ -185,3 +185,15 @@ def test_text_expert_solves_every_valid_seen_episode():
     assert len(results) == len(load_episodes("valid_seen"))
     assert [r.episode_name for r in results if not r.success] == []
     assert aggregate_skill_results(results)["all"]["invalid_actions"] == 0
+
+
+def test_the_text_expert_stops_when_a_command_of_its_plan_failed():
+    """After "Nothing happens." its next command may not be admissible: the plan ends (None), where
+    a command that is not admissible after a success is a bug of the plan and raises."""
+    expert = make_agent("text-expert")
+    expert.commands_run = 0
+    expert.plan = iter(["move dishsponge 1 to countertop 1"])
+    assert expert.act({"text": NOTHING_HAPPENS, "admissible_commands": ("look",)}) is None
+    expert.plan = iter(["move dishsponge 1 to countertop 1"])
+    with pytest.raises(ValueError, match="is not admissible here"):
+        expert.act({"text": "You arrive at countertop 1.", "admissible_commands": ("look",)})
