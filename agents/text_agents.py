@@ -107,12 +107,12 @@ class TextExpertAgent:
                 yield f"close {env.name_of(receptacle)}"
 
     def act(self, obs: dict[str, Any]) -> str | None:
+        if obs["text"] == NOTHING_HAPPENS:
+            return None  # a command of the plan failed physically: the rest of the plan does not hold
         command = next(self.plan, None)
         if command is None:
             return None
         if command not in obs["admissible_commands"]:
-            if obs["text"] == NOTHING_HAPPENS:
-                return None  # a command of the plan failed physically: the rest of it cannot be played
             raise ValueError(f"the expert's command {command!r} is not admissible here: {obs['admissible_commands']}")
         self.commands_run += 1
         return command

@@ -188,12 +188,13 @@ def test_text_expert_solves_every_valid_seen_episode():
 
 
 def test_the_text_expert_stops_when_a_command_of_its_plan_failed():
-    """After "Nothing happens." its next command may not be admissible: the plan ends (None), where
-    a command that is not admissible after a success is a bug of the plan and raises."""
+    """After "Nothing happens." the rest of its plan does not hold (tests_unseen's dish sponge, not
+    picked up again after a clean, is moved two commands later): the plan ends (None). A command
+    that is not admissible after a success is a bug of the plan and raises."""
     expert = make_agent("text-expert")
     expert.commands_run = 0
-    expert.plan = iter(["move dishsponge 1 to countertop 1"])
-    assert expert.act({"text": NOTHING_HAPPENS, "admissible_commands": ("look",)}) is None
+    expert.plan = iter(["go to countertop 1", "move dishsponge 1 to countertop 1"])
+    assert expert.act({"text": NOTHING_HAPPENS, "admissible_commands": ("go to countertop 1",)}) is None
     expert.plan = iter(["move dishsponge 1 to countertop 1"])
     with pytest.raises(ValueError, match="is not admissible here"):
         expert.act({"text": "You arrive at countertop 1.", "admissible_commands": ("look",)})
