@@ -18,7 +18,7 @@ from vsgm_bench.envs.actions import Action, NavState
 from vsgm_bench.envs.world import WorldObject
 from vsgm_bench.tasks.expert import expert_mask, view_for
 from vsgm_bench.tasks.skills.env import SkillEnv
-from vsgm_bench.tasks.skills.executor import SLICE_BONUS, in_closed_receptacle
+from vsgm_bench.tasks.skills.executor import in_closed_receptacle
 from vsgm_bench.tasks.skills.names import Skill, Verb, type_name
 
 INTERACTION_VERBS = {
@@ -160,15 +160,8 @@ class SkillExpertAgent:
         ``found`` as the last ``find``'s object; None when there is none."""
         executor, name = self.env.executor, type_name(obj.object_id)
         if action == Action.PickupObject:
-            ranked = executor._ranked(name, by_instance=False, visible_first=True, accept=lambda o: o.cls.pickupable)
-            seen = next((o for o in ranked if o is found and self.env.sim.sees(o)), None)
-            return seen or (ranked[0] if ranked else None)
-        bonus = 0.0 if executor.sliced else SLICE_BONUS  # the slice skill sets ``sliced`` before it ranks
-        ranked = sorted(
-            executor._ranked(name, by_instance=False),
-            key=lambda o: executor._rank(o, False) - (bonus if o.cls.kind == "slice" else 0.0),
-        )
-        return ranked[0] if ranked else None
+            return executor.pick_up_target(name, found)
+        return executor.slice_target(name)
 
     def _find_goes_to(self, obj: WorldObject) -> WorldObject | None:
         """The object a ``find`` of ``obj``'s name goes to (``SkillExecutor._find``: the best-ranked

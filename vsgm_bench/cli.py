@@ -688,7 +688,9 @@ app.add_typer(skills_app, name="skills")
 def skills_record(
     split: str = typer.Option("train", help="The split whose listed episodes the skill expert plays."),
     out: Path = typer.Option(Path("skilldemos"), help="Demo folder: one skilldemo_<index>.json per episode."),
-    resolution: int = typer.Option(500, min=32, help="Head-camera size (skills need 10 pixels of a target in sight)."),
+    resolution: int | None = typer.Option(
+        None, min=32, help="Head-camera size (default EB-ALFRED's 500; skills need 10 pixels of a target in sight)."
+    ),
 ) -> None:
     """Records the skill expert's skills and EB's feedback on every listed episode of a split, the
     skill-bc baseline's training data; resumable (recorded episodes are kept and skipped)."""
@@ -697,16 +699,18 @@ def skills_record(
     import vsgm_bench.agents  # noqa: F401
     from vsgm_bench.runtime import configure_threads
     from vsgm_bench.tasks.episodes import load_episodes
-    from vsgm_bench.tasks.skills.demos import SkillDemoFolderError, record_skill_demos
+    from vsgm_bench.tasks.skills.demos import DEMO_FILES, DEMO_RESOLUTION, SkillDemoFolderError, record_skill_demos
 
     _check_split(split)
     _writable_dir(out)
     configure_threads()
     total = len(load_episodes(split))
-    done = len(list(out.glob("skilldemo_*.json")))
+    done = len(list(out.glob(DEMO_FILES)))
     with tqdm(total=total, initial=min(done, total), desc=f"skill demos of {split}", unit="episode") as bar:
         try:
-            demos = record_skill_demos(split, out, resolution=resolution, progress=lambda demo: bar.update())
+            demos = record_skill_demos(
+                split, out, resolution=resolution or DEMO_RESOLUTION, progress=lambda demo: bar.update()
+            )
         except SkillDemoFolderError as err:
             fail(str(err))
     typer.echo(f"{out}: {len(demos)} skill demos of {split}, {sum(d.success for d in demos)} solved")

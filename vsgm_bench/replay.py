@@ -296,6 +296,9 @@ class EpisodeRecorder:
             self.rec.log("camera/segmentation", rr.SegmentationImage(self._class_image(obs)))
         if "agent_pose" in obs:
             self._log_pose(np.asarray(obs["agent_pose"], dtype=float))
+        self._log_goal_conditions(info)
+
+    def _log_goal_conditions(self, info: dict[str, Any]) -> None:
         s, ts = info["goal_conditions"]
         self.rec.log("progress/goal_conditions", rr.Scalars(s / ts if ts else 1.0))
 
@@ -474,8 +477,7 @@ class SkillEpisodeRecorder(EpisodeRecorder):
         """The agent's decision on ``obs``: skill id ``action`` (a text command in the text view;
         None: it has no skill left)."""
         if not self.blueprint_sent:
-            self.rec.send_blueprint(skill_blueprint(debug.chat is not None, self.room_size), make_active=True)
-            self.blueprint_sent = True
+            self._send_blueprint({"chat": debug.chat is not None})
         if action is None:
             self.subgoal = "no skill left"
         else:
@@ -499,16 +501,17 @@ class SkillEpisodeRecorder(EpisodeRecorder):
         self.rec.log("log/skills", rr.TextLog(info["feedback"], level=level))
         if "text" in obs:
             self._log_text(obs)
-        s, ts = info["goal_conditions"]
-        self.rec.log("progress/goal_conditions", rr.Scalars(s / ts if ts else 1.0))
+        self._log_goal_conditions(info)
         self.skill_number += 1
         self.rec.set_time(SKILL_TIMELINE, sequence=self.skill_number)
 
-    def close(self) -> None:
-        if not self.blueprint_sent:
-            self.rec.send_blueprint(skill_blueprint(False, self.room_size), make_active=True)
-            self.blueprint_sent = True
-        super().close()
+    def _send_blueprint(self, agent_views: dict[str, Any]) -> None:
+        """The skill level's layout (``skill_blueprint``), with the language-model view when
+        ``agent_views["chat"]``."""
+        self.rec.send_blueprint(
+            skill_blueprint(bool(agent_views.get("chat")), self.room_size), make_active=True, make_default=True
+        )
+        self.blueprint_sent = True
 
     def _log_observation(self, obs: dict[str, Any], info: dict[str, Any]) -> None:
         self._log_frame(obs, info)

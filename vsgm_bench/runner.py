@@ -577,7 +577,7 @@ def write_results(out: Path, config: dict, results: list[JobResult]) -> dict:
     episodes = [r.episode for r in results]
     subgoals = [s for r in results for s in r.subgoals]
     rows = [r.to_dict() for r in episodes]
-    skill_level = ActionLevel(config.get("level", ActionLevel.LOW)) != ActionLevel.LOW
+    skill_level = is_skill_level(config)
     report = {
         "config": config,
         "versions": versions(),
@@ -757,18 +757,14 @@ def skill_table(report: dict) -> str:
     ]
     for kind, row in report["aggregates"].items():
         rows = [r for r in report["episodes"] if kind == "all" or r["task_type"] == kind]
-        point, low, high = (100 * v for v in skill_success_interval(rows))
-        lines.append(
-            f"| {kind} | {row['episodes']} | {point:.1f} [{low:.1f}, {high:.1f}] | {row['progress']:.3f} | "
-            f"{row['invalid_actions']:.2f} | {row['steps']:.1f} |"
-        )
+        lines.append(f"| {kind} | {_skill_cells(row, rows)} |")
     return "\n".join(lines)
 
 
 def table(report: dict) -> str:
     """The paper's layout: Task SR (GC), PLW SR (PLW GC), and subgoal success per type; at the skill
     and text levels, ``skill_table``."""
-    if report["config"].get("level", ActionLevel.LOW) != ActionLevel.LOW:
+    if is_skill_report(report):
         return skill_table(report)
     split = report["config"]["split"]
     lines = [f"| task type ({split}) | episodes | Task SR (GC) | PLW SR (PLW GC) |", "|---|---|---|---|"]
@@ -797,9 +793,25 @@ def table(report: dict) -> str:
     return "\n".join(lines)
 
 
+def is_skill_level(config: dict) -> bool:
+    """Whether a run's config (results.json's) is of the skill or text level (EB-ALFRED's figures);
+    configs written before the levels are the low level's."""
+    return ActionLevel(config.get("level", ActionLevel.LOW)) != ActionLevel.LOW
+
+
 def is_skill_report(report: dict) -> bool:
-    """Whether a results.json report is of the skill or text level (EB-ALFRED's figures)."""
-    return report["config"].get("level", ActionLevel.LOW) != ActionLevel.LOW
+    """Whether a results.json report is of the skill or text level."""
+    return is_skill_level(report["config"])
+
+
+def _skill_cells(row: dict[str, float], episodes: list[dict[str, Any]]) -> str:
+    """EB-ALFRED's figures of an aggregate ``row`` as table cells: episodes, success with its 95%
+    interval over the ``episodes`` rows, progress, invalid actions and skills per episode."""
+    point, low, high = (100 * v for v in skill_success_interval(episodes))
+    return (
+        f"{row['episodes']} | {point:.1f} [{low:.1f}, {high:.1f}] | {row['progress']:.3f} | "
+        f"{row['invalid_actions']:.2f} | {row['steps']:.1f}"
+    )
 
 
 def merge_skill_reports(reports: list[dict], labels: list[str]) -> str:
@@ -810,12 +822,7 @@ def merge_skill_reports(reports: list[dict], labels: list[str]) -> str:
         "|---|---|---|---|---|---|",
     ]
     for label, report in zip(labels, reports):
-        row = report["aggregates"]["all"]
-        point, low, high = (100 * v for v in skill_success_interval(report["episodes"]))
-        lines.append(
-            f"| {label} | {row['episodes']} | {point:.1f} [{low:.1f}, {high:.1f}] | {row['progress']:.3f} | "
-            f"{row['invalid_actions']:.2f} | {row['steps']:.1f} |"
-        )
+        lines.append(f"| {label} | {_skill_cells(report['aggregates']['all'], report['episodes'])} |")
     return "\n".join(lines) + "\n"
 
 

@@ -141,8 +141,9 @@ class SkillExecutor:
             self.observer(obs, command, info)
         return bool(info["last_action_success"])
 
-    def _rank(self, obj: WorldObject, visible_first: bool) -> float:
-        """EB's ranking of a candidate: its distance from the camera plus penalties."""
+    def _rank(self, obj: WorldObject, visible_first: bool, prefer_slices: bool | None = None) -> float:
+        """EB's ranking of a candidate: its distance from the camera plus penalties (slices first
+        once a slice skill ran, or as ``prefer_slices`` says)."""
         score = obj.distance_to(self.sim.agent.camera_pose().p)
         if in_closed_receptacle(self.world, obj):
             score += CLOSED_PENALTY
@@ -150,7 +151,7 @@ class SkillExecutor:
             score += BUSY_BURNER_PENALTY
         if visible_first and not self.sim.sees(obj):
             score += UNSEEN_PENALTY
-        if self.sliced and obj.cls.kind == "slice":
+        if (self.sliced if prefer_slices is None else prefer_slices) and obj.cls.kind == "slice":
             score -= SLICE_BONUS
         return score
 
@@ -160,6 +161,7 @@ class SkillExecutor:
         by_instance: bool,
         visible_first: bool = False,
         accept: Callable[[WorldObject], bool] = lambda obj: True,
+        prefer_slices: bool | None = None,
     ) -> list[WorldObject]:
         """The objects a skill's target name may stand for, best first (EB's ranking). ``by_instance``:
         an instance name is that object (a sliced one: its slices), as in EB's find, open and close."""
@@ -170,11 +172,26 @@ class SkillExecutor:
         else:
             candidates = [o for o in self.world.active() if type_name(o.object_id).lower() == name.lower()]
         candidates = [o for o in candidates if o.active and o.object_id != self.world.held and accept(o)]
-        return sorted(candidates, key=lambda obj: self._rank(obj, visible_first))
+        return sorted(candidates, key=lambda obj: self._rank(obj, visible_first, prefer_slices))
 
     def _resolve(self, name: str, by_instance: bool, **kwargs) -> WorldObject | None:
         """The object a skill's target name stands for (the best of ``_ranked``), None when there is none."""
         ranked = self._ranked(name, by_instance, **kwargs)
+        return ranked[0] if ranked else None
+
+    def pick_up_target(self, name: str, found: WorldObject | None) -> WorldObject | None:
+        """The object ``pick up the <name>`` acts on now, ``found`` being the last find's object:
+        that one when it is one of the type's in sight, else the type's best (visible first); None
+        when the type has none. The skill expert asks it to plan ahead."""
+        ranked = self._ranked(name, by_instance=False, visible_first=True, accept=lambda o: o.cls.pickupable)
+        if not ranked:
+            return None
+        return next((o for o in ranked if o is found and self.sim.sees(o)), ranked[0])
+
+    def slice_target(self, name: str) -> WorldObject | None:
+        """The object ``slice the <name>`` acts on now (ranked as after a slice skill, which prefers
+        slices); None when the type has none."""
+        ranked = self._ranked(name, by_instance=False, prefer_slices=True)
         return ranked[0] if ranked else None
 
     def _name(self, obj: WorldObject) -> str:
@@ -211,11 +228,9 @@ class SkillExecutor:
         return f"Cannot move to {name}"
 
     def _pick_up(self, name: str) -> str:
-        ranked = self._ranked(name, by_instance=False, visible_first=True, accept=lambda o: o.cls.pickupable)
-        if not ranked:
+        obj = self.pick_up_target(name, self.found)
+        if obj is None:
             return f"Cannot find {name} to pick up. Find the object before picking up it"
-        found = next((o for o in ranked if o is self.found and self.sim.sees(o)), None)
-        obj = found or ranked[0]
         if not self.sim.sees(obj) and obj.parent is not None:
             parent = self._name(self.world.objects[obj.parent])
             return f"{name} is not visible because it is in {parent}. Go there to pick the object instead."
@@ -312,7 +327,7 @@ class SkillExecutor:
 
     def _slice(self, name: str) -> str:
         self.sliced = True
-        obj = self._resolve(name, by_instance=False)
+        obj = self.slice_target(name)
         if obj is None:
             return f"Cannot find {name} to slice"
         if not self.sim.sees(obj) or not self._step(Action.SliceObject, obj):
