@@ -16,7 +16,7 @@ import numpy as np
 from vsgm_bench.agents.base import ActionLevel, AgentDebug, AgentRequirements, AgentTask, register_agent
 from vsgm_bench.envs.actions import Action, NavState
 from vsgm_bench.envs.world import WorldObject
-from vsgm_bench.tasks.expert import expert_mask, view_for
+from vsgm_bench.tasks.expert import put_lands_in_view, view_for
 from vsgm_bench.tasks.skills.env import SkillEnv
 from vsgm_bench.tasks.skills.executor import in_closed_receptacle
 from vsgm_bench.tasks.skills.names import Skill, Verb, type_name
@@ -167,7 +167,7 @@ class SkillExpertAgent:
         """The object a ``find`` of ``obj``'s name goes to (``SkillExecutor._find``: the best-ranked
         one in sight, else the best-ranked one)."""
         executor = self.env.executor
-        ranked = executor._ranked(executor.names.name_of(obj.object_id), by_instance=True, visible_first=True)
+        ranked = executor.ranked(executor.names.name_of(obj.object_id), by_instance=True, visible_first=True)
         return next((o for o in ranked if self.env.sim.sees(o)), ranked[0] if ranked else None)
 
     def _moves(self, obj: WorldObject) -> list[tuple[WorldObject, NavState]]:
@@ -190,7 +190,7 @@ class SkillExpertAgent:
         )
         moves = []
         for candidate in nearby:
-            ranked = executor._ranked(executor.names.name_of(candidate.object_id), by_instance=True, visible_first=True)
+            ranked = executor.ranked(executor.names.name_of(candidate.object_id), by_instance=True, visible_first=True)
             if not ranked or ranked[0] is not candidate or any(sim.sees(o) for o in ranked):
                 continue
             view = view_for(sim, candidate, limit=None)
@@ -263,12 +263,12 @@ class SkillExpertAgent:
                 return None
             self.found = receptacle.object_id
             return self._find(receptacle)
-        if self.adjusted or not self._picked_again() or self._put_lands_in_view(receptacle):
+        if self.adjusted or not self._picked_again() or put_lands_in_view(self.env.sim, receptacle):
             return None
         self.adjusted = True
 
         def lands_in_view() -> list[WorldObject] | None:
-            seen = self.env.sim.sees(receptacle) and self._put_lands_in_view(receptacle)
+            seen = self.env.sim.sees(receptacle) and put_lands_in_view(self.env.sim, receptacle)
             return [receptacle] if seen else None
 
         route = self._route(lands_in_view, receptacle, RELOCATION_FINDS)
@@ -284,19 +284,6 @@ class SkillExpertAgent:
             action == Action.PickupObject and self._object(object_id).object_id == held
             for action, object_id in list(self.plan)[1:]
         )
-
-    def _put_lands_in_view(self, receptacle: WorldObject) -> bool:
-        """Whether the held object, put into ``receptacle`` from the current pose, is then seen from
-        here or from some grid pose (``tasks.expert.view_for``). A privileged look ahead: the put runs
-        on the household sim and its state is restored after (``get_state_dict``/``set_state_dict``);
-        a put that fails counts as in view (the executor reports it)."""
-        sim = self.env.sim
-        held = self.env.world.objects[self.env.world.held]
-        saved = sim.get_state_dict()
-        sim.step({"action": int(Action.PutObject), "mask": expert_mask(sim, receptacle.object_id)})
-        seen = not sim.last_result.success or sim.sees(held) or view_for(sim, held, limit=None) is not None
-        sim.set_state_dict(saved)
-        return seen
 
     def _next_skill(self) -> Skill | None:
         env = self.env

@@ -18,6 +18,7 @@ length weighting and for behaviour cloning, and replays exactly from the same se
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
@@ -125,10 +126,9 @@ def expert_mask(sim: HouseholdSimEnv, object_id: str) -> np.ndarray:
     return sim.instance_segmentation() == sim.world.objects[object_id].instance_id
 
 
-def view_for(sim: HouseholdSimEnv, obj: WorldObject, limit: int | None = MAX_VIEW_CANDIDATES) -> NavState | None:
-    """The nearest (by A* steps, then LookUp/LookDown steps) grid pose from which ``obj`` is seen
-    within reach: the ``limit`` nearest candidate views (all when None) are previewed (privileged
-    renders), and the robot is back at its pose afterwards. None when none of them sees it."""
+def _views_nearest_first(sim: HouseholdSimEnv, obj: WorldObject) -> list[NavState]:
+    """``obj``'s candidate views that a grid path reaches, nearest first (by A* steps, then
+    LookUp/LookDown steps)."""
     here = sim.nav
     start = (here.i, here.j, here.heading)
     scored = []
@@ -137,14 +137,51 @@ def view_for(sim: HouseholdSimEnv, obj: WorldObject, limit: int | None = MAX_VIE
         if path is not None:
             scored.append((len(path) + abs(view.horizon - here.horizon) / HORIZON_STEP, view))
     scored.sort(key=lambda item: item[0])
-    found = None
+    return [view for _, view in scored]
+
+
+def view_for(sim: HouseholdSimEnv, obj: WorldObject, limit: int | None = MAX_VIEW_CANDIDATES) -> NavState | None:
+    """The nearest (by A* steps, then LookUp/LookDown steps) grid pose from which ``obj`` is seen
+    within reach: the ``limit`` nearest candidate views (all when None) are previewed (privileged
+    renders), and the robot is back at its pose afterwards. None when none of them sees it."""
+    return _first_view(sim, _views_nearest_first(sim, obj)[:limit], lambda: sim.sees(obj))
+
+
+def _first_view(sim: HouseholdSimEnv, views: list[NavState], holds: Callable[[], bool]) -> NavState | None:
+    """The first of ``views`` at which ``holds()`` is true, each previewed in turn; the robot is back
+    at its pose afterwards."""
+    here = sim.nav
     original = NavState(here.i, here.j, here.heading, here.horizon)
-    for _, view in scored[:limit]:
-        if sim.sees(obj, sim.preview(view)):
+    found = None
+    for view in views:
+        sim.preview(view)
+        if holds():
             found = view
             break
     sim.preview(original)
     return found
+
+
+def put_lands_in_view(sim: HouseholdSimEnv, receptacle: WorldObject) -> bool:
+    """Whether the held object, put into ``receptacle`` from the current pose, is then seen from
+    here or from some grid pose (``view_for``), so that it can be picked up again. A privileged look
+    ahead: the put runs on the sim and its state is restored after (``get_state_dict`` /
+    ``set_state_dict``); a put that fails counts as in view (the caller's own put reports it)."""
+    held = sim.world.objects[sim.world.held]
+    saved = sim.get_state_dict()
+    sim.step({"action": int(Action.PutObject), "mask": expert_mask(sim, receptacle.object_id)})
+    seen = not sim.last_result.success or sim.sees(held) or view_for(sim, held, limit=None) is not None
+    sim.set_state_dict(saved)
+    return seen
+
+
+def put_view(sim: HouseholdSimEnv, receptacle: WorldObject) -> NavState | None:
+    """The nearest grid pose that sees ``receptacle`` and from which a put of the held object into it
+    lands in view (``put_lands_in_view``); None when there is none. Previews and look-aheads only:
+    the robot is back at its pose and the world in its state afterwards."""
+    return _first_view(
+        sim, _views_nearest_first(sim, receptacle), lambda: sim.sees(receptacle) and put_lands_in_view(sim, receptacle)
+    )
 
 
 def moves_to(sim: HouseholdSimEnv, view: NavState) -> list[Action]:

@@ -4,11 +4,14 @@ checker, and the text agents."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import pytest
 from gymnasium.utils.env_checker import check_env
 
 from vsgm_bench.agents.base import ActionLevel, AgentTask, make_agent
 from vsgm_bench.tasks.episodes import load_episodes
+from vsgm_bench.tasks.expert import put_lands_in_view, put_view
 from vsgm_bench.tasks.skills.evaluation import aggregate_skill_results, evaluate_skill_agent, evaluate_skill_episode
 from vsgm_bench.tasks.skills.text import NOTHING_HAPPENS, WELCOME, TextEnv, listing, make_text_env
 
@@ -198,3 +201,26 @@ def test_the_text_expert_stops_when_a_command_of_its_plan_failed():
     expert.plan = iter(["move dishsponge 1 to countertop 1"])
     with pytest.raises(ValueError, match="is not admissible here"):
         expert.act({"text": "You arrive at countertop 1.", "admissible_commands": ("look",)})
+
+
+def test_a_treated_object_is_put_where_it_lands_in_view():
+    """tests_unseen's dish sponge: put into the basin from the pose where ``go to sinkbasin`` arrives,
+    it lands out of every view and ``clean`` could not take it out again; the clean puts it from
+    the nearest pose whose put lands in view (``put_view``), which leaves the world as it was."""
+    episodes = load_episodes("tests_unseen")
+    index = next(i for i, e in enumerate(episodes) if e.id.endswith("DishSponge-None-CounterTop-404/5"))
+    env = make_text_env(split="tests_unseen", episode=index)
+    try:
+        env.reset(seed=0, options={"episode": index})
+        for command in ("go to bathtubbasin 1", "take dishsponge 1 from bathtubbasin 1", "go to sinkbasin 1"):
+            say(env, command)
+        basin, sponge, here = env.location, env.held(), replace(env.sim.nav)
+        assert not put_lands_in_view(env.sim, basin)
+        view = put_view(env.sim, basin)
+        assert view is not None and view != here
+        assert env.sim.nav == here and env.world.held == sponge.object_id
+        text, _, _ = say(env, "clean dishsponge 1 with sinkbasin 1")
+        assert text == "You clean the dishsponge 1 using the sinkbasin 1."
+        assert env.world.held == sponge.object_id and sponge.object_id in env.world.cleaned
+    finally:
+        env.close()

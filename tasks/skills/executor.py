@@ -29,7 +29,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from vsgm_bench.envs.actions import Action
+from vsgm_bench.envs.actions import Action, NavState
 from vsgm_bench.envs.world import HouseholdWorld, WorldObject
 from vsgm_bench.tasks.expert import expert_mask, moves_to, view_for
 from vsgm_bench.tasks.skills.names import InstanceNames, Skill, Verb, type_name
@@ -130,7 +130,7 @@ class SkillExecutor:
         return SkillOutcome(reason, self.steps)
 
     # ------------------------------------------------------------------ the world as the skill sees it
-    def _step(self, action: Action, target: WorldObject | None = None) -> bool:
+    def act(self, action: Action, target: WorldObject | None = None) -> bool:
         """One low-level action (an interaction with ``target``'s segment as mask); its success."""
         mask = None if target is None else expert_mask(self.sim, target.object_id)
         command = {"action": int(action), "mask": mask}
@@ -140,6 +140,10 @@ class SkillExecutor:
         if self.observer is not None:
             self.observer(obs, command, info)
         return bool(info["last_action_success"])
+
+    def walk(self, view: NavState) -> bool:
+        """The low-level moves to ``view`` (``tasks.expert.moves_to``); whether each succeeded."""
+        return all(self.act(move) for move in moves_to(self.sim, view))
 
     def _rank(self, obj: WorldObject, visible_first: bool, prefer_slices: bool | None = None) -> float:
         """EB's ranking of a candidate: its distance from the camera plus penalties (slices first
@@ -155,7 +159,7 @@ class SkillExecutor:
             score -= SLICE_BONUS
         return score
 
-    def _ranked(
+    def ranked(
         self,
         name: str,
         by_instance: bool,
@@ -175,15 +179,15 @@ class SkillExecutor:
         return sorted(candidates, key=lambda obj: self._rank(obj, visible_first, prefer_slices))
 
     def _resolve(self, name: str, by_instance: bool, **kwargs) -> WorldObject | None:
-        """The object a skill's target name stands for (the best of ``_ranked``), None when there is none."""
-        ranked = self._ranked(name, by_instance, **kwargs)
+        """The object a skill's target name stands for (the best of ``ranked``), None when there is none."""
+        ranked = self.ranked(name, by_instance, **kwargs)
         return ranked[0] if ranked else None
 
     def pick_up_target(self, name: str, found: WorldObject | None) -> WorldObject | None:
         """The object ``pick up the <name>`` acts on now, ``found`` being the last find's object:
         that one when it is one of the type's in sight, else the type's best (visible first); None
         when the type has none. The skill expert asks it to plan ahead."""
-        ranked = self._ranked(name, by_instance=False, visible_first=True, accept=lambda o: o.cls.pickupable)
+        ranked = self.ranked(name, by_instance=False, visible_first=True, accept=lambda o: o.cls.pickupable)
         if not ranked:
             return None
         return next((o for o in ranked if o is found and self.sim.sees(o)), ranked[0])
@@ -191,7 +195,7 @@ class SkillExecutor:
     def slice_target(self, name: str) -> WorldObject | None:
         """The object ``slice the <name>`` acts on now (ranked as after a slice skill, which prefers
         slices); None when the type has none."""
-        ranked = self._ranked(name, by_instance=False, prefer_slices=True)
+        ranked = self.ranked(name, by_instance=False, prefer_slices=True)
         return ranked[0] if ranked else None
 
     def _name(self, obj: WorldObject) -> str:
@@ -205,7 +209,7 @@ class SkillExecutor:
         """Walks to the best-ranked object of the name that some pose sees (the next ones when no
         pose sees it: a slice hidden by its siblings), or to the closed receptacle it is in; stays
         where it is when that is in sight already."""
-        ranked = self._ranked(name, by_instance=True, visible_first=True)
+        ranked = self.ranked(name, by_instance=True, visible_first=True)
         if not ranked:
             return (
                 f"Cannot find {name}. This object may not exist in this scene. Try to explore other instances instead."
@@ -221,10 +225,7 @@ class SkillExecutor:
             view = view_for(self.sim, sight, limit=None)
             if view is not None:
                 self.receptacle = self.found = obj
-                for action in moves_to(self.sim, view):
-                    if not self._step(action):
-                        return f"Cannot move to {name}"
-                return ""
+                return "" if self.walk(view) else f"Cannot move to {name}"
         return f"Cannot move to {name}"
 
     def _pick_up(self, name: str) -> str:
@@ -237,7 +238,7 @@ class SkillExecutor:
         held = self._held()
         if held is not None:
             return f"Robot is currently holding {held.cls.name}"
-        if not self.sim.sees(obj) or not self._step(Action.PickupObject, obj):
+        if not self.sim.sees(obj) or not self.act(Action.PickupObject, obj):
             return "Robot is not holding any object"
         return ""
 
@@ -254,7 +255,7 @@ class SkillExecutor:
                 f"Putting the object on {name} failed. First check whether the receptacle is open or not. "
                 f"Also try other instances of the receptacle"
             )
-        elif self.sim.sees(receptacle) and self._step(Action.PutObject, receptacle):
+        elif self.sim.sees(receptacle) and self.act(Action.PutObject, receptacle):
             return ""
         else:
             reason = (
@@ -285,7 +286,7 @@ class SkillExecutor:
             key=lambda o: o.distance_to(camera),
         )
         for place in places:
-            if self._step(Action.PutObject, place):
+            if self.act(Action.PutObject, place):
                 return ""
         return "Drop action failed"
 
@@ -295,7 +296,7 @@ class SkillExecutor:
             return f"Cannot find {name} to open. Find the object before opening it"
         if "openable" in obj.cls.affordances and obj.flags["isOpen"]:
             return f"Open action failed. The {name} is already open"
-        if not self.sim.sees(obj) or not self._step(Action.OpenObject, obj):
+        if not self.sim.sees(obj) or not self.act(Action.OpenObject, obj):
             return "Open action failed."
         return ""
 
@@ -303,7 +304,7 @@ class SkillExecutor:
         obj = self._resolve(name, by_instance=True)
         if obj is None:
             return f"Cannot find {name} to close"
-        if self.sim.sees(obj) and self._step(Action.CloseObject, obj):
+        if self.sim.sees(obj) and self.act(Action.CloseObject, obj):
             return ""
         if "openable" in obj.cls.affordances and not obj.flags["isOpen"]:
             return f"Close action failed. The {name} is already closed"
@@ -315,7 +316,7 @@ class SkillExecutor:
         if obj is None:
             return f"Cannot find {name} to {words}"
         action = Action.ToggleObjectOn if on else Action.ToggleObjectOff
-        if not self.sim.sees(obj) or not self._step(action, obj):
+        if not self.sim.sees(obj) or not self.act(action, obj):
             return f"{words.capitalize()} action failed"
         return ""
 
@@ -330,6 +331,6 @@ class SkillExecutor:
         obj = self.slice_target(name)
         if obj is None:
             return f"Cannot find {name} to slice"
-        if not self.sim.sees(obj) or not self._step(Action.SliceObject, obj):
+        if not self.sim.sees(obj) or not self.act(Action.SliceObject, obj):
             return "Slice action failed"
         return ""

@@ -43,7 +43,7 @@ from vsgm_bench.envs.actions import Action
 from vsgm_bench.envs.world import HouseholdWorld, WorldObject
 from vsgm_bench.tasks.env import TEXT
 from vsgm_bench.tasks.episodes import MIXED_ENV_ID
-from vsgm_bench.tasks.expert import moves_to, view_for
+from vsgm_bench.tasks.expert import put_lands_in_view, put_view, view_for
 from vsgm_bench.tasks.skills.env import SkillStepInfo, TaskEnvDriver
 from vsgm_bench.tasks.skills.executor import SkillExecutor, in_closed_receptacle
 from vsgm_bench.tasks.skills.names import InstanceNames, Skill, Verb
@@ -324,7 +324,7 @@ class TextEnv(TaskEnvDriver):
         if outcome.success and (self.executor.found is obj or (not is_location(obj) and self.sim.sees(obj))):
             return True
         view = None if is_location(obj) else view_for(self.sim, obj, limit=None)
-        return view is not None and all(self.executor._step(move) for move in moves_to(self.sim, view))
+        return view is not None and self.executor.walk(view)
 
     def _interact(self, action: Action, target: WorldObject) -> bool:
         """One interaction with ``target``. The location itself is acted on from the pose where ``go to``
@@ -332,23 +332,40 @@ class TextEnv(TaskEnvDriver):
         a put from the pose that a ``take`` walked to can hide the object from every pose); anything
         else after a ``find`` of it when it is out of sight."""
         if target is self.location and self.sim.nav != self.arrival:
-            for move in moves_to(self.sim, self.arrival):
-                if not self.executor._step(move):
-                    return False
+            if not self.executor.walk(self.arrival):
+                return False
         elif not self.sim.sees(target) and not self._find(target):
             return False
-        return self.executor._step(action, target)
+        return self.executor.act(action, target)
 
     def _run(self, actions: tuple[tuple[Action, Role], ...], roles: dict[Role, WorldObject]) -> bool:
         """A heat, cool or clean command's interactions; an open of what is open already is skipped
-        (THOR's forced open succeeds there)."""
+        (THOR's forced open succeeds there). The object is put into the appliance from the nearest
+        pose whose put lands in view (``tasks.expert.put_view``), since the command takes it out
+        again: from the arrival pose a put can hide it from every pose (ALFWorld's THOR places it)."""
         for action, role in actions:
             target = roles[role]
             if action == Action.OpenObject and target.flags["isOpen"]:
                 continue
-            if not self._interact(action, target):
+            if action == Action.PutObject:
+                done = self._put_in_view(target) and self.executor.act(action, target)
+            else:
+                done = self._interact(action, target)
+            if not done:
                 return False
         return True
+
+    def _put_in_view(self, appliance: WorldObject) -> bool:
+        """Walks to where a put into ``appliance`` (the location) lands in view: the arrival pose when
+        it does from there; False when no pose does."""
+        if self.sim.nav != self.arrival and not self.executor.walk(self.arrival):
+            return False
+        if put_lands_in_view(self.sim, appliance):
+            return True
+        view = put_view(self.sim, appliance)
+        if view is None:
+            return False
+        return self.executor.walk(view)
 
     def _go_to(self, location: WorldObject) -> str | None:
         if not self._find(location):
