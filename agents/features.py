@@ -166,16 +166,24 @@ def policy_graph(graph: Data, dtype: torch.dtype = torch.float32) -> Data:
     return Data(x=graph.x.to(dtype), edge_index=graph.edge_index)
 
 
-def single_graph_batch(graph: Data) -> Batch:
-    """A PyG batch of one memory graph (what the policy reads at act()), built directly:
-    ``Batch.from_data_list`` costs about 1 ms per call, a fifth of the graph networks' time."""
-    nodes = graph.x.shape[0]
+def graph_batch(graphs: list[Data]) -> Batch:
+    """A PyG batch of memory graphs (node features as float32) with what the graph networks read
+    (``x``, ``edge_index``, ``batch``, ``ptr``), built directly: ``Batch.from_data_list`` costs
+    about 1 ms per call for one graph and a fifth of a training step for a batch's graphs."""
+    nodes = torch.tensor([g.x.shape[0] for g in graphs])
+    edges = torch.tensor([g.edge_index.shape[1] for g in graphs])
+    ptr = torch.cat([nodes.new_zeros(1), nodes.cumsum(0)])
     return Batch(
-        x=graph.x.float(),
-        edge_index=graph.edge_index,
-        batch=torch.zeros(nodes, dtype=torch.long),
-        ptr=torch.tensor([0, nodes]),
+        x=torch.cat([g.x for g in graphs]).float(),
+        edge_index=torch.cat([g.edge_index for g in graphs], 1) + ptr[:-1].repeat_interleave(edges),
+        batch=torch.arange(len(graphs)).repeat_interleave(nodes),
+        ptr=ptr,
     )
+
+
+def single_graph_batch(graph: Data) -> Batch:
+    """A PyG batch of one memory graph (what the policy reads at act())."""
+    return graph_batch([graph])
 
 
 def featurize_trajectory(

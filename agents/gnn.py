@@ -12,6 +12,7 @@ https://github.com/roy402/VSGM).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import torch
@@ -20,6 +21,10 @@ from torch_geometric.data import Batch
 from torch_geometric.nn import GATConv, GCNConv
 from torch_geometric.nn.conv.gcn_conv import gcn_norm
 from torch_geometric.utils import scatter, softmax
+
+Linear = Callable[[nn.Linear, torch.Tensor], torch.Tensor]
+"""How a caller applies a linear layer at one step of a recurrence (plain ``layer(x)``, or a
+version that sums the layer's weight gradient over the steps once)."""
 
 
 class GraphEncoder(nn.Module):
@@ -81,29 +86,50 @@ class GraphEmbed(nn.Module):
         self.query = nn.Linear(query_dim, node_dim)  # W_3
         self.out_dim = out_dim
 
+    def project(self, h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The parts of Eq. 2 that do not depend on language: ``W_2 h_j`` (keys) and ``W_1 h_j``
+        (values), computed once for the nodes of every step of a batch."""
+        return self.key(h), self.value(h)
+
+    def readout(
+        self, keys: torch.Tensor, values: torch.Tensor, graph_of_node: torch.Tensor, query: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Eq. 2 from projected nodes: ``keys``, ``values`` (N, ·) of ``project``, ``graph_of_node``
+        (N,) in [0, G), ``query`` (G, node_dim) = ``W_3 H^lang`` -> (``X^GE`` (G, out_dim), α (N,))."""
+        graphs = query.shape[0]
+        if keys.shape[0] == 0:
+            return query.new_zeros(graphs, self.out_dim), keys.new_zeros(0)
+        scores = (keys * query[graph_of_node]).sum(-1)
+        if graphs == 1:  # what act() reads: the grouped softmax and sum are plain ones, at 2.5x the speed
+            alpha = torch.softmax(scores, dim=0)
+            return torch.relu((alpha.unsqueeze(-1) * values).sum(0, keepdim=True)), alpha
+        alpha = softmax(scores, graph_of_node, num_nodes=graphs)
+        pooled = scatter(alpha.unsqueeze(-1) * values, graph_of_node, dim=0, dim_size=graphs, reduce="sum")
+        return torch.relu(pooled), alpha
+
+    def readout_shared(
+        self, keys: torch.Tensor, values: torch.Tensor, query: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Eq. 2 of one graph (N nodes) read with each of G queries: the same sums as ``readout``
+        over G copies of the graph, as two matrix products -> ((G, out_dim), α (G, N))."""
+        alpha = torch.softmax(query @ keys.T, dim=-1)
+        return torch.relu(alpha @ values), alpha
+
     def forward(
         self, h: torch.Tensor, graph_of_node: torch.Tensor, lang_hidden: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """``h`` (N, node_dim), ``graph_of_node`` (N,) in [0, G), ``lang_hidden`` (G, query_dim) ->
         (``X^GE`` (G, out_dim), attention α (N,))."""
-        graphs = lang_hidden.shape[0]
-        if h.shape[0] == 0:
-            return lang_hidden.new_zeros(graphs, self.out_dim), h.new_zeros(0)
-        scores = (self.key(h) * self.query(lang_hidden)[graph_of_node]).sum(-1)
-        if graphs == 1:  # what act() reads: the grouped softmax and sum are plain ones, at 2.5x the speed
-            alpha = torch.softmax(scores, dim=0)
-            return torch.relu((alpha.unsqueeze(-1) * self.value(h)).sum(0, keepdim=True)), alpha
-        alpha = softmax(scores, graph_of_node, num_nodes=graphs)
-        pooled = scatter(alpha.unsqueeze(-1) * self.value(h), graph_of_node, dim=0, dim_size=graphs, reduce="sum")
-        return torch.relu(pooled), alpha
+        return self.readout(*self.project(h), graph_of_node, self.query(lang_hidden))
 
 
 class GraphReader(nn.Module):
     """One graph type's GCN (Eq. 1) and readout (Eq. 2), over a time-major batch of graphs.
 
     ``encode`` takes the graphs of ``steps`` time steps × ``batch`` trajectories, ordered
-    time-major (graph ``t * batch + b``), and embeds all their nodes at once; ``read`` then embeds
-    one step's ``batch`` graphs (``EncodedGraphs.at_step``) with the language state of that step.
+    time-major (graph ``t * batch + b``), and embeds and projects all their nodes at once (one GCN
+    call for the whole batch); ``read`` then embeds one step's graphs (``EncodedGraphs.at_step``)
+    with the language state of that step.
     """
 
     def __init__(
@@ -117,27 +143,30 @@ class GraphReader(nn.Module):
     def encode(self, graphs: Batch, shared: bool = False) -> EncodedGraphs:
         """Embeds every node; ``shared``: ``graphs`` holds one graph that every step and trajectory
         reads (the prior graph), encoded once instead of once per step."""
-        return EncodedGraphs(self.encoder(graphs.x, graphs.edge_index), graphs.batch, graphs.ptr, shared)
+        keys, values = self.embed.project(self.encoder(graphs.x, graphs.edge_index))
+        return EncodedGraphs(keys, values, graphs.batch, graphs.ptr, shared)
 
-    def read(self, encoded: EncodedGraphs, lang_hidden: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """(``X^GE`` (batch, out_dim), α over the nodes of one step's graphs: ``encoded`` holds
-        that step's ``batch`` graphs (``EncodedGraphs.at_step``); for a shared graph α is (batch, N))."""
-        batch = lang_hidden.shape[0]
+    def read(
+        self, encoded: EncodedGraphs, lang_hidden: torch.Tensor, linear: Linear | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """(``X^GE`` (rows, out_dim), α over the nodes of one step's graphs: ``encoded`` holds
+        that step's graphs, one per row of ``lang_hidden`` (``EncodedGraphs.at_step``); for a
+        shared graph α is (rows, N)). ``linear`` applies ``W_3`` (default: the layer itself)."""
+        query = self.embed.query(lang_hidden) if linear is None else linear(self.embed.query, lang_hidden)
         if encoded.shared:
-            nodes = encoded.h.shape[0]
-            h = encoded.h.repeat(batch, 1)
-            graph_of_node = torch.arange(batch).repeat_interleave(nodes)
-            pooled, alpha = self.embed(h, graph_of_node, lang_hidden)
-            return pooled, alpha.view(batch, nodes)
-        return self.embed(encoded.h, encoded.graph_of_node, lang_hidden)
+            return self.embed.readout_shared(encoded.keys, encoded.values, query)
+        return self.embed.readout(encoded.keys, encoded.values, encoded.graph_of_node, query)
 
 
 @dataclass
 class EncodedGraphs:
-    """Node embeddings of a time-major batch of graphs with PyG's node→graph index and offsets."""
+    """Projected node embeddings of a time-major batch of graphs with PyG's node→graph index and
+    offsets."""
 
-    h: torch.Tensor
-    """(N, node_dim) node embeddings of Eq. 1."""
+    keys: torch.Tensor
+    """(N, node_dim) ``W_2 h_j`` of Eq. 2, ``h_j`` the node embeddings of Eq. 1."""
+    values: torch.Tensor
+    """(N, out_dim) ``W_1 h_j`` of Eq. 2."""
     graph_of_node: torch.Tensor
     """(N,) index of each node's graph in the batch."""
     ptr: torch.Tensor
@@ -145,14 +174,19 @@ class EncodedGraphs:
     shared: bool = False
     """One graph read by every step of every trajectory."""
 
-    def at_step(self, step: int, batch: int) -> EncodedGraphs:
+    def at_step(self, step: int, batch: int, row_of: torch.Tensor | None = None) -> EncodedGraphs:
         """The ``batch`` graphs of time step ``step`` (graphs ``step * batch`` to ``(step + 1) *
-        batch - 1``), indexed from 0; a shared graph is every step's."""
+        batch - 1``), indexed from 0; a shared graph is every step's. ``row_of`` (batch,) renumbers
+        the graphs when only some trajectories are still running (-1 for a finished one, whose
+        graph must be empty): graph ``b`` becomes graph ``row_of[b]``."""
         if self.shared:
             return self
         first, last = step * batch, (step + 1) * batch
         start = int(self.ptr[first])
         stop = int(self.ptr[last])
+        graph_of_node = self.graph_of_node[start:stop] - first
+        if row_of is not None:
+            graph_of_node = row_of[graph_of_node]
         return EncodedGraphs(
-            self.h[start:stop], self.graph_of_node[start:stop] - first, self.ptr[first : last + 1] - start
+            self.keys[start:stop], self.values[start:stop], graph_of_node, self.ptr[first : last + 1] - start
         )

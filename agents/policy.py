@@ -16,7 +16,15 @@
 (one encoder over goal ‖ instructions, a convolutional frame encoder, one LSTM).
 
 Both expose ``forward(batch) -> PolicyOutput`` (teacher forcing over whole trajectories) and
-``start``/``step`` for acting one observation at a time with the same code.
+``start``/``step`` for acting one observation at a time with the same code. ``forward`` (training,
+validation) computes once per batch what does not depend on the recurrent state — the graphs'
+Eq. 1 and the nodes' projections of Eq. 2, the language's attention keys and dynamic-filter heads,
+the previous actions' embeddings, Seq2Seq's frame encoder, every step's dropout masks — runs only
+the recurrence step by step, over the trajectories still running (padding is never computed),
+sums the per-step layers' weight gradients once (``RecurrentWeights``) and applies the heads
+(LAPM, MOPM, progress) once to every step's features. Its values are those of ``step`` at every
+real step, dropout masks included: ``tests/test_batched_encoders.py`` checks outputs and
+gradients against ``step`` over the whole padded batch.
 """
 
 from __future__ import annotations
@@ -30,7 +38,7 @@ from torch import nn
 from torch.nn.utils.rnn import pack_padded_sequence, pad_packed_sequence
 from torch_geometric.data import Batch
 
-from vsgm_bench.agents.gnn import EncodedGraphs, GraphReader
+from vsgm_bench.agents.gnn import EncodedGraphs, GraphReader, Linear
 from vsgm_bench.agents.perception.backbone import VISUAL_DIM, feature_map_size
 from vsgm_bench.envs.actions import ACTIONS
 from vsgm_bench.envs.scene_builder import instance_class_names
@@ -105,6 +113,25 @@ class PolicyBatch:
     """(T, B) the action before each step; ``num_actions`` marks the first step."""
     graphs: dict[str, Batch] = field(default_factory=dict)
     """Per enabled graph: T·B graphs, time-major (graph ``t * B + b``); the prior graph is one graph."""
+    lengths: torch.Tensor | None = None
+    """(B,) real steps of each trajectory (the steps after them are padding, with empty graphs and
+    ignored targets); None: every step is real."""
+
+    def step_counts(self) -> torch.Tensor:
+        """(B,) real steps of each trajectory; ValueError where a padded step holds graph nodes."""
+        steps, size = self.prev_actions.shape
+        if self.lengths is None:
+            return torch.full((size,), steps)
+        if self.lengths.shape != (size,) or int(self.lengths.min()) < 1 or int(self.lengths.max()) != steps:
+            raise ValueError(
+                f"lengths {self.lengths.tolist()} must give each of the {size} trajectories 1 to {steps} steps, "
+                f"the longest {steps}"
+            )
+        padded = torch.arange(steps)[:, None] >= self.lengths[None, :]
+        for name, graphs in self.graphs.items():
+            if graphs.num_graphs == steps * size and graphs.ptr.diff().view(steps, size)[padded].any():
+                raise ValueError(f"the {name} graphs of padded steps (after a trajectory's length) must be empty")
+        return self.lengths
 
 
 @dataclass
@@ -150,10 +177,22 @@ class ScaledDotAttention(nn.Module):
         self.query = nn.Linear(query_dim, inner)
         self.scale = math.sqrt(inner)
 
-    def forward(self, encoded: torch.Tensor, mask: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
-        scores = (self.key(encoded) @ self.query(state).unsqueeze(-1)).squeeze(-1) / self.scale
-        weights = torch.softmax(scores.masked_fill(~mask, -1e9), dim=1)
-        return (weights.unsqueeze(-1) * encoded).sum(1)
+    def prepare(self, encoded: torch.Tensor, mask: torch.Tensor) -> EncodedLanguage:
+        """The tokens with their keys, which do not change from step to step."""
+        return EncodedLanguage(encoded, mask, self.key(encoded))
+
+    def attend(
+        self, language: EncodedLanguage, state: torch.Tensor, linear: Linear | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """(the attended language (B, 2·dhid), the weights over the tokens (B, L)); ``linear``
+        applies ``query`` (``DecoderState.linear``)."""
+        query = self.query(state) if linear is None else linear(self.query, state)
+        scores = (language.keys @ query.unsqueeze(-1)).squeeze(-1) / self.scale
+        weights = torch.softmax(scores.masked_fill(~language.mask, -1e9), dim=1)
+        return (weights.unsqueeze(-1) * language.tokens).sum(1), weights
+
+    def forward(self, language: EncodedLanguage, state: torch.Tensor) -> torch.Tensor:
+        return self.attend(language, state)[0]
 
 
 class DynamicFilters(nn.Module):
@@ -166,8 +205,11 @@ class DynamicFilters(nn.Module):
         self.filters, self.channels = filters, channels
 
     def forward(self, frame: torch.Tensor, lang: torch.Tensor) -> torch.Tensor:
-        kernels = torch.tanh(self.heads(lang)).view(-1, self.filters, self.channels)
-        kernels = nn.functional.normalize(kernels, dim=-1)
+        return self.respond(frame, self.heads(lang))
+
+    def respond(self, frame: torch.Tensor, heads: torch.Tensor) -> torch.Tensor:
+        """The features from ``heads`` = ``self.heads(lang)``, the filters before tanh."""
+        kernels = nn.functional.normalize(torch.tanh(heads).view(-1, self.filters, self.channels), dim=-1)
         responses = kernels @ frame.flatten(2) / math.sqrt(self.channels)
         return responses.flatten(1)
 
@@ -185,17 +227,191 @@ class FrameEncoder(nn.Module):
 
 
 @dataclass
+class EncodedLanguage:
+    """One language stream as the decoder attends to it (``LanguageEncoder`` and the attention's
+    keys, computed once per episode or batch)."""
+
+    tokens: torch.Tensor
+    """(B, L, 2·dhid) per-token encodings."""
+    mask: torch.Tensor
+    """(B, L) True at real tokens."""
+    keys: torch.Tensor
+    """(B, L, inner) ``ScaledDotAttention.key`` of the tokens."""
+    filter_heads: torch.Tensor | None = None
+    """(B, L, filters·C) ``DynamicFilters.heads`` of every token, when teacher forcing: the heads
+    are affine and the attention weights sum to 1, so the heads of the attended language are the
+    attention-weighted sum of these rows (a (B, L)·(B, L, 3·C) product per step instead of a
+    (B, 2·dhid)·(2·dhid, 3·C) one)."""
+
+    def select(self, rows: torch.Tensor) -> EncodedLanguage:
+        heads = None if self.filter_heads is None else self.filter_heads[rows]
+        return EncodedLanguage(self.tokens[rows], self.mask[rows], self.keys[rows], heads)
+
+
+class _StepGradients:
+    """What one linear layer saw at every step of a recurrence: its inputs and output gradients."""
+
+    def __init__(self):
+        self.inputs: list[torch.Tensor] = []
+        self.grads: list[torch.Tensor] = []
+
+
+class _SumStepGradients(torch.autograd.Function):
+    """A zero that every step of the layer reads; its backward runs once all the steps' have (it
+    waits for all its consumers) and returns the weight and bias gradients summed over the steps."""
+
+    @staticmethod
+    def forward(ctx, weight: torch.Tensor, bias: torch.Tensor, record: _StepGradients) -> torch.Tensor:
+        ctx.record = record
+        return weight.new_zeros(())
+
+    @staticmethod
+    def backward(ctx, _):
+        grads, inputs = torch.cat(ctx.record.grads), torch.cat(ctx.record.inputs)
+        ctx.record.grads.clear()
+        ctx.record.inputs.clear()
+        return grads.T @ inputs, grads.sum(0), None
+
+
+class _StepLinear(torch.autograd.Function):
+    """``x · Wᵀ + b`` at one step; its backward returns the input's gradient and records the
+    input and output gradient for ``_SumStepGradients``."""
+
+    @staticmethod
+    def forward(
+        ctx, x: torch.Tensor, token: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor, record: _StepGradients
+    ) -> torch.Tensor:
+        ctx.save_for_backward(x, weight)
+        ctx.record = record
+        return nn.functional.linear(x, weight, bias)
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor):
+        x, weight = ctx.saved_tensors
+        ctx.record.inputs.append(x)
+        ctx.record.grads.append(grad)
+        return grad @ weight, grad.new_zeros(()), None, None, None
+
+
+class _SumStepMixtures(torch.autograd.Function):
+    """``_SumStepGradients`` for ``RecurrentWeights.mix``: the gradient of the mixed rows summed
+    over the steps, one batched product."""
+
+    @staticmethod
+    def forward(ctx, values: torch.Tensor, record: _StepGradients) -> torch.Tensor:
+        ctx.record = record
+        return values.new_zeros(())
+
+    @staticmethod
+    def backward(ctx, _):
+        weights, grads = torch.stack(ctx.record.inputs), torch.stack(ctx.record.grads)
+        ctx.record.grads.clear()
+        ctx.record.inputs.clear()
+        return weights.permute(1, 2, 0) @ grads.transpose(0, 1), None
+
+
+class _StepMix(torch.autograd.Function):
+    """``Σ_l weights_l · values_l`` per row at one step; records the weights and output gradient
+    for ``_SumStepMixtures``."""
+
+    @staticmethod
+    def forward(
+        ctx, weights: torch.Tensor, token: torch.Tensor, values: torch.Tensor, record: _StepGradients
+    ) -> torch.Tensor:
+        ctx.save_for_backward(weights, values)
+        ctx.record = record
+        return (weights.unsqueeze(1) @ values).squeeze(1)
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor):
+        weights, values = ctx.saved_tensors
+        ctx.record.inputs.append(weights)
+        ctx.record.grads.append(grad)
+        return (values @ grad.unsqueeze(-1)).squeeze(-1), grad.new_zeros(()), None, None
+
+
+class RecurrentWeights:
+    """The linear layers a recurrence applies at every step, with their weight gradients computed
+    once per batch: autograd would compute a (out × in) weight gradient per step from a handful of
+    rows and add it up, which is most of a backward pass for MOCA's dynamic filters (256 → 3·1280)
+    and LSTM cells; here every step's inputs and output gradients are kept and multiplied once.
+    The gradients are the same sums in another order."""
+
+    def __init__(self):
+        self._layers: dict[int, tuple[torch.Tensor, torch.Tensor, _StepGradients]] = {}
+        """id of the weight (or mixed rows) -> (it, kept alive so that the id stays its own, the
+        zero its steps read, their record)."""
+
+    def linear(self, weight: torch.Tensor, bias: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+        if id(weight) not in self._layers:
+            record = _StepGradients()
+            self._layers[id(weight)] = (weight, _SumStepGradients.apply(weight, bias, record), record)
+        _, token, record = self._layers[id(weight)]
+        return _StepLinear.apply(x, token, weight.detach(), bias.detach(), record)
+
+    def mix(self, values: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
+        """(B, L, D) rows that stay the same over the steps, (B, L) one step's weights -> (B, D)."""
+        if id(values) not in self._layers:
+            record = _StepGradients()
+            self._layers[id(values)] = (values, _SumStepMixtures.apply(values, record), record)
+        _, token, record = self._layers[id(values)]
+        return _StepMix.apply(weights, token, values.detach(), record)
+
+
+@dataclass
 class DecoderState:
     """Recurrent state between steps (one per policy stream) and the encoded language."""
 
     lstm: dict[str, tuple[torch.Tensor, torch.Tensor]]
-    language: dict[str, tuple[torch.Tensor, torch.Tensor]]
+    language: dict[str, EncodedLanguage]
+    rows: torch.Tensor | None = None
+    """Which trajectories of the batch the state holds, in order (the ones still running); None:
+    all of them."""
+    masks: dict[str, torch.Tensor] | None = None
+    """This step's dropout masks of the rows held, per stream (``_PolicyBase.dropout_masks``);
+    None: dropout draws them."""
+    weights: RecurrentWeights | None = None
+    """Set while training on whole trajectories: the per-step layers' weight gradients are summed
+    once (``RecurrentWeights``); None: plain layers (acting, validation)."""
+
+    def select(self, keep: torch.Tensor) -> DecoderState:
+        """The state of the rows ``keep`` (indices into the rows held now) only."""
+        rows = keep if self.rows is None else self.rows[keep]
+        return DecoderState(
+            {s: (h[keep], c[keep]) for s, (h, c) in self.lstm.items()},
+            {s: language.select(keep) for s, language in self.language.items()},
+            rows,
+            weights=self.weights,
+        )
+
+    def linear(self, layer: nn.Linear, x: torch.Tensor) -> torch.Tensor:
+        return layer(x) if self.weights is None else self.weights.linear(layer.weight, layer.bias, x)
+
+    def lstm_cell(
+        self, cell: nn.LSTMCell, x: torch.Tensor, hx: tuple[torch.Tensor, torch.Tensor]
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """``cell(x, hx)``; with ``weights``, the same gates (PyTorch's ``LSTMCell``: input, forget,
+        cell, output) from ``RecurrentWeights`` linears."""
+        if self.weights is None:
+            return cell(x, hx)
+        h, c = hx
+        gates = self.weights.linear(cell.weight_ih, cell.bias_ih, x) + self.weights.linear(
+            cell.weight_hh, cell.bias_hh, h
+        )
+        i, f, g, o = gates.chunk(4, 1)
+        c = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
+        return torch.sigmoid(o) * torch.tanh(c), c
+
+
+StepFeatures = tuple[torch.Tensor, torch.Tensor]
+"""What the heads read after a decoder step: LAPM's and the progress heads' context, MOPM's input."""
 
 
 class _PolicyBase(nn.Module):
     """What both policies share: token embeddings, action embeddings, heads and the time loop."""
 
     streams: tuple[str, ...]
+    """The LSTM streams, in the order a step applies dropout to their states."""
 
     def __init__(self, config: PolicyConfig):
         super().__init__()
@@ -210,25 +426,84 @@ class _PolicyBase(nn.Module):
         return self.actor(features) @ self.action_embedding.weight[: self.config.num_actions].T
 
     def forward(self, batch: PolicyBatch) -> PolicyOutput:
+        """Teacher forcing over ``batch``; outputs at padded steps are zeros."""
+        steps, size = batch.prev_actions.shape
+        lengths = batch.step_counts()
         state = self.start(batch.goal, batch.instructions)
+        if torch.is_grad_enabled():
+            self.prepare_training(state)
         encoded = self.encode_graphs(batch.graphs)
-        size = batch.frames.shape[1]
-        outputs = [
-            self.step(
-                state,
-                batch.frames[t],
-                batch.prev_actions[t],
-                {g: graphs.at_step(t, size) for g, graphs in encoded.items()},
-            )
-            for t in range(batch.frames.shape[0])
+        masks = self.dropout_masks(batch.frames)
+        running = [(lengths > t).nonzero().squeeze(1) for t in range(steps)]
+        slot = torch.cat([t * size + rows for t, rows in enumerate(running)])
+        frames = batch.frames if masks is None else batch.frames * masks.pop("frame")
+        visual = self.frame_features(frames.flatten(0, 1)[slot]).split([len(rows) for rows in running])
+        prev = self.action_embedding(batch.prev_actions.flatten()[slot]).split([len(rows) for rows in running])
+        features, attention = [], {}
+        row_of = None
+        for t, rows in enumerate(running):
+            if len(rows) < (size if state.rows is None else len(state.rows)):
+                held = lengths if state.rows is None else lengths[state.rows]
+                state = state.select((held > t).nonzero().squeeze(1))
+                row_of = torch.full((size,), -1).index_put_((rows,), torch.arange(len(rows)))
+            if masks is not None:
+                state.masks = {s: m[t] if state.rows is None else m[t, state.rows] for s, m in masks.items()}
+            graphs = {g: graphs.at_step(t, size, row_of) for g, graphs in encoded.items()}
+            out, attention = self.recurrent_step(state, visual[t], prev[t], graphs)
+            features.append(out)
+        heads = self.heads(tuple(torch.cat(part) for part in zip(*features)))
+        padded = [None if h is None else _unpack(h, slot, steps, size) for h in heads]
+        return PolicyOutput(*padded, attention)
+
+    def step(
+        self, state: DecoderState, frame: torch.Tensor, prev_action: torch.Tensor, graphs: dict[str, EncodedGraphs]
+    ) -> PolicyOutput:
+        """One decoder step; updates ``state`` in place. ``graphs``: this step's encoded graphs
+        (``encode_graph``, or ``EncodedGraphs.at_step`` of a time-major batch)."""
+        visual = self.frame_features(self.dropout(frame))
+        features, attention = self.recurrent_step(state, visual, self.action_embedding(prev_action), graphs)
+        return PolicyOutput(*self.heads(features), attention)
+
+    def frame_features(self, frames: torch.Tensor) -> torch.Tensor:
+        """What a step reads of its (dropped-out) frame features, for any number of frames."""
+        return frames
+
+    def recurrent_step(
+        self, state: DecoderState, visual: torch.Tensor, prev: torch.Tensor, graphs: dict[str, EncodedGraphs]
+    ) -> tuple[StepFeatures, dict[str, torch.Tensor]]:
+        """The recurrence of one step (``visual``: ``frame_features`` of the frame, ``prev``: the
+        previous action's embedding) -> what the heads read and the graphs' attention α; updates
+        ``state`` in place."""
+        raise NotImplementedError
+
+    def heads(
+        self, features: StepFeatures
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None, torch.Tensor | None]:
+        """LAPM, MOPM and the progress heads of any number of steps' features."""
+        context, class_input = features
+        return (self.action_scores(context), self.classifier(class_input), *self.progress_heads(context))
+
+    def prepare_training(self, state: DecoderState) -> None:
+        """Teacher forcing with gradients: the per-step layers' weight gradients are summed once."""
+        state.weights = RecurrentWeights()
+
+    def dropout_masks(self, frames: torch.Tensor) -> dict[str, torch.Tensor] | None:
+        """The dropout masks of every step of a batch, (T, B, ...) for ``frame`` and each stream's
+        state, drawn in the order the steps would draw them (the frame, then ``streams``), so that
+        they are the per-step ones; None without dropout."""
+        if not self.training or self.dropout.p == 0:
+            return None
+        size = frames.shape[1]
+        drawn = [
+            [self.dropout(frames.new_ones(frames.shape[1:]))]
+            + [self.dropout(frames.new_ones(size, self.dec)) for _ in self.streams]
+            for _ in range(frames.shape[0])
         ]
-        return PolicyOutput(
-            *(
-                _stack_steps(outputs, name)
-                for name in ("action_logits", "class_logits", "subgoal_progress", "progress")
-            ),
-            outputs[-1].attention,
-        )
+        return {name: torch.stack([step[i] for step in drawn]) for i, name in enumerate(("frame", *self.streams))}
+
+    def drop(self, x: torch.Tensor, state: DecoderState, stream: str) -> torch.Tensor:
+        """Dropout on a stream's state, with the step's mask where ``state`` holds one."""
+        return self.dropout(x) if state.masks is None else x * state.masks[stream]
 
     def encode_graphs(self, graphs: dict[str, Batch]) -> dict[str, EncodedGraphs]:
         return {}
@@ -243,6 +518,8 @@ class _PolicyBase(nn.Module):
 
 class MocaPolicy(_PolicyBase):
     """MOCA's decoder; with ``config.graphs`` it is VSGM's (paper Fig. 3)."""
+
+    streams = ("goal", "instr")
 
     def __init__(self, config: PolicyConfig):
         super().__init__(config)
@@ -272,9 +549,15 @@ class MocaPolicy(_PolicyBase):
         language, lstm = {}, {}
         for stream, tokens in (("goal", goal), ("instr", instructions)):
             encoded, mask, summary = self.encoders[stream](tokens)
-            language[stream] = (encoded, mask)
+            language[stream] = self.attention[stream].prepare(encoded, mask)
             lstm[stream] = (summary, torch.zeros_like(summary))
         return DecoderState(lstm, language)
+
+    def prepare_training(self, state: DecoderState) -> None:
+        """Also the dynamic filters' heads of every token (``EncodedLanguage.filter_heads``)."""
+        super().prepare_training(state)
+        for stream, language in state.language.items():
+            language.filter_heads = self.filters[stream].heads(language.tokens)
 
     def encode_graphs(self, graphs: dict[str, Batch]) -> dict[str, EncodedGraphs]:
         missing = [g for g in self.config.graphs if g not in graphs]
@@ -286,37 +569,35 @@ class MocaPolicy(_PolicyBase):
         """Eq. 1 for the graphs of one kind (the prior graph is one graph that every step shares)."""
         return self.readers[name].encode(graphs, shared=name == "prior")
 
-    def step(
-        self, state: DecoderState, frame: torch.Tensor, prev_action: torch.Tensor, graphs: dict[str, EncodedGraphs]
-    ) -> PolicyOutput:
-        """One decoder step; updates ``state`` in place. ``graphs``: this step's encoded graphs
-        (``encode_graph``, or ``EncodedGraphs.at_step`` of a time-major batch)."""
-        frame = self.dropout(frame)
-        prev = self.action_embedding(prev_action)
+    def recurrent_step(
+        self, state: DecoderState, frame: torch.Tensor, prev: torch.Tensor, graphs: dict[str, EncodedGraphs]
+    ) -> tuple[StepFeatures, dict[str, torch.Tensor]]:
+        """Both LSTMs' step (MOCA's ``step``; ``frame``: the dropped-out frame features) with the
+        graph readouts of Eq. 2 (``graphs``: this step's encoded graphs) queried by the action
+        LSTM's previous hidden state."""
         lang_hidden = state.lstm["instr"][0]
-        reads = {g: self.readers[g].read(graphs[g], lang_hidden) for g in self.config.graphs}
+        reads = {g: self.readers[g].read(graphs[g], lang_hidden, state.linear) for g in self.config.graphs}
         graph_features = [reads[g][0] for g in self.config.graphs]
-        contexts = {}
-        for stream in ("goal", "instr"):
+        for stream in self.streams:
             h, c = state.lstm[stream]
-            attended = self.attention[stream](*state.language[stream], h)
-            visual = self.filters[stream](frame, attended)
+            language = state.language[stream]
+            attended, weights = self.attention[stream].attend(language, h, state.linear)
+            if language.filter_heads is None:
+                visual = self.filters[stream](frame, attended)
+            else:
+                visual = self.filters[stream].respond(frame, state.weights.mix(language.filter_heads, weights))
             inputs = torch.cat([visual, attended, prev, *graph_features], dim=-1)
-            h, c = self.cells[stream](inputs, (h, c))
-            state.lstm[stream] = (self.dropout(h), c)
-            contexts[stream] = torch.cat([h, visual, attended, prev], dim=-1)
-        subgoal, progress = self.progress_heads(contexts["instr"])
-        return PolicyOutput(
-            self.action_scores(contexts["instr"]),
-            self.classifier(state.lstm["goal"][0]),
-            subgoal,
-            progress,
-            {g: reads[g][1] for g in self.config.graphs},
-        )
+            h, c = state.lstm_cell(self.cells[stream], inputs, (h, c))
+            state.lstm[stream] = (self.drop(h, state, stream), c)
+            if stream == "instr":  # LAPM's context: the action stream's
+                context = torch.cat([h, visual, attended, prev], dim=-1)
+        return (context, state.lstm["goal"][0]), {g: reads[g][1] for g in self.config.graphs}
 
 
 class Seq2SeqPolicy(_PolicyBase):
     """ALFRED's Seq2Seq+PM: one encoder over goal ‖ instructions, a frame encoder, one LSTM."""
+
+    streams = ("lang",)
 
     def __init__(self, config: PolicyConfig, dframe: int = 256):
         super().__init__(config)
@@ -336,27 +617,31 @@ class Seq2SeqPolicy(_PolicyBase):
     def start(self, goal: torch.Tensor, instructions: torch.Tensor) -> DecoderState:
         tokens = _concatenate_padded(goal, instructions)
         encoded, mask, summary = self.encoder(tokens)
-        return DecoderState({"lang": (summary, torch.zeros_like(summary))}, {"lang": (encoded, mask)})
+        return DecoderState(
+            {"lang": (summary, torch.zeros_like(summary))},
+            {"lang": self.attention.prepare(encoded, mask)},
+        )
 
-    def step(
-        self, state: DecoderState, frame: torch.Tensor, prev_action: torch.Tensor, graphs: dict[str, EncodedGraphs]
-    ) -> PolicyOutput:
-        """One decoder step; updates ``state`` in place (Seq2Seq reads no graphs)."""
+    def frame_features(self, frames: torch.Tensor) -> torch.Tensor:
+        return self.frame_encoder(frames)
+
+    def recurrent_step(
+        self, state: DecoderState, visual: torch.Tensor, prev: torch.Tensor, graphs: dict[str, EncodedGraphs]
+    ) -> tuple[StepFeatures, dict[str, torch.Tensor]]:
+        """ALFRED's Seq2Seq step (it reads no graphs); MOPM reads the same context as LAPM."""
         h, c = state.lstm["lang"]
-        visual = self.frame_encoder(self.dropout(frame))
-        attended = self.attention(*state.language["lang"], h)
-        prev = self.action_embedding(prev_action)
-        h, c = self.cell(torch.cat([visual, attended, prev], dim=-1), (h, c))
-        state.lstm["lang"] = (self.dropout(h), c)
+        attended = self.attention.attend(state.language["lang"], h, state.linear)[0]
+        h, c = state.lstm_cell(self.cell, torch.cat([visual, attended, prev], dim=-1), (h, c))
+        state.lstm["lang"] = (self.drop(h, state, "lang"), c)
         context = torch.cat([h, visual, attended, prev], dim=-1)
-        subgoal, progress = self.progress_heads(context)
-        return PolicyOutput(self.action_scores(context), self.classifier(context), subgoal, progress)
+        return (context, context), {}
 
 
-def _stack_steps(outputs: list[PolicyOutput], name: str) -> torch.Tensor | None:
-    """Stacks one output field over time; None when the heads are switched off."""
-    values = [getattr(o, name) for o in outputs]
-    return None if values[0] is None else torch.stack(values)
+def _unpack(values: torch.Tensor, slot: torch.Tensor, steps: int, batch: int) -> torch.Tensor:
+    """Rows of the real steps (row ``i`` is step-major slot ``slot[i]`` = ``t * batch + b``) ->
+    (steps, batch, ...) with zeros at the padded steps."""
+    padded = values.new_zeros(steps * batch, *values.shape[1:]).index_copy(0, slot, values)
+    return padded.view(steps, batch, *values.shape[1:])
 
 
 def _concatenate_padded(first: torch.Tensor, second: torch.Tensor) -> torch.Tensor:

@@ -25,9 +25,9 @@ from typing import Any
 import numpy as np
 import torch
 import yaml
-from torch_geometric.data import Batch, Data
+from torch_geometric.data import Data
 
-from vsgm_bench.agents.features import IGNORE, FeatureSettings, TrajectoryFeatures, empty_graph, policy_graph
+from vsgm_bench.agents.features import IGNORE, FeatureSettings, TrajectoryFeatures, empty_graph, graph_batch
 from vsgm_bench.agents.learned import load_checkpoint
 from vsgm_bench.agents.policy import PolicyBatch, PolicyConfig, PolicyOutput, build_policy
 from vsgm_bench.agents.vocabulary import Vocabulary
@@ -134,17 +134,14 @@ def collate(
     graphs = {}
     for name in config.graphs:
         if name == "prior":
-            graphs[name] = Batch.from_data_list([policy_graph(prior)])
+            graphs[name] = graph_batch([prior])
             continue
-        dim = config.node_dims[name]
-        graphs[name] = Batch.from_data_list(
-            [
-                policy_graph(t.graphs[name][s]) if s < len(t.actions) else empty_graph(dim)
-                for s in range(steps)
-                for t in trajectories
-            ]
+        empty = empty_graph(config.node_dims[name])
+        graphs[name] = graph_batch(
+            [t.graphs[name][s] if s < len(t.actions) else empty for s in range(steps) for t in trajectories]
         )
-    return PolicyBatch(goal, instructions, frames, prev_actions, graphs), targets
+    lengths = torch.tensor([len(t.actions) for t in trajectories])
+    return PolicyBatch(goal, instructions, frames, prev_actions, graphs, lengths), targets
 
 
 def _batches(

@@ -217,9 +217,11 @@ def test_collate_pads_time_major_and_ignores_padding():
     assert batch.frames.shape == (6, 2, 8, 2, 2)
     assert (targets["actions"][4:, 1] == IGNORE).all() and targets["actions"][3, 1] == 0
     assert batch.prev_actions[0].tolist() == [13, 13] and batch.prev_actions[1, 0] == 1
-    assert batch.graphs["current"].num_graphs == 12
-    assert batch.graphs["current"].get_example(1 * 2 + 1).num_nodes == items[1].graphs["current"][1].num_nodes
-    assert batch.graphs["map"].get_example(5 * 2 + 1).num_nodes == 0
+    assert batch.lengths.tolist() == [6, 4]
+    nodes = {name: batch.graphs[name].ptr.diff() for name in ("current", "map")}
+    assert nodes["current"].numel() == 12
+    assert nodes["current"][1 * 2 + 1] == items[1].graphs["current"][1].num_nodes
+    assert nodes["map"][5 * 2 + 1] == 0
 
 
 def test_behaviour_cloning_lowers_the_loss_saves_and_resumes(tmp_path):

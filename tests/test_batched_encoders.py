@@ -1,0 +1,164 @@
+"""Teacher forcing on a padded batch (graph encoders run once over every step, padding skipped,
+heads applied once, per-step weight gradients summed once) against the per-step computation it
+replaces: ``policy.step`` over every step of the whole padded batch, in training mode with the
+same seed, so that dropout is on and must draw the same masks."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from torch_geometric.data import Batch, Data
+
+from vsgm_bench.agents.features import IGNORE, empty_graph, graph_batch
+from vsgm_bench.agents.gnn import GraphEmbed
+from vsgm_bench.agents.policy import PolicyBatch, PolicyConfig, PolicyOutput, build_policy
+from vsgm_bench.agents.training import behaviour_cloning_loss
+
+NODE_DIMS = {"prior": 6, "current": 5, "global": 5, "map": 4}
+LENGTHS = (5, 2, 4)
+"""Real steps of each trajectory of the test batch: the second and third end before the first."""
+RTOL, ATOL = 1e-5, 1e-6
+CONFIGS = {
+    "seq2seq": dict(arch="seq2seq"),
+    "moca": dict(arch="moca"),
+    "vsgm": dict(arch="moca", graphs=("prior", "current", "global", "map")),
+}
+
+
+def _graph(nodes: int, dim: int, generator: torch.Generator) -> Data:
+    chain = torch.stack([torch.arange(nodes - 1), torch.arange(1, nodes)]) if nodes > 1 else torch.zeros(2, 0)
+    edges = torch.cat([chain, chain.flip(0)], 1).long()
+    return Data(x=torch.randn(nodes, dim, generator=generator), edge_index=edges)
+
+
+def _config(kind: str) -> PolicyConfig:
+    return PolicyConfig(
+        **CONFIGS[kind],
+        vocab_size=20,
+        num_classes=11,
+        frame_channels=8,
+        frame_hw=(2, 2),
+        node_dims=NODE_DIMS,
+        demb=8,
+        dhid=8,
+        graph_hidden=6,
+        graph_out=5,
+    )
+
+
+def _batch(config: PolicyConfig) -> tuple[PolicyBatch, dict[str, torch.Tensor]]:
+    """A random padded batch as ``collate`` makes it: empty graphs and ignored targets after each
+    trajectory's length."""
+    generator = torch.Generator().manual_seed(7)
+    steps, size = max(LENGTHS), len(LENGTHS)
+    real = torch.arange(steps)[:, None] < torch.tensor(LENGTHS)[None, :]
+    graphs = {}
+    for name in config.graphs:
+        dim = config.node_dims[name]
+        if name == "prior":
+            graphs[name] = graph_batch([_graph(7, dim, generator)])
+            continue
+        graphs[name] = graph_batch(
+            [
+                _graph(1 + (t + b) % 3, dim, generator) if real[t, b] else empty_graph(dim)
+                for t in range(steps)
+                for b in range(size)
+            ]
+        )
+    actions = torch.randint(0, 13, (steps, size), generator=generator)
+    classes = torch.where(actions >= 6, torch.randint(0, 11, (steps, size), generator=generator), IGNORE)
+    targets = {
+        "actions": torch.where(real, actions, IGNORE),
+        "classes": torch.where(real, classes, IGNORE),
+        "subgoal_progress": torch.rand(steps, size, generator=generator) * real,
+        "progress": torch.rand(steps, size, generator=generator) * real,
+    }
+    batch = PolicyBatch(
+        torch.randint(1, 20, (size, 5), generator=generator),
+        torch.randint(1, 20, (size, 9), generator=generator),
+        torch.randn(steps, size, 8, 2, 2, generator=generator) * real[:, :, None, None, None],
+        torch.randint(0, 14, (steps, size), generator=generator),
+        graphs,
+        torch.tensor(LENGTHS),
+    )
+    return batch, targets
+
+
+def _per_step(policy, batch: PolicyBatch) -> PolicyOutput:
+    """The reference: every step of the padded batch, one ``step`` call each, graphs encoded per step."""
+    steps, size = batch.prev_actions.shape
+    state = policy.start(batch.goal, batch.instructions)
+    encoded = policy.encode_graphs(batch.graphs)
+    outputs = [
+        policy.step(state, batch.frames[t], batch.prev_actions[t], {g: e.at_step(t, size) for g, e in encoded.items()})
+        for t in range(steps)
+    ]
+    fields = ("action_logits", "class_logits", "subgoal_progress", "progress")
+    return PolicyOutput(*(torch.stack([getattr(o, name) for o in outputs]) for name in fields))
+
+
+def _loss_and_grads(policy, batch, targets, run) -> tuple[PolicyOutput, torch.Tensor, dict[str, torch.Tensor]]:
+    torch.manual_seed(11)
+    policy.zero_grad()
+    output = run(policy, batch)
+    loss, _ = behaviour_cloning_loss(output, targets, aux_weight=0.2)
+    loss.backward()
+    return output, loss.detach(), {n: p.grad.clone() for n, p in policy.named_parameters() if p.grad is not None}
+
+
+@pytest.mark.parametrize("kind", sorted(CONFIGS))
+def test_batched_forward_and_gradients_equal_the_per_step_computation_with_dropout_on(kind):
+    torch.manual_seed(0)
+    config = _config(kind)
+    policy = build_policy(config).train()
+    batch, targets = _batch(config)
+    output, loss, grads = _loss_and_grads(policy, batch, targets, lambda p, b: p(b))
+    reference, reference_loss, reference_grads = _loss_and_grads(policy, batch, targets, _per_step)
+    real = torch.arange(max(LENGTHS))[:, None] < torch.tensor(LENGTHS)[None, :]
+    for name in ("action_logits", "class_logits", "subgoal_progress", "progress"):
+        torch.testing.assert_close(getattr(output, name)[real], getattr(reference, name)[real], rtol=RTOL, atol=ATOL)
+        assert not getattr(output, name)[~real].any(), f"{name} at padded steps"
+    torch.testing.assert_close(loss, reference_loss, rtol=RTOL, atol=ATOL)
+    assert grads.keys() == reference_grads.keys()
+    for name, grad in grads.items():
+        torch.testing.assert_close(grad, reference_grads[name], rtol=RTOL, atol=ATOL, msg=f"gradient of {name}")
+
+
+def test_a_different_seed_draws_other_dropout_masks():
+    """The comparison above can fail: with another seed for the reference the losses differ."""
+    torch.manual_seed(0)
+    config = _config("vsgm")
+    policy = build_policy(config).train()
+    batch, targets = _batch(config)
+    _, loss, _ = _loss_and_grads(policy, batch, targets, lambda p, b: p(b))
+    torch.manual_seed(12)
+    other, _ = behaviour_cloning_loss(_per_step(policy, batch), targets, aux_weight=0.2)
+    assert abs(other.item() - loss.item()) > 1e-4
+
+
+def test_graphs_at_padded_steps_must_be_empty():
+    config = _config("vsgm")
+    batch, _ = _batch(config)
+    batch.lengths = torch.tensor([5, 1, 4])
+    with pytest.raises(ValueError, match="graphs of padded steps"):
+        build_policy(config)(batch)
+
+
+def test_graph_batch_equals_pyg_batching():
+    generator = torch.Generator().manual_seed(1)
+    graphs = [_graph(n, 3, generator) for n in (2, 0, 3, 1)]
+    ours, pyg = graph_batch(graphs), Batch.from_data_list(graphs)
+    for key in ("x", "edge_index", "batch", "ptr"):
+        assert torch.equal(ours[key], pyg[key]), key
+
+
+def test_shared_readout_equals_the_readout_of_one_copy_per_row():
+    torch.manual_seed(0)
+    embed = GraphEmbed(node_dim=3, query_dim=2, out_dim=4)
+    keys, values = embed.project(torch.randn(5, 3))
+    query = embed.query(torch.randn(3, 2))
+    pooled, alpha = embed.readout_shared(keys, values, query)
+    nodes_of = torch.arange(3).repeat_interleave(5)
+    copies, copies_alpha = embed.readout(keys.repeat(3, 1), values.repeat(3, 1), nodes_of, query)
+    torch.testing.assert_close(pooled, copies, rtol=RTOL, atol=ATOL)
+    torch.testing.assert_close(alpha, copies_alpha.view(3, 5), rtol=RTOL, atol=ATOL)
