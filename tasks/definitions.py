@@ -243,6 +243,8 @@ class TaskType:
     """Training trajectories of the type in ALFRED (json_2.1.0); ``VSGM-Mixed-v0`` draws types by these."""
     alfred_sliced: int
     """How many of those trajectories are sliced variants."""
+    alfred_valid: tuple[int, int]
+    """ALFRED's valid_seen and valid_unseen trajectories of the type (json_2.1.0)."""
     object_count: int
     """Target objects the goal is about (two for ``pick_two_obj_and_place``): the room must hold
     that many, and a sliced target adds as many goal conditions."""
@@ -293,6 +295,7 @@ TASK_TYPES: dict[str, TaskType] = {
             rooms=ALL_ROOMS,
             alfred_frequency=1034,
             alfred_sliced=28,
+            alfred_valid=(46, 30),
             object_count=1,
             conditions=_simple,
             sampling=SamplingRules(invalid_parents=NOT_A_PARENT),
@@ -312,6 +315,7 @@ TASK_TYPES: dict[str, TaskType] = {
             rooms=frozenset({"Kitchen", "LivingRoom", "Bedroom"}),
             alfred_frequency=988,
             alfred_sliced=157,
+            alfred_valid=(34, 33),
             object_count=1,
             conditions=_movable,
             sampling=SamplingRules(invalid_parents=NOT_A_PARENT, movable_receptacles=MOVABLE_RECEPTACLES),
@@ -336,6 +340,7 @@ TASK_TYPES: dict[str, TaskType] = {
             rooms=ALL_ROOMS,
             alfred_frequency=1108,
             alfred_sliced=22,
+            alfred_valid=(33, 24),
             object_count=2,
             conditions=_two,
             sampling=SamplingRules(invalid_parents=NOT_A_PARENT | {"CoffeeMachine"}),
@@ -358,6 +363,7 @@ TASK_TYPES: dict[str, TaskType] = {
             rooms=frozenset({"LivingRoom", "Bedroom"}),
             alfred_frequency=711,
             alfred_sliced=0,
+            alfred_valid=(29, 54),
             object_count=1,
             conditions=_look_at,
             sampling=SamplingRules(lamps=LAMPS),
@@ -380,6 +386,7 @@ TASK_TYPES: dict[str, TaskType] = {
             rooms=frozenset({"Kitchen"}),
             alfred_frequency=918,
             alfred_sliced=351,
+            alfred_valid=(34, 42),
             object_count=1,
             conditions=partial(_changed_then_placed, "heated"),
             sampling=SamplingRules(role="Heatable", invalid_parents=NOT_A_PARENT | {"Microwave"}),
@@ -404,6 +411,7 @@ TASK_TYPES: dict[str, TaskType] = {
             rooms=frozenset({"Kitchen"}),
             alfred_frequency=920,
             alfred_sliced=254,
+            alfred_valid=(38, 36),
             object_count=1,
             conditions=partial(_changed_then_placed, "cooled"),
             sampling=SamplingRules(role="Coolable", invalid_parents=NOT_A_PARENT | {"Fridge"}),
@@ -428,6 +436,7 @@ TASK_TYPES: dict[str, TaskType] = {
             rooms=frozenset({"Kitchen", "Bathroom"}),
             alfred_frequency=895,
             alfred_sliced=92,
+            alfred_valid=(37, 36),
             object_count=1,
             conditions=partial(_changed_then_placed, "cleaned"),
             sampling=SamplingRules(role="Cleanable", invalid_parents=NOT_A_PARENT | {"SinkBasin"}),

@@ -8,15 +8,20 @@ instructions), as an ALFRED trajectory has about three, each evaluated once (ALF
 ``generate_split`` rebuilds a list from its split name and a seed: episodes are sampled
 (``tasks.sampler``), placed, checked (goal not met at the start) and solved by the expert; only
 solved ones are listed. Generation is resumable: the file is rewritten atomically after each
-accepted episode, and a rerun continues from what is there.
+accepted episode, and a rerun continues from what is there. With ``workers`` it solves tries in
+spawned processes and lists the same episodes (``generate_split``).
 """
 
 from __future__ import annotations
 
+import gc
 import json
+import queue
 import warnings
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from collections import deque
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -161,6 +166,34 @@ def select_episodes(split: str, task_types: Sequence[str] | None = None, per_typ
     return selected
 
 
+ALFRED_TEST_TRAJECTORIES = {"tests_seen": ("valid_seen", 483), "tests_unseen": ("valid_unseen", 488)}
+"""ALFRED's test splits: the validation split of the same rooms and the test trajectories (ALFRED does
+not publish the test lists' task types, so ``alfred_sizes`` gives them the validation split's
+proportions)."""
+
+
+def alfred_sizes(split: str) -> dict[str, int]:
+    """ALFRED's trajectories per task type of ``split``: train's (``TaskType.alfred_frequency``, 6,574
+    in all) and the validation splits' (``TaskType.alfred_valid``, 251 and 255); a test split's total
+    in its validation split's proportions, rounded by largest remainder (ties in ``TASK_TYPES``
+    order), so that the counts add up to the total."""
+    if split not in SPLITS:
+        raise ValueError(f"unknown split {split!r}; choose from {', '.join(SPLITS)}")
+    if split == "train":
+        return {name: kind.alfred_frequency for name, kind in TASK_TYPES.items()}
+    if split in ("valid_seen", "valid_unseen"):
+        seen = split == "valid_seen"
+        return {name: kind.alfred_valid[0 if seen else 1] for name, kind in TASK_TYPES.items()}
+    valid, total = ALFRED_TEST_TRAJECTORIES[split]
+    shares = alfred_sizes(valid)
+    quotas = {name: count * total / sum(shares.values()) for name, count in shares.items()}
+    sizes = {name: int(quota) for name, quota in quotas.items()}
+    by_remainder = sorted(quotas, key=lambda name: sizes[name] - quotas[name])
+    for name in by_remainder[: total - sum(sizes.values())]:
+        sizes[name] += 1
+    return sizes
+
+
 def _write_atomic(path: Path, episodes: list[Episode], meta: dict[str, Any]) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     payload = {"version": LIST_VERSION, **meta, "episodes": [e.to_dict() for e in episodes]}
@@ -217,15 +250,174 @@ def slot_stream(seed: int, split: str, task_type: str, slot: int) -> np.random.G
     return np.random.default_rng([seed, SPLITS.index(split), list(TASK_TYPES).index(task_type), slot])
 
 
+def _next_try(sampler: TaskSampler, task_type: str, rng: np.random.Generator) -> tuple[SampledTask, int] | None:
+    """The next try of a slot from its stream: the sampled task and the reset seed it is placed
+    with, or None when the drawn room offers no valid parameters. Only ``rng`` changes (the
+    sampler's counts change when an episode is recorded), so a slot's tries can all be drawn before
+    any of them is solved."""
+    task = sampler.sample(task_type, rng)
+    return None if task is None else (task, int(rng.integers(2**31)))
+
+
 def _draw(
     env, split: str, sampler: TaskSampler, task_type: str, rng: np.random.Generator, slot: int
 ) -> tuple[SampledTask, Episode] | None:
     """One try at a slot: the sampled task and its solved episode, or None."""
-    task = sampler.sample(task_type, rng)
-    if task is None:
+    drawn = _next_try(sampler, task_type, rng)
+    if drawn is None:
         return None
-    episode = solve_episode(env, split, task, int(rng.integers(2**31)), slot)
+    task, seed = drawn
+    episode = solve_episode(env, split, task, seed, slot)
     return None if episode is None else (task, episode)
+
+
+@contextmanager
+def _frozen_heap() -> Iterator[None]:
+    """Moves the objects alive now (the imported modules' hundreds of thousands) out of the cyclic
+    garbage collector's reach while generating, and back after. ManiSkill collects garbage at every
+    rebuild of the scene (``BaseEnv._clear``: ``gc.collect()``, a new floor plan nearly every try),
+    which otherwise walks all of them: about 0.4 s per try on this machine, a tenth of an episode.
+    Objects made later (the scenes) are collected as before; nothing simulated depends on it."""
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
+
+
+@lru_cache(maxsize=1)
+def _process_env():
+    """The env of this worker process: built once (with the heap frozen, ``_frozen_heap``), it
+    lives as long as the process."""
+    import gymnasium as gym
+
+    gc.freeze()
+    return gym.make("VSGM-Household-v0").unwrapped
+
+
+TryKey = tuple[str, int, int]
+"""(task type, slot, index of the try in the slot): which try a solved result answers."""
+
+
+def _solve_in_worker(item: tuple[TryKey, str, SampledTask, int]) -> tuple[TryKey, Episode | None]:
+    """A try's solved episode (or None), with its key (workers return them as each one ends)."""
+    key, split, task, seed = item
+    return key, solve_episode(_process_env(), split, task, seed, key[1])
+
+
+class _TryFeed:
+    """The items of ``map_in_processes`` when they are not known in advance: the pool takes the
+    tries put here as they come (its task thread waits for them) until ``close``. Its length is the
+    number of worker processes it asks for."""
+
+    _END = None
+
+    def __init__(self, workers: int):
+        self.workers = workers
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+
+    def __len__(self) -> int:
+        return self.workers
+
+    def __iter__(self):
+        while (item := self._queue.get()) is not self._END:
+            yield item
+
+    def put(self, item: tuple[TryKey, str, SampledTask, int]) -> None:
+        self._queue.put(item)
+
+    def close(self) -> None:
+        self._queue.put(self._END)
+
+
+class _Solver:
+    """Solves tries in this process (``workers`` 1, in the order they are submitted) or in
+    ``workers`` spawned processes (``vsgm_bench.workers.map_in_processes``, results as each one
+    ends). Use as a context manager: the pool (or the env) is closed on exit."""
+
+    def __init__(self, split: str, workers: int):
+        self.split = split
+        self.workers = workers
+        self.in_flight = 0
+        self._done: deque[tuple[TryKey, Episode | None]] = deque()
+        self._env = None
+        self._feed: _TryFeed | None = None
+        self._results: Iterator[tuple[TryKey, Episode | None]] | None = None
+
+    def __enter__(self) -> _Solver:
+        if self.workers == 1:
+            import gymnasium as gym
+
+            self._env = gym.make("VSGM-Household-v0").unwrapped
+        else:
+            from vsgm_bench.workers import map_in_processes
+
+            self._feed = _TryFeed(self.workers)
+            self._results = map_in_processes(_solve_in_worker, self._feed, self.workers, ordered=False)
+        return self
+
+    def submit(self, key: TryKey, task: SampledTask, seed: int) -> None:
+        self.in_flight += 1
+        if self._env is not None:
+            self._done.append((key, solve_episode(self._env, self.split, task, seed, key[1])))
+        else:
+            self._feed.put((key, self.split, task, seed))
+
+    def result(self) -> tuple[TryKey, Episode | None]:
+        """The next solved try (one must be in flight)."""
+        if self.in_flight == 0:
+            raise ValueError("no try is in flight: submit one before asking for a result")
+        self.in_flight -= 1
+        return self._done.popleft() if self._env is not None else next(self._results)
+
+    def __exit__(self, *exc) -> None:
+        if self._env is not None:
+            self._env.close()
+        else:
+            self._feed.close()
+            self._results.close()
+
+
+@dataclass
+class _Chain:
+    """One task type's slots as generation fills them: its current slot's stream, the tries drawn
+    from it and their outcomes so far, and the episodes accepted but not yet written (a later
+    type's, while an earlier type is still being filled)."""
+
+    task_type: str
+    count: int
+    """Episodes of the type listed or accepted so far: the index of the current slot."""
+    budget: int
+    """Tries the type may still take (``max_tries * per_type`` in all, as a serial run counts)."""
+    rng: np.random.Generator | None = None
+    tries: list[tuple[SampledTask, int] | None] = field(default_factory=list)
+    """The current slot's tries drawn so far, in stream order."""
+    outcomes: dict[int, Episode | None] = field(default_factory=dict)
+    """Index of a try -> its solved episode or None, for the tries whose outcome is known."""
+    accepted: list[Episode] = field(default_factory=list)
+
+    def can_draw(self, per_type: int) -> bool:
+        return self.count < per_type and len(self.tries) < self.budget
+
+    def done(self, per_type: int) -> bool:
+        """Whether the type needs no more tries and none of the current slot's is unresolved."""
+        return not self.can_draw(per_type) and len(self.outcomes) == len(self.tries)
+
+
+def _resolve(chain: _Chain, sampler: TaskSampler) -> None:
+    """Takes the current slot's first solved try, in stream order, once every earlier try is known
+    to have failed: records its task and moves the chain to its next slot."""
+    for index, drawn in enumerate(chain.tries):
+        if index not in chain.outcomes:
+            return
+        episode = chain.outcomes[index]
+        if episode is not None:
+            sampler.record(drawn[0])
+            chain.accepted.append(episode)
+            chain.count += 1
+            chain.budget -= index + 1
+            chain.rng, chain.tries, chain.outcomes = None, [], {}
+            return
 
 
 def generate_split(
@@ -236,44 +428,73 @@ def generate_split(
     progress: Callable[[Episode], None] | None = None,
     max_tries: int = 40,
     task_types: Sequence[str] | None = None,
+    workers: int = 1,
 ) -> list[Episode]:
     """Builds (or completes) a split's list: ``per_type`` solved episodes of each task type (of
     ``task_types`` only, when given: a training list grows type by type, as the paper's pick & place
     first). New episodes are appended; each slot has its own random stream, so an interrupted run
-    resumes exactly."""
-    import gymnasium as gym
+    resumes exactly.
 
+    With ``workers`` > 1 the tries are solved in that many spawned processes and the list is the
+    same, byte for byte. A type's slots depend on the episodes of that type accepted before them
+    (the sampler's counts are per type), and a slot's tries are drawn from its stream before any of
+    them is solved (``_next_try``). So the types are filled side by side, and when there are fewer
+    types left than workers, a slot's next tries are solved ahead; a slot takes its first solved try
+    in stream order, and a type takes ``max_tries * per_type`` tries at most, as a serial run. The
+    list is written in the serial run's order, after each episode: a later type's accepted
+    episodes wait in memory until the types before it are complete (a kill loses them, not the
+    list's consistency: the rerun draws them again).
+
+    Raises:
+        ValueError: ``workers`` below 1.
+    """
+    if workers < 1:
+        raise ValueError(f"workers must be at least 1, got {workers}")
     path = out or episodes_path(split)
     episodes = _read(path)
     sampler = TaskSampler(split)
     for episode in episodes:
         sampler.record(SampledTask(episode.floor_plan, episode.params, episode.required_objects))
-    env = gym.make("VSGM-Household-v0").unwrapped
-    try:
-        for task_type in TASK_TYPES:
-            if task_types is not None and task_type not in task_types:
-                continue
-            count = sum(e.params.task_type == task_type for e in episodes)
-            tries = 0
-            rng = None
-            while count < per_type and tries < max_tries * per_type:
-                if rng is None:
-                    rng = slot_stream(seed, split, task_type, count)
-                tries += 1
-                drawn = _draw(env, split, sampler, task_type, rng, count)
-                if drawn is None:
-                    continue
-                task, episode = drawn
-                sampler.record(task)
+    chains = [
+        _Chain(name, sum(e.params.task_type == name for e in episodes), max_tries * per_type)
+        for name in TASK_TYPES
+        if task_types is None or name in task_types
+    ]
+    by_type = {chain.task_type: chain for chain in chains}
+    with _frozen_heap(), _Solver(split, workers) as solver:
+        while chains:
+            for episode in chains[0].accepted:
                 episodes.append(episode)
-                count += 1
-                rng = None
                 _write_atomic(path, episodes, {"split": split, "seed": seed, "per_type": _counts(episodes)})
                 if progress is not None:
                     progress(episode)
-    finally:
-        env.close()
+            chains[0].accepted.clear()
+            if chains[0].done(per_type):
+                chains.pop(0)
+                continue
+            while solver.in_flight < workers and (chain := _least_busy(chains, per_type)) is not None:
+                if chain.rng is None:
+                    chain.rng = slot_stream(seed, split, chain.task_type, chain.count)
+                drawn = _next_try(sampler, chain.task_type, chain.rng)
+                chain.tries.append(drawn)
+                if drawn is None:
+                    chain.outcomes[len(chain.tries) - 1] = None
+                else:
+                    solver.submit((chain.task_type, chain.count, len(chain.tries) - 1), *drawn)
+            if solver.in_flight:
+                (task_type, slot, index), episode = solver.result()
+                chain = by_type[task_type]
+                if slot == chain.count:
+                    chain.outcomes[index] = episode
+                    _resolve(chain, sampler)
     return episodes
+
+
+def _least_busy(chains: list[_Chain], per_type: int) -> _Chain | None:
+    """The chain to draw the next try from: of those that may draw, the one with the fewest tries
+    being solved, the earliest in the list's order among equals (a serial run's only one)."""
+    ready = [chain for chain in chains if chain.can_draw(per_type)]
+    return min(ready, key=lambda chain: len(chain.tries) - len(chain.outcomes), default=None)
 
 
 def verify(env, episodes: list[Episode], progress: Callable[[Episode, bool], None] | None = None) -> list[str]:

@@ -14,9 +14,9 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
-import unified_planning as up
 from unified_planning.exceptions import UPException
 from unified_planning.shortcuts import (
     And,
@@ -29,18 +29,19 @@ from unified_planning.shortcuts import (
     MinimizeActionCosts,
     Not,
     Object,
-    OneshotPlanner,
     Or,
     Problem,
     UserType,
     Variable,
 )
+from up_fast_downward import FastDownwardPDDLPlanner
 
 from vsgm_bench.envs.floor_plans import FloorPlan
 from vsgm_bench.envs.world import HouseholdWorld, WorldObject
 from vsgm_bench.tasks.definitions import TASK_TYPES, TaskParams
 
-PLANNER = "fast-downward"
+SAS_FILE = "output.sas"
+"""The translator's output, written next to the plan file in the call's own temporary folder."""
 PLAN_TIMEOUT = 60.0
 """Seconds the planner may take before an episode is declared unsolvable."""
 
@@ -363,11 +364,28 @@ def _set_distances(problem, d: PddlDomain, layout: FloorPlan, furniture, locatio
                 problem.set_initial_value(d.distance(objects[a], objects[b]), int(steps) + 1)
 
 
+class PrivateFastDownward(FastDownwardPDDLPlanner):
+    """unified-planning's Fast Downward engine (``OneshotPlanner(name="fast-downward")``: the same
+    class, its default ``lama-first``), with the translator's output in the call's own temporary
+    folder instead of ``output.sas`` in the working directory (``SAS_FILE``). Planners running side
+    by side in one folder (``vsgm-bench episodes generate --workers``, ``run --workers``) overwrote
+    each other's file there, and one read the other's task: "The name l0_sofa_1 does not correspond
+    to any item" for a kitchen, an episode rejected at random. The plan does not change."""
+
+    def __init__(self):
+        super().__init__()
+        self.error_on_failed_checks = False
+        """As the factory sets it for a planner asked for by name: a problem kind the engine does
+        not declare (the cost fluent here) warns and is tried."""
+
+    def _base_cmd(self, plan_filename: str) -> list[str]:
+        return [*super()._base_cmd(plan_filename), "--sas-file", str(Path(plan_filename).with_name(SAS_FILE))]
+
+
 def solve(problem, names: dict[str, str]) -> list[HighLevelAction]:
     """Runs Fast Downward; the plan's arguments are mapped back to object ids / location names."""
-    up.shortcuts.get_environment().credits_stream = None
     try:
-        with OneshotPlanner(name=PLANNER) as planner:
+        with PrivateFastDownward() as planner:
             result = planner.solve(problem, timeout=PLAN_TIMEOUT)
     except UPException as err:
         raise PlanningFailed(f"{problem.name}: {err}") from err

@@ -13,7 +13,7 @@ import vsgm_bench  # noqa: F401
 from vsgm_bench.agents import make_agent
 from vsgm_bench.agents.base import AgentDebug, AgentRequirements
 from vsgm_bench.envs.actions import Action
-from vsgm_bench.envs.floor_plans import room_type_of, split_floor_plans
+from vsgm_bench.envs.floor_plans import SPLITS, room_type_of, split_floor_plans
 from vsgm_bench.evaluation import evaluate_episode, evaluate_subgoal
 from vsgm_bench.tasks import definitions
 from vsgm_bench.tasks.definitions import TASK_TYPES, TaskParams, goal_conditions_met
@@ -383,3 +383,19 @@ def test_episodes_generate_cli_grows_a_list_and_counts_from_it(tmp_path):
     assert grown.exit_code == 0 and "2 episodes in" in grown.output
     assert "0/2" not in grown.output and "2/2" in grown.output, "the bar starts at the episode already listed"
     assert json.loads(path.read_text())["episodes"][:1] == listed
+
+
+def test_alfred_sizes_are_alfreds_counts_and_proportions():
+    from vsgm_bench.tasks.episodes import alfred_sizes
+
+    totals = {split: sum(alfred_sizes(split).values()) for split in SPLITS}
+    assert totals == {"train": 6574, "valid_seen": 251, "valid_unseen": 255, "tests_seen": 483, "tests_unseen": 488}
+    assert alfred_sizes("valid_seen")["pick_and_place_simple"] == 46
+    assert alfred_sizes("valid_unseen")["look_at_obj_in_light"] == 54
+    # tests_seen: 46 * 483 / 251 = 88.52 -> 89 (a large remainder); look at: 29 * 483 / 251 = 55.80 -> 56
+    assert alfred_sizes("tests_seen")["pick_and_place_simple"] == 89
+    assert alfred_sizes("tests_seen")["look_at_obj_in_light"] == 56
+    # tests_unseen's look at: 54 * 488 / 255 = 103.34 -> 103 (its remainder is among the smallest)
+    assert alfred_sizes("tests_unseen")["look_at_obj_in_light"] == 103
+    with pytest.raises(ValueError, match="unknown split 'val'"):
+        alfred_sizes("val")
