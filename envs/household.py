@@ -252,7 +252,7 @@ class HouseholdSimEnv(BaseEnv):
         steps = SETTLE_STEPS if act.interactive else NAV_SETTLE_STEPS
         for _ in range(steps):
             self.scene.step()
-        self.world.finish_settling()
+        self.world.finish_settling(after_action=True)
         self.world.follow_hand(self.agent.hand_pose())
         return None
 

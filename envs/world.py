@@ -434,19 +434,26 @@ class HouseholdWorld:
             body.put_to_sleep()
         obj.rest_pose = pose
 
-    def finish_settling(self) -> None:
+    def finish_settling(self, after_action: bool = False) -> None:
         """Called after every burst of physics: a free object that stayed within
         ``REST_TOLERANCE`` of its resting pose goes back to exactly that pose and to sleep (a door
         swinging next to it wakes it for nothing), so the same actions from the same seed give the
         same scene whatever the solver did before. An object that really moved and stopped rests
-        at its new pose from then on."""
+        at its new pose from then on: at the episode start, where placed objects fall into place.
+
+        ``after_action``: after an action's burst every free object goes back, however far the
+        solver moved it, since an action moves only what it acts on and gives that its rest pose
+        (a put's objects, slice pieces, a drawer's contents, what a held object carries). The
+        solver may otherwise push an object that the start left asleep in a contact it does not
+        rest in (a card's corner in a bowl's curved floor, a spoon in a sink's wall) once an action
+        wakes it, by a different amount on each replay of the same actions."""
         for obj in self.objects.values():
             if not obj.active or obj.fixed or obj.object_id in self._held_offsets or obj.rest_pose is None:
                 continue
             body = _rigid_body(obj.entity)
             pose = obj.pose()
             drift = max(float(np.abs(pose.p - obj.rest_pose.p).max()), float(np.abs(pose.q - obj.rest_pose.q).max()))
-            if np.linalg.norm(pose.p - obj.rest_pose.p) < REST_TOLERANCE:
+            if after_action or np.linalg.norm(pose.p - obj.rest_pose.p) < REST_TOLERANCE:
                 if not body.is_sleeping or drift > 1e-7:
                     obj.entity.set_pose(obj.rest_pose)
                     body.set_linear_velocity([0.0, 0.0, 0.0])
@@ -518,12 +525,10 @@ class HouseholdWorld:
                 for px, py in points:
                     pose = link_pose * sapien.Pose([px, py, zmin[2]]) * local_q
                     candidates.append((pose, walls))
-        free = [p for p, walls in candidates if not self._collides(obj, p, occupied + walls)]
-        if not free:
-            return None
+        free = (p for p, walls in candidates if not self._collides(obj, p, occupied + walls))
         if near is None:
-            return free[0]
-        return min(free, key=lambda p: float(np.linalg.norm(p.p - near)))
+            return next(free, None)
+        return min(free, key=lambda p: float(np.linalg.norm(p.p - near)), default=None)
 
     def _collides(self, obj: WorldObject, pose: sapien.Pose, occupied: list[np.ndarray]) -> bool:
         box = box_at(obj.cls.name, pose)

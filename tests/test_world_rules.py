@@ -124,3 +124,44 @@ def test_an_appliance_reaches_what_lies_in_a_container_inside_it(env, appliance,
     bowl.parent, potato.parent = target.object_id, bowl.object_id
     assert act(world, target).success
     assert {bowl.object_id, potato.object_id} <= getattr(world, log)
+
+
+SPOON_BY_THE_SLICE = "pick_and_place_with_movable_recep-PotatoSliced-Plate-SinkBasin-2/9"
+"""A spoon that the start placement leaves asleep in the sink basin's wall band, woken when the
+potato on the plate beside it is sliced (it was pushed out by about 7 cm, differently per replay)."""
+
+
+def final_poses(env, name: str) -> dict[str, np.ndarray]:
+    """Replays ``name`` to its end; every free object's final pose by id."""
+    env.reset(seed=0, options={"episode": index_of(name)})
+    for k in range(len(env.episode.expert_actions)):
+        assert env.step(env.expert_action(k))[-1]["last_action_success"]
+    objects = env.world.objects.values()
+    return {o.object_id: np.r_[o.pose().p, o.pose().q] for o in objects if o.active and not o.fixed}
+
+
+def test_an_action_moves_only_what_it_acts_on(env):
+    """A free object the solver pushed (set 5 cm along its support and woken, as the solver does
+    to one woken in a contact it does not rest in) is back at its rest pose after the next action."""
+    env.reset(seed=0, options={"episode": index_of(KITCHEN)})
+    world = env.world
+    obj = next(o for o in world.active() if not o.fixed and o.rest_pose is not None and o.object_id != world.held)
+    rest = obj.rest_pose
+    obj.entity.set_pose(rest * type(rest)([0.05, 0.0, 0.0]))
+    _rigid_body(obj.entity).wake_up()
+    env.step({"action": int(Action.RotateLeft), "mask": None})
+    assert np.allclose(obj.pose().p, rest.p, atol=1e-6) and _rigid_body(obj.entity).is_sleeping
+    assert obj.rest_pose is rest
+
+
+def test_a_woken_neighbour_replays_alike():
+    """The spoon's episode in a fresh env, then again in the same env: before actions put back
+    what they did not act on, the spoon ended 1 cm elsewhere on the second replay."""
+    fresh = gym.make(MIXED_ENV_ID, split="valid_seen").unwrapped
+    try:
+        first = final_poses(fresh, SPOON_BY_THE_SLICE)
+        again = final_poses(fresh, SPOON_BY_THE_SLICE)
+    finally:
+        fresh.close()
+    assert first.keys() == again.keys()
+    assert all(np.array_equal(first[o], again[o]) for o in first), "the replay ended elsewhere"
