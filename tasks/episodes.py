@@ -19,7 +19,7 @@ import json
 import queue
 import warnings
 from collections import deque
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from functools import lru_cache
@@ -385,10 +385,12 @@ class _Chain:
     type's, while an earlier type is still being filled)."""
 
     task_type: str
+    target: int
+    """Episodes of the type the list is to hold."""
     count: int
     """Episodes of the type listed or accepted so far: the index of the current slot."""
     budget: int
-    """Tries the type may still take (``max_tries * per_type`` in all, as a serial run counts)."""
+    """Tries the type may still take (``max_tries * target`` in all, as a serial run counts)."""
     rng: np.random.Generator | None = None
     tries: list[tuple[SampledTask, int] | None] = field(default_factory=list)
     """The current slot's tries drawn so far, in stream order."""
@@ -396,12 +398,12 @@ class _Chain:
     """Index of a try -> its solved episode or None, for the tries whose outcome is known."""
     accepted: list[Episode] = field(default_factory=list)
 
-    def can_draw(self, per_type: int) -> bool:
-        return self.count < per_type and len(self.tries) < self.budget
+    def can_draw(self) -> bool:
+        return self.count < self.target and len(self.tries) < self.budget
 
-    def done(self, per_type: int) -> bool:
+    def done(self) -> bool:
         """Whether the type needs no more tries and none of the current slot's is unresolved."""
-        return not self.can_draw(per_type) and len(self.outcomes) == len(self.tries)
+        return not self.can_draw() and len(self.outcomes) == len(self.tries)
 
 
 def _resolve(chain: _Chain, sampler: TaskSampler) -> None:
@@ -422,7 +424,7 @@ def _resolve(chain: _Chain, sampler: TaskSampler) -> None:
 
 def generate_split(
     split: str,
-    per_type: int,
+    per_type: int | Mapping[str, int],
     seed: int = 0,
     out: Path | None = None,
     progress: Callable[[Episode], None] | None = None,
@@ -430,35 +432,40 @@ def generate_split(
     task_types: Sequence[str] | None = None,
     workers: int = 1,
 ) -> list[Episode]:
-    """Builds (or completes) a split's list: ``per_type`` solved episodes of each task type (of
-    ``task_types`` only, when given: a training list grows type by type, as the paper's pick & place
-    first). New episodes are appended; each slot has its own random stream, so an interrupted run
-    resumes exactly.
+    """Builds (or completes) a split's list: ``per_type`` solved episodes of each task type, or
+    ``per_type[name]`` of each type it names (``alfred_sizes``: ALFRED's), of ``task_types`` only
+    when given (a training list grows type by type, as the paper's pick & place first). New
+    episodes are appended; each slot has its own random stream, so an interrupted run resumes
+    exactly.
 
     With ``workers`` > 1 the tries are solved in that many spawned processes and the list is the
     same, byte for byte. A type's slots depend on the episodes of that type accepted before them
     (the sampler's counts are per type), and a slot's tries are drawn from its stream before any of
     them is solved (``_next_try``). So the types are filled side by side, and when there are fewer
     types left than workers, a slot's next tries are solved ahead; a slot takes its first solved try
-    in stream order, and a type takes ``max_tries * per_type`` tries at most, as a serial run. The
-    list is written in the serial run's order, after each episode: a later type's accepted
-    episodes wait in memory until the types before it are complete (a kill loses them, not the
-    list's consistency: the rerun draws them again).
+    in stream order, and a type takes ``max_tries`` tries per episode it is to hold at most, as a
+    serial run. The list is written in the serial run's order, after each episode: a later type's
+    accepted episodes wait in memory until the types before it are complete (a kill loses them,
+    not the list's consistency: the rerun draws them again).
 
     Raises:
-        ValueError: ``workers`` below 1.
+        ValueError: ``workers`` below 1, or a ``per_type`` mapping that names an unknown task type.
     """
     if workers < 1:
         raise ValueError(f"workers must be at least 1, got {workers}")
+    targets = dict.fromkeys(TASK_TYPES, per_type) if isinstance(per_type, int) else dict(per_type)
+    unknown = sorted(set(targets) - set(TASK_TYPES))
+    if unknown:
+        raise ValueError(f"per_type names unknown task type {unknown[0]!r}; choose from {', '.join(TASK_TYPES)}")
     path = out or episodes_path(split)
     episodes = _read(path)
     sampler = TaskSampler(split)
     for episode in episodes:
         sampler.record(SampledTask(episode.floor_plan, episode.params, episode.required_objects))
     chains = [
-        _Chain(name, sum(e.params.task_type == name for e in episodes), max_tries * per_type)
+        _Chain(name, targets[name], sum(e.params.task_type == name for e in episodes), max_tries * targets[name])
         for name in TASK_TYPES
-        if task_types is None or name in task_types
+        if name in targets and (task_types is None or name in task_types)
     ]
     by_type = {chain.task_type: chain for chain in chains}
     with _frozen_heap(), _Solver(split, workers) as solver:
@@ -469,10 +476,10 @@ def generate_split(
                 if progress is not None:
                     progress(episode)
             chains[0].accepted.clear()
-            if chains[0].done(per_type):
+            if chains[0].done():
                 chains.pop(0)
                 continue
-            while solver.in_flight < workers and (chain := _least_busy(chains, per_type)) is not None:
+            while solver.in_flight < workers and (chain := _least_busy(chains)) is not None:
                 if chain.rng is None:
                     chain.rng = slot_stream(seed, split, chain.task_type, chain.count)
                 drawn = _next_try(sampler, chain.task_type, chain.rng)
@@ -490,10 +497,10 @@ def generate_split(
     return episodes
 
 
-def _least_busy(chains: list[_Chain], per_type: int) -> _Chain | None:
+def _least_busy(chains: list[_Chain]) -> _Chain | None:
     """The chain to draw the next try from: of those that may draw, the one with the fewest tries
     being solved, the earliest in the list's order among equals (a serial run's only one)."""
-    ready = [chain for chain in chains if chain.can_draw(per_type)]
+    ready = [chain for chain in chains if chain.can_draw()]
     return min(ready, key=lambda chain: len(chain.tries) - len(chain.outcomes), default=None)
 
 

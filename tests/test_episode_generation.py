@@ -156,3 +156,34 @@ def test_episodes_generate_refuses_zero_workers_in_one_line(tmp_path):
     result = CliRunner().invoke(app, command)
     assert result.exit_code == 2 and result.output.startswith("error: ") and "--workers" in result.output
     assert not (tmp_path / "list.json").exists()
+
+
+def test_per_type_targets_fill_each_named_type_to_its_own_count(tmp_path, out_of_order):
+    """A mapping (``alfred_sizes``) fills each type it names to its count, in the serial order, and
+    leaves the others out; growing a list to larger targets keeps what it listed."""
+    targets = {"look_at_obj_in_light": 2, "pick_and_place_simple": 1}
+    path = tmp_path / "list.json"
+    listed = generate_split(SPLIT, targets, seed=0, out=path)
+    assert [e.params.task_type for e in listed] == [
+        "pick_and_place_simple",
+        "look_at_obj_in_light",
+        "look_at_obj_in_light",
+    ]
+    grown = generate_split(SPLIT, {**targets, "pick_and_place_simple": 2}, seed=0, out=path)
+    assert [e.to_dict() for e in grown[:3]] == [e.to_dict() for e in listed] and len(grown) == 4
+    with pytest.raises(ValueError, match="unknown task type 'pick_three'"):
+        generate_split(SPLIT, {"pick_three": 1}, out=tmp_path / "other.json")
+
+
+def test_episodes_generate_grows_to_alfreds_sizes(tmp_path, monkeypatch, out_of_order):
+    from typer.testing import CliRunner
+
+    from vsgm_bench.cli import app
+
+    monkeypatch.setattr(
+        generation, "alfred_sizes", lambda split: dict.fromkeys(TASK_TYPES, 1) | {"look_at_obj_in_light": 2}
+    )
+    path = tmp_path / "list.json"
+    command = ["episodes", "generate", "--split", SPLIT, "--alfred-sizes", "--tasks", "look_at_obj_in_light"]
+    result = CliRunner().invoke(app, [*command, "--out", str(path)])
+    assert result.exit_code == 0 and "2 episodes in" in result.output and "2/2" in result.output
