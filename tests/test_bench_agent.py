@@ -8,7 +8,17 @@ import math
 import pytest
 from typer.testing import CliRunner
 
-from vsgm_bench.bench import _agent_lines, bench_agent, report_table
+from vsgm_bench.bench import (
+    THROUGHPUT_RUNS,
+    THROUGHPUT_WORKERS,
+    ThroughputRun,
+    ThroughputSizes,
+    _agent_lines,
+    bench_agent,
+    bench_throughput,
+    report_table,
+    speedups,
+)
 from vsgm_bench.cli import app
 
 
@@ -34,8 +44,18 @@ def test_bench_rejects_a_bad_agent_in_one_line(args, message):
     assert "Traceback" not in result.output and len(result.output.strip().splitlines()) == 1
 
 
-def test_report_table_shows_the_throughput_section():
+def test_report_table_shows_the_throughput_section_and_speedups():
     stats = {"median_ms": 1.0, "p95_ms": 2.0, "n": 3}
+    runs = [
+        ThroughputRun("expert evaluation", 1, 70, "episodes", 105.0, 1.0),
+        ThroughputRun("expert evaluation", 2, 70, "episodes", 60.0, 1.0),
+        ThroughputRun("expert evaluation, Ray local", 2, 70, "episodes", 70.0, 1.0),
+        ThroughputRun("demo recording", 1, 28, "trajectories", 56.0),
+        ThroughputRun("demo recording", 2, 28, "trajectories", 40.0),
+    ]
+    assert runs[0].per_minute == 40.0 and runs[1].per_minute == 70.0
+    ratios = speedups(runs)
+    assert ratios == {"expert evaluation": 1.75, "demo recording": 1.4}  # 70 / 40 and 42 / 30 per minute
     report = {
         "stats": dict.fromkeys(
             ("navigation", "interaction", "interaction_succeeded", "reset_new_plan", "reset_same_plan", "pickcube"),
@@ -43,12 +63,36 @@ def test_report_table_shows_the_throughput_section():
         ),
         "ratio_navigation_to_pickcube": 1.0,
         "ratio_interaction_to_pickcube": 1.0,
-        "throughput": {
-            "runs": {"Ray local": {"episodes": 14, "seconds": 42.0, "episodes_per_minute": 20.0}},
-            "demos": {
-                "2 workers": {"recorded": 7, "seconds": 30.0, "frames_per_second": 9.5, "trajectories_per_minute": 14.0}
-            },
-        },
+        "throughput": {"runs": [run.to_dict() for run in runs], "speedups": ratios},
     }
     table = report_table(report)
-    assert "| run_jobs, Ray local | 14 | 42.0 | 20.0 |" in table and "| 2 workers | 7 | 30.0 | 9.5 | 14.0 |" in table
+    assert "| expert evaluation | 1 | 70 episodes | 105.0 | 40.0 |  |" in table
+    assert "| expert evaluation | 2 | 70 episodes | 60.0 | 70.0 | 1.75x |" in table
+    assert "| expert evaluation, Ray local | 2 | 70 episodes | 70.0 | 60.0 |  |" in table
+    assert "| demo recording | 2 | 28 trajectories | 40.0 | 42.0 | 1.40x |" in table
+
+
+def test_throughput_sizes_must_be_positive():
+    with pytest.raises(ValueError, match="demos_per_type=0"):
+        ThroughputSizes(demos_per_type=0)
+
+
+@pytest.mark.slow
+def test_bench_throughput_times_every_kind_of_work_with_one_and_two_workers():
+    report = bench_throughput(ThroughputSizes(1, 1, 1, 1))
+    runs = [ThroughputRun(**{k: v for k, v in run.items() if k != "per_minute"}) for run in report["runs"]]
+    assert len(runs) == THROUGHPUT_RUNS
+    assert {(run.work, run.workers) for run in runs} >= {
+        (work, workers)
+        for work in ("expert evaluation", "vsgm evaluation", "demo recording", "episode generation")
+        for workers in THROUGHPUT_WORKERS
+    }
+    by_work = {(run.work, run.workers): run for run in runs}
+    assert by_work[("expert evaluation", 1)].items == 7 and by_work[("expert evaluation", 1)].success_rate == 1.0
+    assert by_work[("demo recording", 2)].items == 7 and by_work[("episode generation", 2)].items == 7
+    assert all(run.seconds > 0 for run in runs) and set(report["speedups"]) == {
+        "expert evaluation",
+        "vsgm evaluation",
+        "demo recording",
+        "episode generation",
+    }

@@ -5,14 +5,16 @@ segmentation): step time of navigation and of interaction actions (median and p9
 a new floor plan (a scene rebuild) and for a new episode on the same plan, and ManiSkill's own
 ``PickCube-v1`` stepped with the same camera resolution in the same process, so that the ratios
 compare like with like on a shared, noisy machine. ``--agent`` adds an agent's ``act()`` time on
-real episode observations; ``--throughput`` adds episodes per minute of the runner (serial, two
-workers, Ray) and demo-generation speed. Numbers are written down, never asserted.
+real episode observations; ``--throughput`` adds items per minute, with one and two workers, of
+the expert's and VSGM's evaluation, demo recording and episode generation, with each one's
+2-worker speed-up. Numbers are written down, never asserted.
 """
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -245,35 +247,120 @@ def _per_minute(count: int, seconds: float) -> float:
     return 60.0 * count / seconds if seconds else 0.0
 
 
-def bench_throughput(progress=None) -> dict:
-    """Episodes per minute of ``run_jobs`` with the expert on the default 14 valid_seen episodes
-    (2 per task type) serially, in 2 worker processes and on a one-machine Ray, and demo
-    generation (``demo_throughput``) with 1 and 2 workers. Process, Ray and env start-up count:
-    they are what a user waits for."""
+@dataclass(frozen=True)
+class ThroughputSizes:
+    """How much work each run of ``bench --throughput`` times: enough that a worker's start-up (its
+    render pipeline's compile, 6-11 s) is a small part of the run."""
+
+    expert_per_type: int = 10
+    """valid_seen episodes per task type the expert is evaluated on (70 with 10)."""
+    vsgm_episodes: int = 10
+    """valid_seen pick & place episodes the shipped VSGM checkpoint is evaluated on (its task)."""
+    demos_per_type: int = 4
+    """valid_seen trajectories per task type recorded as demos."""
+    generated_per_type: int = 2
+    """valid_seen episodes per task type generated (sampled, planned, expert-verified, written)."""
+
+    def __post_init__(self):
+        for name, value in vars(self).items():
+            if value < 1:
+                raise ValueError(f"throughput sizes must be at least 1, got {name}={value}")
+
+
+@dataclass(frozen=True)
+class ThroughputRun:
+    """One timed run: ``items`` of a kind of work done by ``workers`` processes in ``seconds``,
+    process and env start-up included (what a user waits for)."""
+
+    work: str
+    workers: int
+    items: int
+    unit: str
+    seconds: float
+    success_rate: float | None = None
+
+    @property
+    def per_minute(self) -> float:
+        return _per_minute(self.items, self.seconds)
+
+    def to_dict(self) -> dict:
+        return {**vars(self), "per_minute": self.per_minute}
+
+
+THROUGHPUT_WORKERS = (1, 2)
+"""Worker counts of every throughput run: one, and one per core of a 2-core machine."""
+
+
+def _evaluation_run(work: str, jobs: list, workers: int, ray_address: str | None = None) -> ThroughputRun:
+    from vsgm_bench.runner import run_jobs
+
+    begin = time.perf_counter()
+    results = run_jobs(jobs, workers, ray_address=ray_address)
+    seconds = time.perf_counter() - begin
+    return ThroughputRun(
+        work, workers, len(results), "episodes", seconds, sum(r.episode.success for r in results) / len(results)
+    )
+
+
+def _generation_run(per_type: int, workers: int) -> ThroughputRun:
+    import tempfile
+
+    from vsgm_bench.tasks.episodes import generate_split
+
+    with tempfile.TemporaryDirectory(prefix="vsgm-episodes-") as folder:
+        begin = time.perf_counter()
+        episodes = generate_split("valid_seen", per_type, out=Path(folder) / "valid_seen.json", workers=workers)
+        seconds = time.perf_counter() - begin
+    return ThroughputRun("episode generation", workers, len(episodes), "episodes", seconds)
+
+
+def bench_throughput(sizes: ThroughputSizes = ThroughputSizes(), progress=None) -> dict:
+    """Items per minute, with 1 and 2 workers, of the work that makes a benchmark round: the expert's
+    evaluation on valid_seen (all task types; also on a one-machine Ray), the shipped VSGM
+    checkpoint's on valid_seen pick & place, demo recording (``datasets.demo_throughput``) and
+    episode generation (``tasks.episodes.generate_split`` into a temporary list); and each work's
+    2-worker speed-up, measured in the same run."""
     from vsgm_bench.datasets import demo_throughput
-    from vsgm_bench.runner import RAY_LOCAL, run_jobs, select_jobs
+    from vsgm_bench.runner import RAY_LOCAL, select_jobs
     from vsgm_bench.tasks.definitions import TASK_TYPES
 
-    jobs = select_jobs(list(TASK_TYPES), "valid_seen", 2, "expert", None, False, annotations=1)
-    runs = {}
-    for label, workers, address in (("1 worker", 1, None), ("2 workers", 2, None), ("Ray local", 1, RAY_LOCAL)):
-        begin = time.perf_counter()
-        results = run_jobs(jobs, workers, ray_address=address)
-        seconds = time.perf_counter() - begin
-        runs[label] = {
-            "episodes": len(results),
-            "seconds": seconds,
-            "episodes_per_minute": _per_minute(len(results), seconds),
-            "success_rate": sum(r.episode.success for r in results) / len(results),
-        }
+    expert = select_jobs(list(TASK_TYPES), "valid_seen", sizes.expert_per_type, "expert", None, False, annotations=1)
+    vsgm = select_jobs(["pick_and_place_simple"], "valid_seen", sizes.vsgm_episodes, "vsgm", None, False, annotations=1)
+    runs: list[ThroughputRun] = []
+
+    def timed(run: ThroughputRun) -> None:
+        runs.append(run)
         if progress is not None:
             progress()
-    demos = {}
-    for workers in (1, 2):
-        demos[f"{workers} worker{'s' if workers > 1 else ''}"] = demo_throughput(workers=workers)
-        if progress is not None:
-            progress()
-    return {"runs": runs, "demos": demos}
+
+    for workers in THROUGHPUT_WORKERS:
+        timed(_evaluation_run("expert evaluation", expert, workers))
+    timed(_evaluation_run("expert evaluation, Ray local", expert, max(THROUGHPUT_WORKERS), RAY_LOCAL))
+    for workers in THROUGHPUT_WORKERS:
+        timed(_evaluation_run("vsgm evaluation", vsgm, workers))
+    for workers in THROUGHPUT_WORKERS:
+        demo = demo_throughput(episodes_per_type=sizes.demos_per_type, workers=workers)
+        timed(ThroughputRun("demo recording", workers, demo["recorded"], "trajectories", demo["seconds"]))
+    for workers in THROUGHPUT_WORKERS:
+        timed(_generation_run(sizes.generated_per_type, workers))
+    return {"sizes": vars(sizes), "runs": [run.to_dict() for run in runs], "speedups": speedups(runs)}
+
+
+THROUGHPUT_RUNS = 4 * len(THROUGHPUT_WORKERS) + 1
+"""Timed runs of ``bench_throughput`` (for a progress bar): four kinds of work with each worker
+count, and the expert's evaluation on Ray."""
+
+
+def speedups(runs: list[ThroughputRun]) -> dict[str, float]:
+    """Per kind of work timed with both ``THROUGHPUT_WORKERS``: the items per minute of the run with
+    more workers over those of the run with fewer."""
+    by_work = {(run.work, run.workers): run.per_minute for run in runs}
+    one, two = THROUGHPUT_WORKERS
+    return {
+        work: by_work[(work, two)] / by_work[(work, one)]
+        for work, workers in by_work
+        if workers == one and (work, two) in by_work and by_work[(work, one)] > 0
+    }
 
 
 def _agent_lines(bench: dict) -> list[str]:
@@ -288,16 +375,18 @@ def _agent_lines(bench: dict) -> list[str]:
 
 
 def _throughput_lines(throughput: dict) -> list[str]:
-    lines = ["", "| throughput (expert, valid_seen) | episodes | seconds | episodes/min |", "|---|---|---|---|"]
-    for label, run in throughput["runs"].items():
+    speedups = throughput["speedups"]
+    lines = [
+        "",
+        "| throughput (valid_seen) | workers | done | seconds | per minute | 2-worker speed-up |",
+        "|---|---|---|---|---|---|",
+    ]
+    for run in throughput["runs"]:
+        shown = run["workers"] == max(THROUGHPUT_WORKERS) and run["work"] in speedups
+        speedup = f"{speedups[run['work']]:.2f}x" if shown else ""
         lines.append(
-            f"| run_jobs, {label} | {run['episodes']} | {run['seconds']:.1f} | {run['episodes_per_minute']:.1f} |"
-        )
-    lines += ["", "| demo generation | trajectories | seconds | frames/s | trajectories/min |", "|---|---|---|---|---|"]
-    for label, demo in throughput["demos"].items():
-        lines.append(
-            f"| {label} | {demo['recorded']} | {demo['seconds']:.1f} | {demo['frames_per_second']:.1f} | "
-            f"{demo['trajectories_per_minute']:.1f} |"
+            f"| {run['work']} | {run['workers']} | {run['items']} {run['unit']} | {run['seconds']:.1f} | "
+            f"{run['per_minute']:.1f} | {speedup} |"
         )
     return lines
 

@@ -212,13 +212,30 @@ def bench(
     checkpoint: Path | None = typer.Option(None, help="With --agent: its checkpoint (learned agents)."),
     episodes: int = typer.Option(1, min=1, help="With --agent: valid_seen pick_and_place_simple episodes to run."),
     throughput: bool = typer.Option(
-        False, "--throughput", help="Also measure episodes/min (1, 2 workers, Ray local) and demo generation."
+        False,
+        "--throughput",
+        help="Also measure items/min with 1 and 2 workers: expert and VSGM evaluation, demos, episode generation.",
     ),
+    expert_per_type: int | None = typer.Option(
+        None, min=1, help="--throughput's valid_seen episodes per type, expert."
+    ),
+    vsgm_episodes: int | None = typer.Option(
+        None, min=1, help="--throughput's valid_seen pick & place episodes, VSGM."
+    ),
+    demos_per_type: int | None = typer.Option(None, min=1, help="--throughput's trajectories per type recorded."),
+    generated_per_type: int | None = typer.Option(None, min=1, help="--throughput's episodes per type generated."),
 ) -> None:
     """Times the world's steps and resets against ManiSkill's PickCube-v1 in the same run."""
     from tqdm import tqdm
 
-    from vsgm_bench.bench import bench_agent, bench_throughput, report_table, run_benchmark
+    from vsgm_bench.bench import (
+        THROUGHPUT_RUNS,
+        ThroughputSizes,
+        bench_agent,
+        bench_throughput,
+        report_table,
+        run_benchmark,
+    )
     from vsgm_bench.envs.floor_plans import room_type_of
     from vsgm_bench.files import write_json
     from vsgm_bench.runtime import configure_threads
@@ -240,8 +257,15 @@ def bench(
                 agent, str(checkpoint) if checkpoint else None, episodes, width, height, progress=bar.update
             )
     if throughput:
-        with tqdm(total=5, desc="throughput", unit="run") as bar:
-            report["throughput"] = bench_throughput(progress=bar.update)
+        given = {
+            "expert_per_type": expert_per_type,
+            "vsgm_episodes": vsgm_episodes,
+            "demos_per_type": demos_per_type,
+            "generated_per_type": generated_per_type,
+        }
+        sizes = ThroughputSizes(**{name: value for name, value in given.items() if value is not None})
+        with tqdm(total=THROUGHPUT_RUNS, desc="throughput", unit="run") as bar:
+            report["throughput"] = bench_throughput(sizes, progress=bar.update)
     typer.echo(report_table(report))
     if out is not None:
         write_json(out, report)
@@ -350,6 +374,27 @@ def generate(
             f"warning: the expert replay did not solve {len(summary.unsolved)} episodes: {', '.join(summary.unsolved)}",
             err=True,
         )
+
+
+@app.command("export-demos")
+def export_demos(
+    demos: Path = typer.Option(..., help="A `vsgm-bench generate` folder."),
+    out: Path = typer.Option(..., help="Dataset folder to write (absent or empty, unless --overwrite)."),
+    fmt: str = typer.Option("lerobot", "--format", help="lerobot: a LeRobotDataset (v3.0) on local disk."),
+    repo_id: str | None = typer.Option(None, help="LeRobot repo id to record (default: local/<out's name>)."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace an earlier export in OUT."),
+) -> None:
+    """Exports expert demos to a format other tools load: a LeRobot dataset, one episode per
+    trajectory (needs the optional lerobot extra: docs/TASKS.md)."""
+    from vsgm_bench.lerobot_export import FORMATS, LeRobotExportError, export_lerobot
+
+    if fmt not in FORMATS:
+        fail(f"unknown format {fmt!r}; choose from {', '.join(FORMATS)}")
+    try:
+        summary = export_lerobot(demos, out, repo_id, overwrite)
+    except LeRobotExportError as err:
+        fail(str(err))
+    typer.echo(summary.describe())
 
 
 @app.command("train")
@@ -837,26 +882,34 @@ def _check_split(split: str) -> None:
 def episodes_generate(
     split: str = typer.Option(..., help="train, valid_seen, valid_unseen, tests_seen, tests_unseen."),
     per_type: int = typer.Option(10, min=1, help="Expert-solved episodes per task type."),
+    alfred_sizes: bool = typer.Option(
+        False, "--alfred-sizes", help="ALFRED's episodes per task type of the split instead of --per-type."
+    ),
     seed: int = typer.Option(0),
     out: Path | None = typer.Option(None, help="List file (default: the shipped one)."),
     tasks: list[str] = typer.Option(["all"], "--tasks", help="Task types to fill (ALFRED names or env ids), or all."),
+    workers: int = typer.Option(1, min=1, help="Solving processes; the list does not depend on it."),
 ) -> None:
     """(Re)builds a split's episode list deterministically; resumes an interrupted run; grows a
-    list when --per-type is raised (new episodes are appended)."""
+    list when --per-type is raised or --alfred-sizes given (new episodes are appended)."""
     from tqdm import tqdm
 
     from vsgm_bench.runtime import configure_threads
-    from vsgm_bench.tasks.episodes import episodes_path, generate_split, listed_per_type
+    from vsgm_bench.tasks import episodes as lists
 
     _check_split(split)
-    path = out or episodes_path(split)
+    path = out or lists.episodes_path(split)
     _writable_dir(path.parent)
     configure_threads()
     chosen = _task_names(tasks)
-    listed = listed_per_type(path)
-    done = sum(min(listed[name], per_type) for name in chosen)
-    with tqdm(total=per_type * len(chosen), initial=done, desc=f"{split} episodes", unit="episode") as bar:
-        episodes = generate_split(split, per_type, seed, out=path, progress=lambda e: bar.update(), task_types=chosen)
+    sizes = lists.alfred_sizes(split) if alfred_sizes else dict.fromkeys(chosen, per_type)
+    targets = {name: sizes[name] for name in chosen}
+    listed = lists.listed_per_type(path)
+    done = sum(min(listed[name], target) for name, target in targets.items())
+    with tqdm(total=sum(targets.values()), initial=done, desc=f"{split} episodes", unit="episode") as bar:
+        episodes = lists.generate_split(
+            split, targets, seed, out=path, progress=lambda e: bar.update(), task_types=chosen, workers=workers
+        )
     typer.echo(f"{len(episodes)} episodes in {path}")
 
 
