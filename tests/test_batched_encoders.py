@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import pytest
 import torch
+from test_gnn_policy import CONFIGS, _config  # the same tiny policies
 from torch_geometric.data import Batch, Data
 
 from vsgm_bench.agents.features import IGNORE, empty_graph, graph_batch
@@ -14,36 +15,15 @@ from vsgm_bench.agents.gnn import GraphEmbed
 from vsgm_bench.agents.policy import PolicyBatch, PolicyConfig, PolicyOutput, build_policy
 from vsgm_bench.agents.training import behaviour_cloning_loss
 
-NODE_DIMS = {"prior": 6, "current": 5, "global": 5, "map": 4}
 LENGTHS = (5, 2, 4)
 """Real steps of each trajectory of the test batch: the second and third end before the first."""
 RTOL, ATOL = 1e-5, 1e-6
-CONFIGS = {
-    "seq2seq": dict(arch="seq2seq"),
-    "moca": dict(arch="moca"),
-    "vsgm": dict(arch="moca", graphs=("prior", "current", "global", "map")),
-}
 
 
 def _graph(nodes: int, dim: int, generator: torch.Generator) -> Data:
     chain = torch.stack([torch.arange(nodes - 1), torch.arange(1, nodes)]) if nodes > 1 else torch.zeros(2, 0)
     edges = torch.cat([chain, chain.flip(0)], 1).long()
     return Data(x=torch.randn(nodes, dim, generator=generator), edge_index=edges)
-
-
-def _config(kind: str) -> PolicyConfig:
-    return PolicyConfig(
-        **CONFIGS[kind],
-        vocab_size=20,
-        num_classes=11,
-        frame_channels=8,
-        frame_hw=(2, 2),
-        node_dims=NODE_DIMS,
-        demb=8,
-        dhid=8,
-        graph_hidden=6,
-        graph_out=5,
-    )
 
 
 def _batch(config: PolicyConfig) -> tuple[PolicyBatch, dict[str, torch.Tensor]]:
