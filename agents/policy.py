@@ -191,9 +191,6 @@ class ScaledDotAttention(nn.Module):
         weights = torch.softmax(scores.masked_fill(~language.mask, -1e9), dim=1)
         return (weights.unsqueeze(-1) * language.tokens).sum(1), weights
 
-    def forward(self, language: EncodedLanguage, state: torch.Tensor) -> torch.Tensor:
-        return self.attend(language, state)[0]
-
 
 class DynamicFilters(nn.Module):
     """MOCA's language-guided dynamic convolution: 3 filters from the attended language, each

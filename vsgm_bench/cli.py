@@ -908,7 +908,7 @@ def episodes_generate(
     done = sum(min(listed[name], target) for name, target in targets.items())
     with tqdm(total=sum(targets.values()), initial=done, desc=f"{split} episodes", unit="episode") as bar:
         episodes = lists.generate_split(
-            split, targets, seed, out=path, progress=lambda e: bar.update(), task_types=chosen, workers=workers
+            split, targets, seed, out=path, progress=lambda _: bar.update(), workers=workers
         )
     typer.echo(f"{len(episodes)} episodes in {path}")
 
