@@ -194,10 +194,30 @@ def alfred_sizes(split: str) -> dict[str, int]:
     return sizes
 
 
-def _write_atomic(path: Path, episodes: list[Episode], meta: dict[str, Any]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    payload = {"version": LIST_VERSION, **meta, "episodes": [e.to_dict() for e in episodes]}
-    write_text(path, json.dumps(payload, indent=None, separators=(",", ":")))
+def _compact(payload: Any) -> str:
+    return json.dumps(payload, indent=None, separators=(",", ":"))
+
+
+class _ListFile:
+    """A list file written again after every change to its episodes, as ``json.dumps`` of
+    ``{"version", **meta, "episodes"}`` writes it, byte for byte. Each episode's entry is encoded
+    once, so a write after an episode costs the writing of a list of thousands, not its encoding
+    (about 1.4 s per write at train's 6,574 episodes)."""
+
+    def __init__(self, path: Path, episodes: list[Episode]):
+        self.path = path
+        self.entries = [_compact(e.to_dict()) for e in episodes]
+
+    def append(self, episode: Episode) -> None:
+        self.entries.append(_compact(episode.to_dict()))
+
+    def __setitem__(self, index: int, episode: Episode) -> None:
+        self.entries[index] = _compact(episode.to_dict())
+
+    def write(self, meta: dict[str, Any]) -> None:
+        head = _compact({"version": LIST_VERSION, **meta})[:-1]
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        write_text(self.path, f'{head},"episodes":[{",".join(self.entries)}]}}')
 
 
 def solve_episode(env, split: str, task, seed: int, index: int) -> Episode | None:
@@ -459,6 +479,7 @@ def generate_split(
         raise ValueError(f"per_type names unknown task type {unknown[0]!r}; choose from {', '.join(TASK_TYPES)}")
     path = out or episodes_path(split)
     episodes = _read(path)
+    listed = _ListFile(path, episodes)
     sampler = TaskSampler(split)
     for episode in episodes:
         sampler.record(SampledTask(episode.floor_plan, episode.params, episode.required_objects))
@@ -472,7 +493,8 @@ def generate_split(
         while chains:
             for episode in chains[0].accepted:
                 episodes.append(episode)
-                _write_atomic(path, episodes, {"split": split, "seed": seed, "per_type": _counts(episodes)})
+                listed.append(episode)
+                listed.write({"split": split, "seed": seed, "per_type": _counts(episodes)})
                 if progress is not None:
                     progress(episode)
             chains[0].accepted.clear()
@@ -562,6 +584,7 @@ def repair(
     data = json.loads(path.read_text())
     meta = {key: data[key] for key in ("split", "seed", "per_type")}
     episodes = _read(path)
+    listed = _ListFile(path, episodes)
     env = gym.make("VSGM-Household-v0").unwrapped
     replanned, redrawn, unsolved = [], [], []
     try:
@@ -583,8 +606,8 @@ def repair(
                 fresh = episode if drawn is None else drawn[1]
                 (unsolved if drawn is None else redrawn).append(episode.id)
             if fresh is not episode:
-                episodes[k] = fresh
-                _write_atomic(path, episodes, meta)
+                episodes[k] = listed[k] = fresh
+                listed.write(meta)
             if progress is not None:
                 progress(fresh)
     finally:
@@ -617,6 +640,7 @@ def annotate(
     data = json.loads(path.read_text())
     meta = {key: data[key] for key in ("split", "seed", "per_type")}
     episodes = _read(path)
+    listed = _ListFile(path, episodes)
     env = gym.make("VSGM-Household-v0").unwrapped
     annotated, differs = [], []
     try:
@@ -633,15 +657,17 @@ def annotate(
                 written = annotator.annotations(episode.params, episode.subgoals)
                 if written[0] != episode.annotations[0]:
                     differs.append(episode.id)
-                episodes[k] = replace(episode, annotations=episode.annotations + written[len(episode.annotations) :])
+                episodes[k] = listed[k] = replace(
+                    episode, annotations=episode.annotations + written[len(episode.annotations) :]
+                )
                 annotated.append(episode.id)
-                _write_atomic(path, episodes, meta)
+                listed.write(meta)
             if progress is not None:
                 progress(episodes[k])
     finally:
         env.close()
     if data.get("version") != LIST_VERSION:
-        _write_atomic(path, episodes, meta)
+        listed.write(meta)
     return Annotated(tuple(annotated), tuple(differs))
 
 

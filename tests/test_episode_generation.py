@@ -187,3 +187,17 @@ def test_episodes_generate_grows_to_alfreds_sizes(tmp_path, monkeypatch, out_of_
     command = ["episodes", "generate", "--split", SPLIT, "--alfred-sizes", "--tasks", "look_at_obj_in_light"]
     result = CliRunner().invoke(app, [*command, "--out", str(path)])
     assert result.exit_code == 0 and "2 episodes in" in result.output and "2/2" in result.output
+
+
+def test_a_list_file_is_written_as_json_dumps_writes_it_after_appends_and_replacements(tmp_path):
+    listed = list(generation.load_episodes(SPLIT)[:3])
+    meta = {"split": SPLIT, "seed": 0, "per_type": {"pick_and_place_simple": 2}}
+    path = tmp_path / "list.json"
+    written = generation._ListFile(path, listed[:2])
+    written.append(listed[2])
+    written[0] = listed[1]
+    written.write(meta)
+    episodes = [listed[1], listed[1], listed[2]]
+    expected = {"version": generation.LIST_VERSION, **meta, "episodes": [e.to_dict() for e in episodes]}
+    assert path.read_text() == json.dumps(expected, indent=None, separators=(",", ":"))
+    assert generation._read(path) == episodes
