@@ -30,6 +30,34 @@ class ActionLevel(StrEnum):
     """ALFWorld's text commands, in the text env (``tasks.skills.text.TextEnv``; docs/SKILLS.md)."""
 
 
+class Track(StrEnum):
+    """What an agent may see at the low level (``vsgm-bench run --track``; ../shared/DESIGN.md
+    "Tracks"): the env is made with the track's ``obs_mode``, so that what it forbids is absent."""
+
+    ORACLE = "oracle"
+    """Every channel, the simulator's segmentation, class table and state flags included: the VSGM
+    code's evaluation setting (the "Oracle Semantic Graph" rows of the paper's Table 2)."""
+    RGBD = "rgbd"
+    """What a robot with an RGB-D camera has: RGB, depth, camera intrinsics and pose, agent pose,
+    the held flag; perception is learned (the paper's SGG)."""
+    RGB = "rgb"
+    """RGB only: ALFRED's leaderboard rule."""
+
+    @property
+    def obs_mode(self) -> str:
+        """The household env's ``obs_mode`` of the track."""
+        from vsgm_bench.envs.household import FULL_OBS_MODE
+
+        return FULL_OBS_MODE if self == Track.ORACLE else self.value
+
+    @property
+    def channels(self) -> frozenset[str]:
+        """The observation channels the track gives (its env's observation space's keys)."""
+        from vsgm_bench.envs.household import observation_channels
+
+        return observation_channels(self.obs_mode)
+
+
 @dataclass(frozen=True)
 class AgentRequirements:
     """What an agent needs from the benchmark; the evaluator checks it before an episode."""
@@ -122,6 +150,9 @@ class AgentDebug:
     """The planning expert's position in its listed actions."""
     chat: ChatExchange | None = None
     """The exchange this act() made; None when it answered from its current plan."""
+    perceived: np.ndarray | None = None
+    """(H, W) int32: what perception found in the frame, the vocabulary class of each of its
+    instances' pixels (``SceneGraph.class_map``), -1 elsewhere; None when it perceived none."""
 
 
 class Agent(Protocol):
@@ -140,6 +171,20 @@ class Agent(Protocol):
     # Optional: ``follow(obs, action)``: ``action`` was taken on ``obs`` for the agent (the
     # expert's prefix of ALFRED's subgoal evaluation, teacher forcing); agents with memory or
     # recurrent state update them as if they had chosen it.
+
+
+def check_track(agent: str, requirements: AgentRequirements, track: Track, hint: str = "") -> None:
+    """ValueError unless ``track`` gives what ``agent`` needs: a privileged agent (handed the env)
+    runs in the oracle track only, and every channel it reads must be the track's. ``hint``, when
+    given, ends the message (how to make the agent fit)."""
+    if requirements.privileged and track != Track.ORACLE:
+        raise ValueError(f"agent {agent!r} is privileged (it reads the simulator): it runs in the oracle track only")
+    missing = requirements.channels - track.channels
+    if missing:
+        raise ValueError(
+            f"agent {agent!r} reads {', '.join(sorted(missing))}, which the {track} track does not give "
+            f"(it gives {', '.join(sorted(track.channels))}){'; ' + hint if hint else ''}"
+        )
 
 
 AGENTS: dict[str, Callable[..., Agent]] = {}

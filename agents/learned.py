@@ -12,12 +12,13 @@ features for a policy without graphs, and for VSGM the memory graphs), runs one 
 takes LAPM's most likely action and, for interactions, MOPM's most likely class. The interaction
 mask is a perceived instance of that class (the scene graph's objects; the agent never reads an
 observation's segmentation), chosen as MOCA does: when the class differs from the previous
-interaction's, the largest instance (MOCA takes the detector's highest-scoring one; with the
-oracle every instance is certain, and the largest is the one an IoU-resolved mask hits most
-surely), otherwise the instance whose centroid is nearest to the previous one. No instance of
-the class in view gives an empty mask, which the environment counts as a failed action, as in
-MOCA. MOCA's obstruction evasion is kept: when the frame did not change after a MoveAhead and
-the next action is MoveAhead again, the more likely rotation is taken instead.
+interaction's, the highest-scoring instance (MOCA's choice among the detector's), the largest
+among equals (with the oracle every instance is certain, and the largest is the one an
+IoU-resolved mask hits most surely), otherwise the instance whose centroid is nearest to the
+previous one. No instance of the class in view gives an empty mask, which the environment counts
+as a failed action, as in MOCA. MOCA's obstruction evasion is kept: when the frame did not change
+after a MoveAhead and the next action is MoveAhead again, the more likely rotation is taken
+instead.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ import torch
 
 from vsgm_bench.agents.base import AgentDebug, AgentRequirements, AgentTask, GraphView
 from vsgm_bench.agents.features import AgentMemory, FeatureSettings, StepFeatures, prior_graph_data, single_graph_batch
-from vsgm_bench.agents.perception import SceneGraph
+from vsgm_bench.agents.perception import SceneGraph, perception_source
 from vsgm_bench.agents.policy import PolicyConfig, PolicyOutput, build_policy
 from vsgm_bench.agents.vocabulary import Vocabulary
 from vsgm_bench.envs.actions import Action
@@ -81,6 +82,24 @@ def agent_checkpoint(agent: str, checkpoint: str | Path | None = None) -> dict[s
     return load_checkpoint(checkpoint, agent)
 
 
+POLICY_CHANNELS = frozenset({"rgb"})
+"""What a learned agent reads besides its perception's channels: the frame (MOCA's obstruction check)."""
+
+
+def checkpoint_perception(agent: str, checkpoint: str | Path | None = None) -> str:
+    """The perception source ``agent``'s checkpoint was trained on (its feature settings'; the
+    oracle for a checkpoint of before the sources)."""
+    return FeatureSettings(**agent_checkpoint(agent, checkpoint)["features"]).perception
+
+
+def learned_requirements(agent: str, checkpoint: str | Path | None = None, perception: str | None = None):
+    """What the learned ``agent`` needs when made with ``checkpoint`` and ``perception`` (default: the
+    checkpoint's), read without building its networks; ValueError for a bad checkpoint or an
+    unknown perception source."""
+    name = perception or checkpoint_perception(agent, checkpoint)
+    return AgentRequirements(POLICY_CHANNELS | perception_source(name).channels)
+
+
 SHIPPED_KEYS = ("agent", "policy_config", "train_config", "vocab", "features", "versions")
 
 
@@ -110,8 +129,8 @@ class LearnedAgent:
     Args:
         checkpoint: a training or exported checkpoint (default: the one shipped for the agent).
         memory: the perception and memory pipeline (default: the checkpoint's feature settings).
-        perception: a registered perception source to use instead of the checkpoint's (e.g. a
-            learned SGG for a policy trained on the oracle's scene graphs).
+        perception: a registered perception source to use instead of the checkpoint's (e.g. the
+            learned SGG, ``sgg``, for the rgbd track).
     """
 
     name = ""
@@ -129,7 +148,7 @@ class LearnedAgent:
         if perception is not None:
             settings = replace(settings, perception=perception)
         self.memory = memory or AgentMemory(settings)
-        self.requirements = AgentRequirements(frozenset({"rgb"}) | self.memory.perception.channels)
+        self.requirements = AgentRequirements(POLICY_CHANNELS | self.memory.perception.channels)
         self.prior_data = prior_graph_data() if "prior" in self.config.graphs else None
         self.prior = None
         if self.prior_data is not None:  # Eq. 1 does not depend on language: the prior is embedded once
@@ -187,11 +206,12 @@ class LearnedAgent:
         action = Action(int(logits.argmax()))
         if self._obstructed(obs, action):
             action = max((Action.RotateLeft, Action.RotateRight), key=lambda a: float(logits[a]))
-        mask, predicted = None, int(out.class_logits[0].argmax())
+        mask, predicted, scene = None, int(out.class_logits[0].argmax()), features.scene
         if action.interactive:
-            mask = self._instance_mask(self._scene(obs, features), predicted)
+            scene = self._scene(obs, features)
+            mask = self._instance_mask(scene, predicted)
         self.prev_action, self.prev_rgb = int(action), obs["rgb"]
-        self.debug = self._debug(features, out.attention, mask, predicted, action)
+        self.debug = self._debug(features, out.attention, mask, predicted, action, scene)
         return {"action": int(action), "mask": mask}
 
     def _obstructed(self, obs: dict[str, Any], action: Action) -> bool:
@@ -208,7 +228,7 @@ class LearnedAgent:
         if not candidates:
             return np.zeros(scene.class_map.shape, dtype=bool)
         if class_index != self.prev_class or self.prev_centroid is None:
-            chosen = max(candidates, key=lambda o: o.pixels)
+            chosen = max(candidates, key=lambda o: (o.score, o.pixels))
         else:
             chosen = min(candidates, key=lambda o: float(np.linalg.norm(o.pixel_centroid - self.prev_centroid)))
         self.prev_class, self.prev_centroid = class_index, chosen.pixel_centroid
@@ -221,6 +241,7 @@ class LearnedAgent:
         mask: np.ndarray | None,
         predicted: int,
         action: Action,
+        scene: SceneGraph | None,
     ) -> AgentDebug:
         graphs = {}
         for name in self.config.graphs:
@@ -237,6 +258,7 @@ class LearnedAgent:
             mask=mask,
             graphs=graphs,
             spatial_map=spatial_map,
+            perceived=None if scene is None else scene.class_map,
         )
 
     def debug_state(self) -> AgentDebug:

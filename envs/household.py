@@ -11,8 +11,9 @@ Two layers, one direction of data:
   Like ALFRED's ThorEnv it speaks numpy, unbatched: the action is
   ``Dict(action=Discrete(13), mask=MultiBinary((H, W)))`` and the observation holds RGB, depth in
   metres, instance segmentation with its class table and state flags, camera intrinsics and pose,
-  the robot's pose and the held object (or RGB only, ``obs_mode="rgb"``, for leaderboard-style
-  evaluation).
+  the robot's pose and the held object; ``obs_mode="rgbd"`` leaves out the privileged channels
+  (segmentation, class table, state flags: what an RGB-D robot has), ``obs_mode="rgb"`` gives RGB
+  only, for leaderboard-style evaluation.
   Malformed actions raise ``ValueError``; semantically invalid ones fail as in ALFRED, with
   ``info["last_action_success"] = False`` and ``info["error"]``.
 """
@@ -519,25 +520,46 @@ def _unflatten(template: dict, flat: torch.Tensor, start: int) -> tuple[dict, in
     return out, start
 
 
+FULL_OBS_MODE = "rgb+depth+segmentation"
+"""Every channel, the privileged ones included (the oracle track; training and analysis)."""
+
+PRIVILEGED_CHANNELS = frozenset({"segmentation", "instance_class", "instance_state"})
+"""The simulator's ground truth about objects: only ``FULL_OBS_MODE`` gives them."""
+
+RGB_CHANNELS = frozenset({"rgb"})
+"""What ``obs_mode="rgb"`` gives (ALFRED's leaderboard rule)."""
+
+OBS_MODES = (FULL_OBS_MODE, "rgbd", "rgb")
+"""Full observations (privileged channels for training and analysis), what an RGB-D robot has
+(``rgbd``: the full observation less ``PRIVILEGED_CHANNELS``), or RGB only (leaderboard)."""
+
+
 def _observation_space(mode: str, height: int, width: int, num_classes: int) -> spaces.Dict:
-    rgb = spaces.Box(0, 255, (height, width, 3), np.uint8)
-    if mode == "rgb":
-        return spaces.Dict(rgb=rgb)
-    return spaces.Dict(
-        rgb=rgb,
-        depth=spaces.Box(0.0, np.inf, (height, width), np.float32),
-        segmentation=spaces.Box(0, MAX_INSTANCES - 1, (height, width), np.int32),
-        instance_class=spaces.Box(-1, num_classes - 1, (MAX_INSTANCES,), np.int32),
-        instance_state=spaces.Box(0.0, 1.0, (MAX_INSTANCES, len(STATE_FLAGS)), np.float32),
-        camera_intrinsics=spaces.Box(-np.inf, np.inf, (3, 3), np.float32),
-        camera_pose=spaces.Box(-np.inf, np.inf, (4, 4), np.float32),
-        agent_pose=spaces.Box(-np.inf, np.inf, (4,), np.float32),
-        held=spaces.Discrete(MAX_INSTANCES),
-    )
+    """The observation space of ``mode`` (one of ``OBS_MODES``): the full one, restricted to the
+    mode's channels (``observation_channels``)."""
+    full = {
+        "rgb": spaces.Box(0, 255, (height, width, 3), np.uint8),
+        "depth": spaces.Box(0.0, np.inf, (height, width), np.float32),
+        "segmentation": spaces.Box(0, MAX_INSTANCES - 1, (height, width), np.int32),
+        "instance_class": spaces.Box(-1, num_classes - 1, (MAX_INSTANCES,), np.int32),
+        "instance_state": spaces.Box(0.0, 1.0, (MAX_INSTANCES, len(STATE_FLAGS)), np.float32),
+        "camera_intrinsics": spaces.Box(-np.inf, np.inf, (3, 3), np.float32),
+        "camera_pose": spaces.Box(-np.inf, np.inf, (4, 4), np.float32),
+        "agent_pose": spaces.Box(-np.inf, np.inf, (4,), np.float32),
+        "held": spaces.Discrete(MAX_INSTANCES),
+    }
+    if mode != FULL_OBS_MODE:
+        kept = RGB_CHANNELS if mode == "rgb" else set(full) - PRIVILEGED_CHANNELS
+        full = {name: space for name, space in full.items() if name in kept}
+    return spaces.Dict(**full)  # keywords keep this order (a dict argument would be sorted)
 
 
-OBS_MODES = ("rgb+depth+segmentation", "rgb")
-"""Full observations (privileged channels for training and analysis) or RGB only (leaderboard)."""
+def observation_channels(obs_mode: str) -> frozenset[str]:
+    """The channels an observation of ``obs_mode`` holds (its observation space's keys); ValueError
+    for an unknown mode."""
+    if obs_mode not in OBS_MODES:
+        raise ValueError(f"unknown obs_mode {obs_mode!r}; choose from {', '.join(OBS_MODES)}")
+    return frozenset(_observation_space(obs_mode, 1, 1, 1).spaces)
 
 
 class HouseholdEnv(gym.Env):
@@ -549,7 +571,8 @@ class HouseholdEnv(gym.Env):
 
     Args:
         floor_plan: AI2-THOR-style floor plan number (1-30, 201-230, 301-330, 401-430).
-        obs_mode: ``"rgb+depth+segmentation"`` (default) or ``"rgb"``.
+        obs_mode: ``"rgb+depth+segmentation"`` (default), ``"rgbd"`` (no privileged channel) or
+            ``"rgb"`` (``OBS_MODES``).
         width, height: head-camera resolution (300x300 as ALFRED by default).
         render_mode: ``"rgb_array"`` for the third-person view from ``render()``.
     """
@@ -559,7 +582,7 @@ class HouseholdEnv(gym.Env):
     def __init__(
         self,
         floor_plan: int = 1,
-        obs_mode: str = "rgb+depth+segmentation",
+        obs_mode: str = FULL_OBS_MODE,
         width: int = 300,
         height: int = 300,
         render_mode: str | None = None,
@@ -634,6 +657,14 @@ class HouseholdEnv(gym.Env):
                 return self._observation(raw)
         return None
 
+    def view(self, nav: NavState) -> dict[str, Any]:
+        """Moves the robot to ``nav`` and returns the observation there, the objects' ``visible``
+        flags updated from it as after a step. Privileged (it teleports): for data generation and
+        tests, never for agents under evaluation."""
+        raw = self.sim.preview(nav)
+        self.sim._update_visibility(raw)
+        return self._observation(raw)
+
     def _info(self) -> dict[str, Any]:
         result = self.sim.last_result
         return {
@@ -668,12 +699,14 @@ class HouseholdEnv(gym.Env):
         nav = self.sim.nav
         x, y = self.sim.layout.grid_point(nav.i, nav.j)
         held = self.world.objects[self.world.held].instance_id if self.world.held else 0
-        return {
-            "rgb": rgb,
-            "depth": depth_to_metres(camera["depth"][0, ..., 0].cpu().numpy()),
-            "segmentation": self.sim.instance_segmentation(raw),
-            "instance_class": self.sim.instance_class.copy(),
-            "instance_state": self._instance_state(),
+        obs = {"rgb": rgb, "depth": depth_to_metres(camera["depth"][0, ..., 0].cpu().numpy())}
+        if self.obs_mode == FULL_OBS_MODE:  # the privileged channels are not even computed otherwise
+            obs |= {
+                "segmentation": self.sim.instance_segmentation(raw),
+                "instance_class": self.sim.instance_class.copy(),
+                "instance_state": self._instance_state(),
+            }
+        return obs | {
             "camera_intrinsics": params["intrinsic_cv"][0].cpu().numpy().astype(np.float32),
             "camera_pose": camera_to_world(params["extrinsic_cv"][0].cpu().numpy()).astype(np.float32),
             "agent_pose": np.array([x, y, nav.heading * 90.0, nav.horizon], dtype=np.float32),

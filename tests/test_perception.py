@@ -404,6 +404,11 @@ def _channel_reads(tree: ast.AST) -> list[tuple[int, str]]:
     return reads
 
 
+LABEL_READERS = frozenset({"sgg/frames.py"})
+"""Modules that read a COCO annotation's ``segmentation`` (the SGG's training labels in a frame
+set), never an observation."""
+
+
 def test_no_module_of_agents_but_perception_reads_the_segmentation_channels():
     agents = Path(vsgm_bench.agents.__file__).parent
     readers = {}
@@ -411,7 +416,9 @@ def test_no_module_of_agents_but_perception_reads_the_segmentation_channels():
         reads = _channel_reads(ast.parse(path.read_text()))
         if reads:
             readers[path.relative_to(agents).as_posix()] = reads
-    assert readers and all(name.startswith("perception/") for name in readers), readers
+    assert set(readers) >= LABEL_READERS, "the check finds the frame set's label reads"
+    observation_readers = {name: reads for name, reads in readers.items() if name not in LABEL_READERS}
+    assert all(name.startswith("perception/") for name in observation_readers), observation_readers
     assert "perception/oracle.py" in readers, "the check finds the oracle's reads"
 
 
@@ -465,8 +472,8 @@ def test_a_learned_perception_replaces_the_oracle_by_one_config_value(monkeypatc
     assert double.requirements.channels == {"rgb"} | _DoublePerception.channels
     assert _actions(double, env, 0, 12) == _actions(oracle, env, 0, 12)
     assert double.memory.perception.calls >= 12
-    with pytest.raises(ValueError, match="unknown perception source 'sgg'"):
-        make_agent("vsgm", perception="sgg")
+    with pytest.raises(ValueError, match="unknown perception source 'detector'"):
+        make_agent("vsgm", perception="detector")
 
 
 def test_the_evaluator_refuses_an_agent_that_reads_what_the_env_does_not_give():

@@ -71,29 +71,46 @@ def _task_names(tasks: list[str]) -> list[str]:
     return list(dict.fromkeys(chosen))
 
 
-def _check_agent(agent: str, checkpoint: Path | None) -> None:
+def _check_agent(agent: str, checkpoint: Path | None, track: str | None = None, perception: str | None = None) -> None:
     """A registered agent and, for a learned one, a readable checkpoint of its own kind (given, or
-    shipped): checked before any episode starts, so that a bad one is a one-line error."""
+    shipped) and a perception source that loads; with a ``track``, a low-level agent that reads
+    only what the track gives (``agents.base.check_track``): checked before any episode starts, so
+    that a bad one is a one-line error."""
     from vsgm_bench.agents import AGENTS
-    from vsgm_bench.agents.base import LEARNED_AGENTS
+    from vsgm_bench.agents.base import LEARNED_AGENTS, ActionLevel, AgentRequirements, Track, check_track
     from vsgm_bench.agents.skill_bc import AGENT_NAME as SKILL_BC
 
     if agent not in AGENTS:
         fail(f"unknown agent {agent!r}; registered agents: {', '.join(sorted(AGENTS))}")
     if checkpoint is not None and not checkpoint.exists():
         fail(f"checkpoint {checkpoint} does not exist")
+    requirements: AgentRequirements | None = getattr(AGENTS[agent], "requirements", None)
+    hint = ""
     if agent in LEARNED_AGENTS:
-        from vsgm_bench.agents.learned import agent_checkpoint
+        from vsgm_bench.agents.learned import learned_requirements
 
         try:
-            agent_checkpoint(agent, checkpoint)
+            requirements = learned_requirements(agent, checkpoint, perception)
+            if perception == "sgg":  # the SGG model loads here: a missing or mismatched one fails now
+                from vsgm_bench.agents.perception.sgg import check_predictor, load_shipped_predictor
+
+                check_predictor(load_shipped_predictor())
         except ValueError as err:
             fail(str(err))
+        from vsgm_bench.agents.perception import SGGPerception
+
+        if track is not None and perception != SGGPerception.name and SGGPerception.channels <= Track(track).channels:
+            hint = f"run it with --perception {SGGPerception.name} (the learned SGG on RGB-D)"
     elif agent == SKILL_BC:
         from vsgm_bench.agents.skill_bc import load_skill_bc
 
         try:
             load_skill_bc(checkpoint)
+        except ValueError as err:
+            fail(str(err))
+    if track is not None and requirements is not None and requirements.level == ActionLevel.LOW:
+        try:
+            check_track(agent, requirements, Track(track), hint)
         except ValueError as err:
             fail(str(err))
 
@@ -520,17 +537,41 @@ def run(
         None, "--llm-base-url", help="The llm agent: an OpenAI-compatible server, e.g. http://127.0.0.1:8000/v1."
     ),
     llm_model: str | None = typer.Option(None, "--llm-model", help="The llm agent: the model name the server serves."),
+    track: str = typer.Option(
+        "oracle",
+        "--track",
+        metavar="oracle|rgbd|rgb",
+        help="Low level: what the agent may see; the env is made without what the track forbids "
+        "(oracle: every channel, the simulator's segmentation included; rgbd: RGB-D, camera, poses; rgb: RGB only).",
+    ),
+    perception: str | None = typer.Option(
+        None,
+        "--perception",
+        help="Learned agents (seq2seq, moca, vsgm): the perception source (oracle, sgg); default the "
+        "checkpoint's, sgg in the rgbd track.",
+    ),
 ) -> None:
     """Evaluates an agent on a split's fixed episodes; writes results.json and episodes.csv. Resumes
     the interrupted run of the same command in --out, skipping the episodes already done."""
+    from vsgm_bench.agents.base import LEARNED_AGENTS, ActionLevel, Track
     from vsgm_bench.runner import RayAddressError, RunFolderError, RunSettings, check_ray_address, run_folder_lock
     from vsgm_bench.runtime import configure_threads
 
     _check_split(split)
-    _check_agent(agent, checkpoint)
+    try:
+        chosen_track = Track(track.lower())
+    except ValueError:
+        fail(f"unknown track {track!r}; choose from {', '.join(Track)}")
+    if perception is not None and agent not in LEARNED_AGENTS:
+        fail(f"--perception is an option of the learned agents ({', '.join(LEARNED_AGENTS)})")
+    if agent in LEARNED_AGENTS and perception is None and chosen_track == Track.RGBD:
+        perception = "sgg"
+    _check_agent(agent, checkpoint, chosen_track, perception)
     chosen_accounting = _accounting(accounting)
     chosen_level = _level(level, agent, split, subset, subgoals, chosen_accounting, resolution)
-    agent_options = _agent_options(agent, llm_base_url, llm_model)
+    if chosen_level != ActionLevel.LOW and chosen_track != Track.ORACLE:
+        fail(f"--track is the low level's; the {chosen_level} level has its own observation")
+    agent_options = _agent_options(agent, llm_base_url, llm_model) | ({"perception": perception} if perception else {})
     if ray is not None:
         try:
             check_ray_address(ray)
@@ -555,6 +596,7 @@ def run(
         resolution,
         agent_options,
         annotations,
+        chosen_track,
     )
     out.mkdir(parents=True, exist_ok=True)
     try:
@@ -727,6 +769,55 @@ skills_app = typer.Typer(
     no_args_is_help=True,
 )
 app.add_typer(skills_app, name="skills")
+sgg_app = typer.Typer(
+    help="The learned SGG (docs/SGG.md): labelled frames, training, evaluation.", no_args_is_help=True
+)
+app.add_typer(sgg_app, name="sgg")
+
+
+@sgg_app.command("data")
+def sgg_data(
+    split: str = typer.Option(
+        ..., help="Whose floor plans: train for training, valid_seen / valid_unseen for evaluation only."
+    ),
+    frames: int = typer.Option(..., help="Frames in the set (a resumed run must ask the same)."),
+    out: Path = typer.Option(..., help="The frame-set folder (docs/SGG.md's format); an unfinished one resumes."),
+    seed: int = typer.Option(0, help="The set's seed: frame k depends only on (seed, split, k)."),
+) -> None:
+    """Renders labelled frames (RGB, depth, instance masks with class, attributes and state flags)
+    along listed expert trajectories and at random poses with varied object states, for the SGG;
+    resumable (also after kill -9); writes DIR/coco.json when complete."""
+    from tqdm import tqdm
+
+    from vsgm_bench.runtime import configure_threads
+    from vsgm_bench.sgg_data import check_settings, render_frames
+
+    try:
+        check_settings(split, frames, seed)
+    except ValueError as err:
+        fail(str(err))
+    _writable_dir(out)
+    configure_threads()
+    with tqdm(total=frames, desc=f"sgg frames of {split}", unit="frame") as bar:
+        started = False
+
+        def progress(done: int, total: int) -> None:
+            nonlocal started
+            if not started:  # the clock (rate, ETA) starts with the rendering, not the env build
+                started = True
+                bar.reset(total)
+                bar.initial = done
+            bar.update(done - bar.n)
+
+        try:
+            summary = render_frames(split, frames, out, seed=seed, progress=progress)
+        except ValueError as err:
+            fail(str(err))
+    typer.echo(
+        f"{summary.frames} frames in {out} ({summary.written} written this run, "
+        f"{summary.frames_per_second:.1f} frames/s, {summary.bytes_per_frame / 1e3:.1f} kB per frame); "
+        f"COCO file {out / 'coco.json'}"
+    )
 
 
 @skills_app.command("record")
@@ -1049,6 +1140,58 @@ def assets_list() -> None:
         typer.echo(f"{kind} ({len(names)}):")
         for name in names:
             typer.echo(f"  {name:15s} {', '.join(sorted(catalog[name].affordances))}")
+
+
+@sgg_app.command("train")
+def sgg_train(
+    frames: Path = typer.Option(..., help="A training frame set (`vsgm-bench sgg data --split train`)."),
+    out: Path = typer.Option(..., help="The checkpoint file; an existing one of the same settings is continued."),
+    candidate: str = typer.Option("dense", help="The design: dense (connected components) or centre (+ centres)."),
+    steps: int = typer.Option(2000, min=1, help="Optimizer steps of the whole run (the schedule spans them)."),
+    minutes: float | None = typer.Option(None, min=0, help="Stop this call after so many minutes; rerun to go on."),
+    seed: int = typer.Option(0),
+) -> None:
+    """Trains the SGG's decoder on a frame set (docs/SGG.md); seeded, resumable (checkpoints every
+    100 steps; a rerun with the same settings continues)."""
+    from vsgm_bench.agents.sgg import SGGConfig, train_sgg
+    from vsgm_bench.runtime import configure_threads
+
+    configure_threads()
+    try:
+        result = train_sgg(frames, out, SGGConfig(candidate=candidate, steps=steps), seed=seed, minutes=minutes)
+    except (FileNotFoundError, ValueError) as err:
+        fail(str(err))
+    state = "finished" if result.finished else "stopped (rerun to continue)"
+    recent = result.losses[-50:]
+    typer.echo(
+        f"{out}: {result.step}/{result.steps} steps {state}, last-50 loss {sum(recent) / len(recent):.3f}, "
+        f"{result.seconds_per_step:.3f} s/step"
+    )
+
+
+@sgg_app.command("eval")
+def sgg_eval(
+    model: Path = typer.Option(..., help="An SGG checkpoint (`vsgm-bench sgg train`)."),
+    frames: Path = typer.Option(..., help="A frame set to evaluate on (valid_seen / valid_unseen)."),
+    out: Path = typer.Option(..., help="Folder for metrics.json and predictions.png."),
+) -> None:
+    """COCO mask AP / AP50 / AP_s,m,l and AP over objects >= 100 px (pycocotools), per-class IoU and
+    state-flag accuracy of an SGG on a frame set, and a picture of predictions beside ground truth."""
+    from vsgm_bench.agents.sgg import evaluate_sgg, load_sgg
+    from vsgm_bench.runtime import configure_threads
+
+    configure_threads()
+    _writable_dir(out)
+    try:
+        result = evaluate_sgg(load_sgg(model), frames, out)
+    except (FileNotFoundError, ValueError) as err:
+        fail(str(err))
+    typer.echo(
+        f"{frames}: {result.frames} frames, {result.instances} objects; "
+        f"segm AP {result.ap:.3f}, AP50 {result.ap50:.3f} (>= 100 px: {result.ap_ge100:.3f} / "
+        f"{result.ap50_ge100:.3f}), mIoU {result.mean_iou:.3f}, "
+        f"{result.ms_per_frame:.0f} ms/frame; wrote {out / 'metrics.json'}, {out / 'predictions.png'}"
+    )
 
 
 if __name__ == "__main__":

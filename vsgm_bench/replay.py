@@ -9,8 +9,10 @@ spatial map). An episode of ``n`` env steps therefore has ``n + 1`` steps of cam
 Entities (every frame is logged on ``step``; ``static`` data once):
 
 * ``camera/rgb`` (JPEG), ``camera/depth`` (metres), ``camera/segmentation`` (class ids, named by
-  the static ``AnnotationContext`` at ``/``), ``camera/mask`` (the interaction mask: the agent's
-  predicted one, or the action's);
+  the static ``AnnotationContext`` at ``/``; the oracle track's observation only), ``camera/mask``
+  (the interaction mask: the agent's predicted one, or the action's), ``camera/perceived`` (the
+  classes of the instances the agent's perception found, the oracle's or a learned SGG's, when the
+  agent provides them: ``AgentDebug.perceived``);
 * ``map/room``, ``map/furniture`` (static top-down floor plan), ``map/path`` and ``map/agent``
   (the robot's path and pose; the map's y axis points up, as the floor plan's);
 * ``log/actions``, ``log/subgoals`` (text logs), ``language`` (goal and instructions, the current
@@ -106,12 +108,19 @@ def _rgb_and_map_views(room_size: tuple[float, float] | None) -> tuple[rrb.Spati
 def base_blueprint(
     agent_views: dict[str, Any] | None = None, room_size: tuple[float, float] | None = None
 ) -> rrb.Blueprint:
-    """Figure 6's layout: cameras and map on top, the agent's internals (only the views in
-    ``agent_views``: graph names, ``attention``, ``spatial_map``), then language, logs, progress.
-    ``room_size`` (metres) frames the whole room in the map view."""
+    """Figure 6's layout: cameras and map on top (with perception's instances beside the camera when
+    ``agent_views`` has ``perceived``), the agent's internals (only the views in ``agent_views``:
+    graph names, ``attention``, ``spatial_map``), then language, logs, progress. ``room_size``
+    (metres) frames the whole room in the map view."""
     rgb, map_view = _rgb_and_map_views(room_size)
+    perceived = (
+        [rrb.Spatial2DView(name="Perceived instances", origin="/camera", contents="/camera/perceived")]
+        if agent_views and agent_views.get("perceived")
+        else []
+    )
     cameras = rrb.Horizontal(
         rgb,
+        *perceived,
         rrb.Spatial2DView(name="Depth", origin="/camera", contents="/camera/depth"),
         rrb.Spatial2DView(name="Segmentation", origin="/camera", contents="/camera/segmentation"),
         map_view,
@@ -146,6 +155,7 @@ def _agent_views(debug: AgentDebug) -> dict[str, Any]:
     views: dict[str, Any] = {name: True for name in debug.graphs if name in GRAPH_NAMES}
     views["attention"] = any(g.attention is not None for g in debug.graphs.values())
     views["spatial_map"] = debug.spatial_map is not None
+    views["perceived"] = debug.perceived is not None
     return views
 
 
@@ -162,9 +172,13 @@ class EpisodeRecorder:
         episode_name: the recording's id and name in the viewer.
         class_names: class index -> name of the env's ``instance_class`` table
             (default: ``vsgm_bench.envs.scene_builder.instance_class_names()``).
+        track: the run's track (``agents.base.Track``), named in the recording's name and logged
+            static as ``track``; None for a recording outside a run.
     """
 
-    def __init__(self, path: str | Path, episode_name: str, class_names: list[str] | None = None):
+    def __init__(
+        self, path: str | Path, episode_name: str, class_names: list[str] | None = None, track: str | None = None
+    ):
         if class_names is None:
             from vsgm_bench.envs.scene_builder import instance_class_names
 
@@ -185,7 +199,9 @@ class EpisodeRecorder:
         self.rec.set_log_time_enabled(False)
         self._file = contextlib.ExitStack()
         self.rec.save(self._file.enter_context(atomic_path(self.path)))
-        self.rec.send_recording_name(episode_name)
+        self.rec.send_recording_name(episode_name if track is None else f"{episode_name} ({track} track)")
+        if track is not None:
+            self.rec.log("track", rr.TextDocument(f"{track} track"), static=True)
         self._log_static()
 
     def __enter__(self) -> EpisodeRecorder:
@@ -325,8 +341,7 @@ class EpisodeRecorder:
 
     def _class_image(self, obs: dict[str, Any]) -> np.ndarray:
         """Instance ids -> class indices (``none_class`` where the instance has no class)."""
-        classes = np.asarray(obs["instance_class"])[np.asarray(obs["segmentation"])]
-        return np.where(classes < 0, self.none_class, classes).astype(self.class_dtype)
+        return self._class_ids(np.asarray(obs["instance_class"])[np.asarray(obs["segmentation"])])
 
     def _log_pose(self, pose: np.ndarray) -> None:
         x, y, heading = pose[0], -pose[1], np.radians(pose[2])
@@ -387,6 +402,8 @@ class EpisodeRecorder:
         self._log_debug(debug)
 
     def _log_debug(self, debug: AgentDebug) -> None:
+        if debug.perceived is not None:
+            self.rec.log("camera/perceived", rr.SegmentationImage(self._class_ids(debug.perceived)))
         for name, graph in debug.graphs.items():
             labels = list(graph.labels)
             attention = graph.attention
@@ -416,11 +433,12 @@ class EpisodeRecorder:
                     ),
                 )
         if debug.spatial_map is not None:
-            grid = np.asarray(debug.spatial_map)
-            self.rec.log(
-                "agent/spatial_map",
-                rr.SegmentationImage(np.where(grid < 0, self.none_class, grid).astype(self.class_dtype)),
-            )
+            self.rec.log("agent/spatial_map", rr.SegmentationImage(self._class_ids(debug.spatial_map)))
+
+    def _class_ids(self, classes: np.ndarray) -> np.ndarray:
+        """Class indices as a segmentation image of the recording's classes (-1: ``none_class``)."""
+        classes = np.asarray(classes)
+        return np.where(classes < 0, self.none_class, classes).astype(self.class_dtype)
 
 
 def skill_blueprint(chat: bool, room_size: tuple[float, float] | None = None) -> rrb.Blueprint:

@@ -7,6 +7,8 @@ folder (``<row>`` is a training config name, e.g. ``moca`` or ``vsgm_prior``) an
 interval is a hierarchical bootstrap that resamples seeds, then episodes within each drawn seed,
 and recomputes the metric exactly as ``metrics.aggregate`` does (SR, micro-averaged GC,
 path-length-weighted scores), so that seed-to-seed and episode-to-episode variation both count.
+Each row and split is of one track (``agents.base.Track``, results.json's ``config.track``): the
+tables name it, and a row whose runs mix tracks is refused.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from typing import TypeVar
 
 import numpy as np
 
+from vsgm_bench.agents.base import Track
 from vsgm_bench.metrics import (
     Accounting,
     EpisodeResult,
@@ -69,6 +72,8 @@ class SplitRuns:
 
     episodes: dict[int, list[EpisodeResult]] = field(default_factory=dict)
     subgoals: dict[int, list[SubgoalResult]] = field(default_factory=dict)
+    tracks: dict[int, str] = field(default_factory=dict)
+    """Per seed, the run's track (an oracle run when results.json predates the tracks)."""
 
 
 def load_runs(root: Path) -> dict[str, dict[str, SplitRuns]]:
@@ -83,6 +88,7 @@ def load_runs(root: Path) -> dict[str, dict[str, SplitRuns]]:
         seed = int(match["seed"])
         runs.episodes[seed] = [EpisodeResult.from_dict(row) for row in report["episodes"]]
         runs.subgoals[seed] = [SubgoalResult.from_dict(row) for row in report.get("subgoal_results", [])]
+        runs.tracks[seed] = Track(report["config"].get("track", Track.ORACLE)).value
     return {row: dict(splits) for row, splits in rows.items()}
 
 
@@ -105,11 +111,16 @@ def hierarchical_bootstrap(
 
 
 def summarise_split(runs: SplitRuns, resamples: int = 2000) -> dict:
-    """Seeds, episodes and every metric with its interval for one row and split."""
+    """Seeds, episodes, the track and every metric with its interval for one row and split;
+    ValueError when the seeds' runs are of different tracks."""
     seeds = sorted(runs.episodes)
     groups = [runs.episodes[s] for s in seeds]
+    tracks = sorted(set(runs.tracks.values()) or {Track.ORACLE.value})
+    if len(tracks) > 1:
+        raise ValueError(f"the seeds' runs mix the tracks {', '.join(tracks)}: {runs.tracks}")
     summary = {
         "seeds": seeds,
+        "track": tracks[0],
         "episodes": sum(len(g) for g in groups) // max(len(seeds), 1),
         "evaluations": sum(len(g) for g in groups),
         "accounting": accounting_of([e for g in groups for e in g]).value,
@@ -149,6 +160,14 @@ def summarise(root: Path, resamples: int = 2000) -> dict[str, dict[str, dict]]:
         row: {split: summarise_split(runs[row][split], resamples) for split in SPLITS_SHOWN if split in runs[row]}
         for row in order
     }
+
+
+def row_title(row: str, by_split: dict[str, dict]) -> str:
+    """How tables and plots name a row: the paper's name (``ROW_TITLES``), and its track when it is
+    not the oracle's."""
+    title = ROW_TITLES.get(row, row)
+    tracks = sorted({split.get("track", Track.ORACLE.value) for split in by_split.values()} - {Track.ORACLE.value})
+    return f"{title} ({', '.join(tracks)} track)" if tracks else title
 
 
 def _cell(estimate: tuple[float, float, float]) -> str:
@@ -225,7 +244,7 @@ def _episode_table(summary: dict[str, dict[str, dict]], splits: tuple[str, str],
         ]
         if paper_scope:
             cells += [_paper_cell(row, seen_name), _paper_cell(row, unseen_name)]
-        lines.append(f"| {ROW_TITLES.get(row, row)} | {seeds} | {counts} | " + " | ".join(cells) + " |")
+        lines.append(f"| {row_title(row, by_split)} | {seeds} | {counts} | " + " | ".join(cells) + " |")
     return lines
 
 
@@ -256,7 +275,7 @@ def _subgoal_table(summary: dict[str, dict[str, dict]], paper_scope: bool) -> li
                 " / ".join(str(v) for v in paper["subgoals_seen"]) if "subgoals_seen" in paper else "-",
                 str(paper.get("table4_task", "-")),
             ]
-        lines.append(f"| {ROW_TITLES.get(row, row)} | " + " | ".join(cells) + " |")
+        lines.append(f"| {row_title(row, by_split)} | " + " | ".join(cells) + " |")
     return lines
 
 
@@ -276,7 +295,7 @@ def _per_task_table(summary: dict[str, dict[str, dict]], scope: tuple[str, ...])
         ]
         for row, stats in rows:
             cells = [_cell(stats["per_task"][t]) if t in stats["per_task"] else "-" for t in scope]
-            lines.append(f"| {ROW_TITLES.get(row, row)} | " + " | ".join(cells) + " |")
+            lines.append(f"| {row_title(row, summary[row])} | " + " | ".join(cells) + " |")
     return lines
 
 
@@ -288,8 +307,14 @@ def results_markdown(summary: dict[str, dict[str, dict]]) -> str:
     scope = task_scope(summary)
     paper_scope = scope == PAPER_SCOPE
     alfred = [s for splits in summary.values() for s in splits.values() if s.get("accounting") == Accounting.ALFRED]
+    tracks = sorted({s.get("track", Track.ORACLE.value) for splits in summary.values() for s in splits.values()})
     lines = [
         f"Task types: {scope_title(scope)}."
+        + (
+            f" Tracks: {', '.join(tracks)} (a row names its track when it is not the oracle's)."
+            if tracks != [Track.ORACLE.value]
+            else ""
+        )
         + ("" if paper_scope else " The paper reports pick & place only: no paper columns.")
         + (
             f" t counted as ALFRED's eval_task.py: {sum(s['dropped'] for s in alfred)} (seed, episode) "
@@ -336,7 +361,7 @@ def plot_results(summary: dict[str, dict[str, dict]], out: Path) -> Path:
                 color="lightgray",
                 edgecolor="gray",
             )
-        ax.set_xticks(x, [ROW_TITLES.get(r, r) for r in rows], rotation=30, ha="right", fontsize=8)
+        ax.set_xticks(x, [row_title(r, summary[r]) for r in rows], rotation=30, ha="right", fontsize=8)
         ax.set_title(f"{scope_title(scope)}, {split}")
         ax.set_ylabel("% (95% CI over seeds and episodes)")
         ax.legend(fontsize=8)
@@ -350,7 +375,7 @@ def plot_results(summary: dict[str, dict[str, dict]], out: Path) -> Path:
                 width,
                 _subgoal_name(kind),
             )
-        ax.set_xticks(x, [ROW_TITLES.get(r, r) for r in rows], rotation=30, ha="right", fontsize=8)
+        ax.set_xticks(x, [row_title(r, summary[r]) for r in rows], rotation=30, ha="right", fontsize=8)
         ax.set_title("subgoal success, valid_seen")
         ax.set_ylabel("% (95% CI)")
         ax.legend(fontsize=7, ncol=2)

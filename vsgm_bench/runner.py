@@ -10,10 +10,13 @@ episode is evaluated once per annotation, as ALFRED's are). At the low level eac
 subset's entries (``tasks.skills.subsets``), its results EB-ALFRED's. ``workers > 1`` runs jobs in spawned
 processes (``vsgm_bench.workers``); results are ordered like the serial run's and equal to it;
 ``ray_address`` runs them as Ray tasks, one per episode, on a cluster or a one-machine Ray
-listening on 127.0.0.1. ``accounting`` (``metrics.Accounting``) is how each episode's t is
-counted: the benchmark's by default, or ALFRED's exact one, whose dropped episodes leave the
-aggregates. Outputs: ``results.json`` (config, versions, per-episode rows, aggregates),
-``episodes.csv`` and the paper-style table, written atomically.
+listening on 127.0.0.1. At the low level the env is made with the run's track's ``obs_mode``
+(``agents.base.Track``: what the track forbids is absent), and an agent that needs more than the
+track gives is refused before its episode (``check_track``). ``accounting``
+(``metrics.Accounting``) is how each episode's t is counted: the benchmark's by default, or
+ALFRED's exact one, whose dropped episodes leave the aggregates. Outputs: ``results.json``
+(config, versions, per-episode rows, aggregates), ``episodes.csv`` and the paper-style table,
+written atomically.
 
 A run's folder is resumable as ``vsgm-bench generate``'s (``vsgm_bench.datasets``): ``run.json``
 holds the settings that define the jobs and their results (``RunSettings``), and each finished
@@ -47,7 +50,7 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from vsgm_bench.agents.base import ActionLevel
+from vsgm_bench.agents.base import ActionLevel, Track
 from vsgm_bench.files import exclusive_lock, temp_pattern, write_json, write_text
 from vsgm_bench.metrics import Accounting, EpisodeResult, SubgoalResult, aggregate_by_type, aggregate_subgoals
 from vsgm_bench.tasks.skills.evaluation import SkillEpisodeResult, aggregate_skill_results
@@ -99,6 +102,8 @@ class Job:
     """Keyword arguments of the agent's constructor besides the checkpoint (the ``llm`` agent's server)."""
     repeat_idx: int = 0
     """The episode's annotation the agent is given (ALFRED's ``repeat_idx``)."""
+    track: Track = Track.ORACLE
+    """At the low level, what the agent may see (the env's ``obs_mode``)."""
 
     @property
     def replay_name(self) -> str:
@@ -148,6 +153,7 @@ def select_jobs(
     resolution: int | None = None,
     agent_options: dict[str, Any] | None = None,
     annotations: int | None = None,
+    track: Track = Track.ORACLE,
 ) -> list[Job]:
     """The first ``per_type`` listed episodes of each task type (all when None), type after type,
     each once per annotation (its first ``annotations``; all when None), ALFRED's evaluations;
@@ -186,6 +192,7 @@ def select_jobs(
             resolution,
             options,
             repeat_idx,
+            Track(track),
         )
         for index, instruction, repeat_idx in entries
     ]
@@ -238,6 +245,8 @@ class RunSettings:
     """``Job.agent_options`` (never a key or other secret: run.json keeps them)."""
     annotations: int | None = None
     """Annotations evaluated per episode (the first N); None: every listed one."""
+    track: Track = Track.ORACLE
+    """What the agent may see (``Track``); a run.json of before the tracks is an oracle run."""
 
     @classmethod
     def create(
@@ -255,6 +264,7 @@ class RunSettings:
         resolution: int | None = None,
         agent_options: dict[str, Any] | None = None,
         annotations: int | None = None,
+        track: Track = Track.ORACLE,
     ) -> RunSettings:
         """The settings of a run started now: with its checkpoint's digest and this environment's versions."""
         return cls(
@@ -273,6 +283,7 @@ class RunSettings:
             resolution,
             dict(agent_options or {}),
             annotations,
+            Track(track),
         )
 
     def jobs(self) -> list[Job]:
@@ -290,6 +301,7 @@ class RunSettings:
             self.resolution,
             self.agent_options,
             self.annotations,
+            self.track,
         )
 
     def to_dict(self) -> dict[str, Any]:
@@ -298,18 +310,20 @@ class RunSettings:
             "tasks": list(self.tasks),
             "accounting": self.accounting.value,
             "level": self.level.value,
+            "track": self.track.value,
         }
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> RunSettings:
-        """Reads ``to_dict``'s content back (a run.json of before the levels is a low-level run);
-        TypeError or ValueError when it is not that."""
+        """Reads ``to_dict``'s content back (a run.json of before the levels is a low-level run, one
+        of before the tracks an oracle run); TypeError or ValueError when it is not that."""
         return cls(
             **data
             | {
                 "tasks": tuple(data["tasks"]),
                 "accounting": Accounting(data["accounting"]),
                 "level": ActionLevel(data.get("level", ActionLevel.LOW)),
+                "track": Track(data.get("track", Track.ORACLE)),
             }
         )
 
@@ -336,7 +350,7 @@ class RunSettings:
 
 
 class _JobRunner:
-    """Keeps one ``VSGM-Mixed-v0`` per split and level in a process (building an env is the
+    """Keeps one ``VSGM-Mixed-v0`` per split, level and track in a process (building an env is the
     expensive part)."""
 
     def __init__(self):
@@ -348,10 +362,10 @@ class _JobRunner:
         import vsgm_bench  # noqa: F401
         from vsgm_bench.tasks.episodes import MIXED_ENV_ID
 
-        key = (job.split, job.level, job.resolution)
+        key = (job.split, job.level, job.resolution, job.track)
         if key not in self.envs:
             if job.level == ActionLevel.LOW:
-                self.envs[key] = gym.make(MIXED_ENV_ID, split=job.split).unwrapped
+                self.envs[key] = gym.make(MIXED_ENV_ID, split=job.split, obs_mode=job.track.obs_mode).unwrapped
             else:
                 from vsgm_bench.tasks.skills.evaluation import make_level_env
 
@@ -360,13 +374,15 @@ class _JobRunner:
 
     def __call__(self, job: Job) -> JobResult:
         from vsgm_bench.agents import make_agent
+        from vsgm_bench.agents.base import check_track
         from vsgm_bench.evaluation import evaluate_episode, evaluate_subgoal
 
-        env = self._env(job)
         kwargs = dict(job.agent_options) | ({"checkpoint": job.checkpoint} if job.checkpoint else {})
         agent = make_agent(job.agent, **kwargs)
         if job.level != ActionLevel.LOW:
-            return JobResult(self._skill_episode(env, agent, job), [])
+            return JobResult(self._skill_episode(self._env(job), agent, job), [])
+        check_track(job.agent, agent.requirements, job.track)
+        env = self._env(job)
         if job.replay_dir is None:
             result = evaluate_episode(
                 env, agent, job.episode_index, accounting=job.accounting, repeat_idx=job.repeat_idx
@@ -374,7 +390,8 @@ class _JobRunner:
         else:
             from vsgm_bench.replay import EpisodeRecorder
 
-            with EpisodeRecorder(Path(job.replay_dir) / job.replay_name, job.episode_name) as recorder:
+            path = Path(job.replay_dir) / job.replay_name
+            with EpisodeRecorder(path, job.episode_name, track=job.track.value) as recorder:
                 result = evaluate_episode(
                     env,
                     agent,
@@ -766,8 +783,11 @@ def table(report: dict) -> str:
     and text levels, ``skill_table``."""
     if is_skill_report(report):
         return skill_table(report)
-    split = report["config"]["split"]
-    lines = [f"| task type ({split}) | episodes | Task SR (GC) | PLW SR (PLW GC) |", "|---|---|---|---|"]
+    split, track = report["config"]["split"], report["config"].get("track", Track.ORACLE)
+    lines = [
+        f"| task type ({split}, {track} track) | episodes | Task SR (GC) | PLW SR (PLW GC) |",
+        "|---|---|---|---|",
+    ]
     for kind, row in report["aggregates"].items():
         lines.append(
             f"| {kind} | {row['episodes']} | {100 * row['sr']:.1f} ({100 * row['gc']:.1f}) | "

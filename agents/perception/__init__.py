@@ -7,7 +7,12 @@ features. Memory (Algorithms 1-3), the policy, the interaction mask and replays 
 Sources are registered by name and chosen by configuration (``FeatureSettings.perception``):
 
 * ``oracle`` (``OraclePerception``): masks, classes and state flags from the simulator's
-  segmentation channels, the VSGM code's own evaluation setting.
+  segmentation channels, the VSGM code's own evaluation setting;
+* ``sgg`` (``SGGPerception``): an instance predictor's (the learned SGG's) masks, classes and
+  state flags from RGB-D, the paper's own setting and the only source of the ``rgbd`` track.
+
+Both find the frame's ``Instances`` and hand them to one function, ``build_scene_graph``, that
+computes feat^V, A, the points and the relations r the same way for either.
 
 A source implements the ``Perception`` protocol; ``register_perception`` makes it available to
 ``make_perception`` by name, so that a learned SGG replaces the oracle by one config value.
@@ -17,8 +22,9 @@ The parts, each in its own module:
 * ``classes``: the class vocabulary, feat^word and A's per-class part;
 * ``backbone``: the frozen EfficientNet-Lite0 behind feat^V and the frame features;
 * ``geometry``: back-projection, points per instance, the agent's pose, the relations r;
-* ``scene_graph``: ``SceneGraph`` and ``PerceivedObject``, feat^N;
-* ``oracle``: the oracle source.
+* ``instances``: ``Instances`` (a source's per-frame objects) and the ``InstancePredictor`` protocol;
+* ``scene_graph``: ``SceneGraph`` and ``PerceivedObject``, feat^N, ``build_scene_graph``;
+* ``oracle``, ``sgg``: the two sources.
 
 The VSGM paper: Cheng Yu Tsai, Mu-Chun Su, "VSGM - Enhance robot task understanding ability
 through visual semantic graph" (National Central University; no arXiv id published; code
@@ -51,8 +57,16 @@ from vsgm_bench.agents.perception.geometry import (
     instance_points,
     spatial_relations,
 )
+from vsgm_bench.agents.perception.instances import InstancePredictor, Instances
 from vsgm_bench.agents.perception.oracle import ORACLE_CHANNELS, OraclePerception
-from vsgm_bench.agents.perception.scene_graph import NODE_FEATURE_DIM, PerceivedObject, SceneGraph, node_features
+from vsgm_bench.agents.perception.scene_graph import (
+    NODE_FEATURE_DIM,
+    PerceivedObject,
+    SceneGraph,
+    build_scene_graph,
+    node_features,
+)
+from vsgm_bench.agents.perception.sgg import SGGPerception
 from vsgm_bench.envs.camera import back_project
 from vsgm_bench.envs.catalog import ATTRIBUTE_DIM
 
@@ -76,7 +90,7 @@ class Perception(Protocol):
         """The frame's scene graph; ``frame_features`` when already computed for this frame."""
 
 
-PERCEPTION_SOURCES: dict[str, Callable[..., Perception]] = {"oracle": OraclePerception}
+PERCEPTION_SOURCES: dict[str, Callable[..., Perception]] = {"oracle": OraclePerception, "sgg": SGGPerception}
 """Registered perception sources by name; ``register_perception`` adds to it."""
 
 
@@ -115,15 +129,19 @@ __all__ = [
     "VISUAL_DIM",
     "WORD_DIM",
     "Backbone",
+    "InstancePredictor",
+    "Instances",
     "OraclePerception",
     "PerceivedObject",
     "Perception",
     "Relation",
     "RelationThresholds",
+    "SGGPerception",
     "SceneGraph",
     "agent_pose_2d",
     "attribute_vectors",
     "back_project",
+    "build_scene_graph",
     "class_phrase",
     "class_visual_features",
     "class_vocabulary",

@@ -1,0 +1,157 @@
+"""Reading an SGG frame set: the folder ``vsgm-bench sgg data`` writes (docs/SGG.md, "Frame sets").
+
+A frame set holds ``meta.json``, ``rgb/*.png``, ``depth/*.png`` (16-bit, whole millimetres) and
+``frames.jsonl``, one JSON line per finished frame whose annotations are COCO instances (RLE masks,
+``category_id`` = class index + 1) with the 23-d attributes and the ``STATE_FLAGS`` row of each
+object. Only catalog objects are annotated; floor, wall and robot pixels are background here.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from PIL import Image
+from pycocotools import mask as mask_utils
+
+from vsgm_bench.agents.perception.classes import class_vocabulary
+from vsgm_bench.envs.catalog import STATE_FLAGS
+
+FRAME_SET_VERSION = 1
+"""The ``meta.json`` version this reader understands."""
+
+DEPTH_UNIT_M = 1e-3
+"""Metres per unit of the depth PNGs (whole millimetres; 0 = no reading)."""
+
+BACKGROUND = 0
+"""Label of pixels that belong to no catalog object (floor, wall, robot, nothing)."""
+
+
+def check_vocabulary(classes: list[str] | tuple[str, ...], state_flags: list[str] | tuple[str, ...], what: str) -> None:
+    """ValueError naming ``what`` when its class list differs from ``class_vocabulary()`` or its
+    state flags from ``STATE_FLAGS`` (a frame set or checkpoint of another catalog)."""
+    vocabulary = class_vocabulary()
+    if tuple(classes) != vocabulary:
+        extra = sorted(set(classes) - set(vocabulary))
+        missing = sorted(set(vocabulary) - set(classes))
+        raise ValueError(
+            f"{what} was made for another class list ({len(classes)} classes, catalog {len(vocabulary)}; "
+            f"not in the catalog: {extra[:5]}, missing: {missing[:5]}{'' if extra or missing else ', other order'})"
+        )
+    if tuple(state_flags) != STATE_FLAGS:
+        raise ValueError(f"{what} was made for other state flags {list(state_flags)}, not {list(STATE_FLAGS)}")
+
+
+@dataclass(frozen=True)
+class FrameSetMeta:
+    """``meta.json`` of a frame set."""
+
+    split: str
+    seed: int
+    frames: int
+    """The number of frames the set was asked for (``frames.jsonl`` may hold fewer while it grows)."""
+    width: int
+    height: int
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One labelled frame."""
+
+    index: int
+    rgb: np.ndarray
+    """(H, W, 3) uint8."""
+    depth: np.ndarray
+    """(H, W) float32 metres (0 = no reading)."""
+    masks: np.ndarray
+    """(N, H, W) bool instance masks (not overlapping: they come from one segmentation)."""
+    classes: np.ndarray
+    """(N,) int64 class indices in ``class_vocabulary()``."""
+    states: np.ndarray
+    """(N, len(STATE_FLAGS)) float32 ground-truth state flags."""
+    floor_plan: str | int | None
+
+
+def decode_masks(annotations: list[dict], shape: tuple[int, int]) -> np.ndarray:
+    """(N, H, W) bool masks of COCO annotations with RLE ``segmentation``s."""
+    if not annotations:
+        return np.zeros((0, *shape), dtype=bool)
+    rles = [
+        {"size": a["segmentation"]["size"], "counts": a["segmentation"]["counts"].encode("ascii")} for a in annotations
+    ]
+    return np.moveaxis(mask_utils.decode(rles), -1, 0).astype(bool)
+
+
+def label_maps(masks: np.ndarray, classes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-pixel targets of a frame's instances: (labels (H, W) int64, ``BACKGROUND`` or class index
+    + 1; instance ids (H, W) int64, 0 or instance index + 1). Masks are painted largest first, so
+    that a small object wins a pixel two masks would share."""
+    labels = np.zeros(masks.shape[1:], dtype=np.int64)
+    ids = np.zeros(masks.shape[1:], dtype=np.int64)
+    for k in np.argsort(-masks.sum(axis=(1, 2)), kind="stable"):
+        labels[masks[k]] = classes[k] + 1
+        ids[masks[k]] = k + 1
+    return labels, ids
+
+
+class FrameSet:
+    """The finished frames of a frame-set folder, read lazily (``frame(k)``).
+
+    Args:
+        directory: the folder (``meta.json``, ``frames.jsonl``, ``rgb/``, ``depth/``).
+
+    Raises:
+        FileNotFoundError: no ``meta.json`` or ``frames.jsonl`` in it.
+        ValueError: another format version, another class list or state flags, or no frame.
+    """
+
+    def __init__(self, directory: Path):
+        self.directory = Path(directory)
+        meta_file, lines_file = self.directory / "meta.json", self.directory / "frames.jsonl"
+        for file in (meta_file, lines_file):
+            if not file.is_file():
+                raise FileNotFoundError(f"{file} is missing: make a frame set with `vsgm-bench sgg data`")
+        meta = json.loads(meta_file.read_text())
+        if meta.get("version") != FRAME_SET_VERSION:
+            raise ValueError(
+                f"{meta_file}: frame-set version {meta.get('version')}, this reader reads {FRAME_SET_VERSION}"
+            )
+        check_vocabulary(meta["classes"], meta["state_flags"], f"frame set {self.directory}")
+        self.meta = FrameSetMeta(
+            meta["split"], int(meta["seed"]), int(meta["frames"]), int(meta["width"]), int(meta["height"])
+        )
+        self.records = []
+        for line in lines_file.read_text().splitlines():
+            try:
+                self.records.append(json.loads(line))
+            except json.JSONDecodeError:  # the torn last line of a writer killed mid-line
+                break
+        if not self.records:
+            raise ValueError(f"{lines_file} holds no finished frame")
+
+    def __len__(self) -> int:
+        return len(self.records)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(H, W) of every frame."""
+        return self.meta.height, self.meta.width
+
+    def frame(self, k: int) -> Frame:
+        """The ``k``-th finished frame (position in ``frames.jsonl``, not its ``index``)."""
+        record = self.records[k]
+        annotations = record["annotations"]
+        rgb = np.asarray(Image.open(self.directory / record["rgb"]).convert("RGB"))
+        depth = np.asarray(Image.open(self.directory / record["depth"]), dtype=np.float32) * DEPTH_UNIT_M
+        states = np.array([a["state"] for a in annotations], dtype=np.float32).reshape(-1, len(STATE_FLAGS))
+        return Frame(
+            index=int(record["index"]),
+            rgb=rgb,
+            depth=depth,
+            masks=decode_masks(annotations, self.shape),
+            classes=np.array([a["category_id"] - 1 for a in annotations], dtype=np.int64),
+            states=states,
+            floor_plan=record.get("floor_plan"),
+        )

@@ -1,0 +1,318 @@
+"""Training the SGG's decoder on a frame set (``vsgm-bench sgg train``).
+
+The loss is taken at ``SGGConfig.points`` pixels per frame, a share of them on instance boundaries
+(PointRend's point sampling, Kirillov et al., CVPR 2020), with the stride-4 maps sampled bilinearly
+at the pixel centres: cross-entropy of the class, BCE of the state flags at object pixels, and for
+the ``centre`` candidate Panoptic-DeepLab's centre-heatmap MSE and offset L1 (``loss.py`` of
+bowenc0221/panoptic-deeplab). AdamW, linear warm-up then cosine decay over ``SGGConfig.steps``.
+
+A run is seeded and resumable: every ``checkpoint_every`` steps (and when it stops) ``out`` is
+written atomically with the decoder, the optimizer, the step and the state of both random
+streams (frame choice, point sampling), so a rerun continues exactly where the last one stopped.
+The frozen pyramid's features are computed in ONNX Runtime per step. A set of at most
+``MEMORY_CACHE_FRAMES`` frames is kept in memory once read (decoded targets, 0.45 MB per 300x300
+frame, and, without flips and jitter, its features, 282 kB in fp16); a larger one is read from disk
+per step.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from importlib.metadata import version
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from vsgm_bench.agents.perception.classes import class_vocabulary
+from vsgm_bench.agents.sgg.frames import FrameSet, label_maps
+from vsgm_bench.agents.sgg.model import (
+    OFFSET_UNIT,
+    SGG_CHECKPOINT_FORMAT,
+    Decoder,
+    HeadOutput,
+    SGGConfig,
+    read_checkpoint,
+)
+from vsgm_bench.agents.sgg.pyramid import Pyramid, normalise, padded_side
+from vsgm_bench.envs.catalog import STATE_FLAGS
+from vsgm_bench.files import atomic_path
+
+MEMORY_CACHE_FRAMES = 4000
+"""Largest frame set kept in memory during training (about 3 GB with features)."""
+
+
+@dataclass(frozen=True)
+class FrameTargets:
+    """One frame's training targets (flipped together with its image)."""
+
+    rgb: np.ndarray
+    """(H, W, 3) uint8."""
+    labels: np.ndarray
+    """(H, W) uint8 per-pixel label (``BACKGROUND`` or class index + 1)."""
+    ids: np.ndarray
+    """(H, W) int16 instance index + 1, 0 outside objects."""
+    states: np.ndarray
+    """(N, len(STATE_FLAGS)) float32 per instance."""
+
+    @classmethod
+    def of(cls, frames: FrameSet, k: int) -> FrameTargets:
+        frame = frames.frame(k)
+        labels, ids = label_maps(frame.masks, frame.classes)
+        return cls(frame.rgb, labels.astype(np.uint8), ids.astype(np.int16), frame.states)
+
+    def flipped(self) -> FrameTargets:
+        return FrameTargets(
+            np.ascontiguousarray(self.rgb[:, ::-1]),
+            np.ascontiguousarray(self.labels[:, ::-1]),
+            np.ascontiguousarray(self.ids[:, ::-1]),
+            self.states,
+        )
+
+    def boundaries(self) -> np.ndarray:
+        """(H, W) bool: pixels with a 4-neighbour of another instance id (background included)."""
+        edge = np.zeros(self.ids.shape, dtype=bool)
+        dy = self.ids[1:] != self.ids[:-1]
+        dx = self.ids[:, 1:] != self.ids[:, :-1]
+        edge[1:] |= dy
+        edge[:-1] |= dy
+        edge[:, 1:] |= dx
+        edge[:, :-1] |= dx
+        return edge
+
+    def centroids(self) -> np.ndarray:
+        """(N, 2) float32 (y, x) mean pixel of each instance (NaN for one with no pixel left)."""
+        n = len(self.states)
+        ys, xs = np.indices(self.ids.shape)
+        count = np.bincount(self.ids.ravel(), minlength=n + 1)[1:].astype(np.float64)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            cy = np.bincount(self.ids.ravel(), weights=ys.ravel(), minlength=n + 1)[1:] / count
+            cx = np.bincount(self.ids.ravel(), weights=xs.ravel(), minlength=n + 1)[1:] / count
+        return np.stack([cy, cx], 1).astype(np.float32)
+
+
+def _jittered(rgb: np.ndarray, amount: float, rng: np.random.Generator) -> np.ndarray:
+    """Brightness and contrast each scaled by a factor in [1 - amount, 1 + amount]."""
+    brightness, contrast = rng.uniform(1 - amount, 1 + amount, 2)
+    x = rgb.astype(np.float32)
+    mean = x.mean()
+    return np.clip((x - mean) * contrast + mean * brightness, 0, 255).astype(np.uint8)
+
+
+def _sample_points(targets: list[FrameTargets], config: SGGConfig, generator: torch.Generator) -> torch.Tensor:
+    """(B, P) flat pixel indices: uniform, plus ``boundary_share`` on instance boundaries."""
+    height, width = targets[0].ids.shape
+    on_edge = int(round(config.points * config.boundary_share))
+    uniform = torch.randint(0, height * width, (len(targets), config.points - on_edge), generator=generator)
+    if not on_edge:
+        return uniform
+    weights = torch.from_numpy(np.stack([t.boundaries().ravel() for t in targets])).float() + 1e-6
+    return torch.cat([uniform, torch.multinomial(weights, on_edge, replacement=True, generator=generator)], 1)
+
+
+def point_loss(
+    out: HeadOutput, targets: list[FrameTargets], side: int, config: SGGConfig, generator: torch.Generator
+) -> tuple[torch.Tensor, dict[str, float]]:
+    """The training loss of a batch (see the module docstring) and its parts."""
+    height, width = targets[0].ids.shape
+    idx = _sample_points(targets, config, generator)
+    v, u = (idx // width).float(), (idx % width).float()
+    grid = torch.stack([(u + 0.5) / (side / 2) - 1, (v + 0.5) / (side / 2) - 1], -1)[:, :, None]
+
+    def sample(t: torch.Tensor) -> torch.Tensor:
+        return F.grid_sample(t, grid, mode="bilinear", align_corners=False)[..., 0]
+
+    labels = torch.gather(torch.from_numpy(np.stack([t.labels.ravel() for t in targets])).long(), 1, idx)
+    ids = torch.gather(torch.from_numpy(np.stack([t.ids.ravel() for t in targets])).long(), 1, idx)
+    on_object = (ids > 0).float()
+    objects = on_object.sum().clamp(min=1.0)
+    most = max(len(t.states) for t in targets)
+    table = torch.zeros(len(targets), most + 1, len(STATE_FLAGS))
+    for b, t in enumerate(targets):
+        table[b, 1 : len(t.states) + 1] = torch.from_numpy(t.states)
+    state_target = torch.gather(table, 1, ids[..., None].expand(-1, -1, len(STATE_FLAGS)))
+    ce = F.cross_entropy(sample(out.classes), labels)
+    state_bce = F.binary_cross_entropy_with_logits(
+        sample(out.states).transpose(1, 2), state_target, reduction="none"
+    ).mean(-1)
+    states = (state_bce * on_object).sum() / objects
+    loss = ce + config.state_weight * states
+    parts = {"ce": ce.item(), "states": states.item()}
+    if out.centre is not None:
+        centres = torch.full((len(targets), most + 1, 2), float("nan"))
+        for b, t in enumerate(targets):
+            centres[b, 1 : len(t.states) + 1] = torch.from_numpy(t.centroids())
+        points = torch.stack([v, u], -1)
+        distance2 = ((points[:, :, None] - centres[:, None, 1:]) ** 2).sum(-1).nan_to_num(nan=float("inf"))
+        heat = torch.exp(-distance2 / (2 * config.centre_sigma**2)).amax(-1) if most else torch.zeros_like(v)
+        centre = F.mse_loss(sample(out.centre)[:, 0], heat)
+        own = torch.gather(centres, 1, ids[..., None].expand(-1, -1, 2)).nan_to_num(nan=0.0)
+        offset_error = (sample(out.offset).transpose(1, 2) - (own - points) / OFFSET_UNIT).abs().sum(-1)
+        offset = (offset_error * on_object).sum() / objects
+        loss = loss + config.centre_weight * centre + config.offset_weight * offset
+        parts |= {"centre": centre.item(), "offset": offset.item()}
+    return loss, {"loss": loss.item(), **parts}
+
+
+def learning_rate(config: SGGConfig, step: int) -> float:
+    """Linear warm-up over ``warmup`` steps, then cosine decay to 0 at ``steps``."""
+    warm = min(1.0, (step + 1) / max(config.warmup, 1))
+    return config.lr * warm * 0.5 * (1 + math.cos(math.pi * min(step / config.steps, 1.0)))
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    """What a ``train_sgg`` call did."""
+
+    out: Path
+    step: int
+    """Steps done in all calls so far."""
+    steps: int
+    """The run's length (``SGGConfig.steps``)."""
+    losses: tuple[float, ...]
+    """The loss of every step of the run, resumed ones included."""
+    seconds: float
+    """Training seconds of all calls."""
+    seconds_per_step: float
+    """Median seconds per step of this call (NaN when it did none)."""
+
+    @property
+    def finished(self) -> bool:
+        return self.step >= self.steps
+
+
+def _payload(decoder, optimizer, config, seed, step, frame_rng, generator, losses, seconds, frames_dir) -> dict:
+    return {
+        "format": SGG_CHECKPOINT_FORMAT,
+        "config": config.to_dict(),
+        "seed": seed,
+        "classes": list(class_vocabulary()),
+        "state_flags": list(STATE_FLAGS),
+        "state_dict": decoder.state_dict(),
+        "optimizer": optimizer.state_dict(),
+        "step": step,
+        "rng": {"frames": frame_rng.bit_generator.state, "points": generator.get_state()},
+        "losses": list(losses),
+        "seconds": seconds,
+        "frames": str(frames_dir),
+        "versions": {name: version(name) for name in ("vsgm-bench", "torch", "onnxruntime")},
+    }
+
+
+def _resume(out: Path, config: SGGConfig, seed: int) -> dict[str, Any] | None:
+    """The checkpoint at ``out`` to continue, None where there is none; ValueError when it is
+    not a training checkpoint of this configuration and seed (its ``steps`` may differ)."""
+    if not out.exists():
+        return None
+    saved = read_checkpoint(out)
+    if "optimizer" not in saved:
+        raise ValueError(f"cannot resume: {out} holds no optimizer state; use a new --out or delete it")
+    mine = {k: v for k, v in config.to_dict().items() if k != "steps"}
+    theirs = {k: v for k, v in saved["config"].items() if k != "steps"}
+    if mine != theirs or saved["seed"] != seed:
+        raise ValueError(f"{out} was trained with another configuration or seed; use a new --out or delete it")
+    return saved
+
+
+def train_sgg(
+    frames_dir: Path,
+    out: Path,
+    config: SGGConfig,
+    seed: int = 0,
+    minutes: float | None = None,
+    max_steps: int | None = None,
+    progress: bool = True,
+) -> TrainResult:
+    """Trains (or continues) an SGG on a frame set; writes the checkpoint ``out``.
+
+    Args:
+        frames_dir: a frame set (``vsgm-bench sgg data``).
+        out: the checkpoint file: continued when it exists, written every ``checkpoint_every``
+            steps and when this call stops.
+        config: model and training settings.
+        seed: seeds the decoder's initialisation, the frame choice and the point sampling.
+        minutes: stop this call after this much wall-clock time (the next call continues).
+        max_steps: stop this call after this many steps (the next call continues).
+        progress: show a tqdm bar with the loss.
+    """
+    from tqdm import tqdm
+
+    frames = FrameSet(frames_dir)
+    out = Path(out)
+    saved = _resume(out, config, seed)
+    torch.manual_seed(seed)
+    decoder = Decoder(config).train()
+    optimizer = torch.optim.AdamW(decoder.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+    frame_rng = np.random.default_rng(seed)
+    generator = torch.Generator().manual_seed(seed)
+    step, losses, seconds = 0, [], 0.0
+    if saved is not None:
+        decoder.load_state_dict(saved["state_dict"])
+        optimizer.load_state_dict(saved["optimizer"])
+        frame_rng.bit_generator.state = saved["rng"]["frames"]
+        generator.set_state(saved["rng"]["points"])
+        step, losses, seconds = saved["step"], list(saved["losses"]), saved["seconds"]
+    side = padded_side(*frames.shape)
+    pyramid = Pyramid(side)
+    augment = config.flip or config.jitter > 0
+    in_memory = len(frames) <= MEMORY_CACHE_FRAMES
+    targets_cache: dict[int, FrameTargets] = {}
+    features_cache: dict[int, tuple[torch.Tensor, ...]] = {}
+    out.parent.mkdir(parents=True, exist_ok=True)
+
+    def save() -> None:
+        payload = _payload(decoder, optimizer, config, seed, step, frame_rng, generator, losses, seconds, frames_dir)
+        with atomic_path(out) as tmp:
+            torch.save(payload, tmp)
+
+    started, times, last_saved = time.perf_counter(), [], step
+    budget = step + max_steps if max_steps is not None else config.steps
+    with tqdm(total=config.steps, initial=step, desc=f"sgg {config.candidate}", disable=not progress) as bar:
+        while step < min(config.steps, budget):
+            if minutes is not None and time.perf_counter() - started > 60 * minutes:
+                break
+            t0 = time.perf_counter()
+            chosen = np.sort(frame_rng.choice(len(frames), min(config.batch, len(frames)), replace=False))
+            flips = frame_rng.random(len(chosen)) < 0.5 if config.flip else np.zeros(len(chosen), dtype=bool)
+            batch = []
+            for k, flip in zip(chosen, flips):
+                one = targets_cache.get(int(k)) or FrameTargets.of(frames, int(k))
+                if in_memory:
+                    targets_cache[int(k)] = one
+                one = one.flipped() if flip else one
+                if config.jitter > 0:
+                    one = FrameTargets(_jittered(one.rgb, config.jitter, frame_rng), one.labels, one.ids, one.states)
+                batch.append(one)
+            image = normalise(np.stack([t.rgb for t in batch]), side)
+            if augment or not in_memory:
+                levels = pyramid.features(image)
+            else:
+                for k, row in zip(chosen, image):
+                    if int(k) not in features_cache:
+                        features_cache[int(k)] = tuple(f[0].half() for f in pyramid.features(row[None]))
+                levels = tuple(torch.stack([features_cache[int(k)][i] for k in chosen]).float() for i in range(3))
+            for group in optimizer.param_groups:
+                group["lr"] = learning_rate(config, step)
+            loss, parts = point_loss(decoder(image, *levels), batch, side, config, generator)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+            step += 1
+            losses.append(parts["loss"])
+            elapsed = time.perf_counter() - t0
+            times.append(elapsed)
+            seconds += elapsed
+            bar.update()
+            bar.set_postfix(loss=f"{np.mean(losses[-50:]):.3f}", ce=f"{parts['ce']:.3f}")
+            if step % config.checkpoint_every == 0:
+                save()
+                last_saved = step
+    if step != last_saved or saved is None:
+        save()
+    return TrainResult(
+        out, step, config.steps, tuple(losses), seconds, float(np.median(times)) if times else float("nan")
+    )
