@@ -3,6 +3,11 @@
 from __future__ import annotations
 
 import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
@@ -36,3 +41,38 @@ def sheet_renderer(catalog):
     from vsgm_bench.contact_sheet import SheetRenderer
 
     return SheetRenderer(catalog, tile=128)
+
+
+KILL_DEADLINE_S = 240
+"""How long ``kill_9`` waits for its moment before the test fails."""
+
+
+@pytest.fixture
+def kill_9(tmp_path):
+    """``kill_9(code, ready, moment)``: runs Python ``code`` in a fresh process (one thread) and
+    sends it SIGKILL as soon as ``ready()`` holds, a writer interrupted mid-write; fails when the
+    process ends first or ``moment`` (what ``ready`` waits for) does not come in time."""
+
+    def run(code: str, ready: Callable[[], bool], moment: str) -> None:
+        log = tmp_path / "killed.log"
+        with log.open("w") as stderr:
+            process = subprocess.Popen(
+                [sys.executable, "-c", code],
+                stdout=subprocess.DEVNULL,
+                stderr=stderr,
+                env={**os.environ, "OMP_NUM_THREADS": "1"},
+            )
+        try:
+            deadline = time.monotonic() + KILL_DEADLINE_S
+            while not ready():
+                assert process.poll() is None, f"the process ended before it could be killed: {log.read_text()[-2000:]}"
+                assert time.monotonic() < deadline, f"{moment} did not happen in {KILL_DEADLINE_S} s"
+                time.sleep(0.01)
+            os.kill(process.pid, signal.SIGKILL)
+        finally:
+            if process.poll() is None:
+                os.kill(process.pid, signal.SIGKILL)
+            process.wait()
+        assert process.returncode == -signal.SIGKILL
+
+    return run

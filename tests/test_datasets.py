@@ -6,10 +6,6 @@ from __future__ import annotations
 import fcntl
 import json
 import os
-import signal
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import h5py
@@ -208,7 +204,7 @@ def test_rerun_into_a_finished_folder_records_nothing(demos, types):
     assert _file_state(folder) == before and (folder / INDEX_NAME).read_text() == index_before
 
 
-def test_kill_9_mid_trajectory_then_resume_gives_the_uninterrupted_files(demos, types, tmp_path):
+def test_kill_9_mid_trajectory_then_resume_gives_the_uninterrupted_files(demos, types, tmp_path, kill_9):
     reference, _ = demos
     folder = tmp_path / "killed"
     code = (
@@ -216,26 +212,11 @@ def test_kill_9_mid_trajectory_then_resume_gives_the_uninterrupted_files(demos, 
         "from vsgm_bench.datasets import generate_demos; "
         f"generate_demos({SPLIT!r}, {str(folder)!r}, {types!r}, 1, progress=False, width={SIZE}, height={SIZE})"
     )
-    log = tmp_path / "killed.log"
-    with log.open("w") as stderr:
-        process = subprocess.Popen(
-            [sys.executable, "-c", code],
-            stdout=subprocess.DEVNULL,
-            stderr=stderr,
-            env={**os.environ, "OMP_NUM_THREADS": "1"},
-        )
-    try:
-        deadline = time.monotonic() + 240
-        while not (list(folder.glob("traj_*.h5")) and list(folder.glob(".traj_*.tmp"))):
-            assert process.poll() is None, f"generate ended before it could be killed: {log.read_text()[-2000:]}"
-            assert time.monotonic() < deadline, "no trajectory file appeared"
-            time.sleep(0.01)
-        os.kill(process.pid, signal.SIGKILL)
-    finally:
-        if process.poll() is None:
-            os.kill(process.pid, signal.SIGKILL)
-        process.wait()
-    assert process.returncode == -signal.SIGKILL
+    kill_9(
+        code,
+        lambda: bool(list(folder.glob("traj_*.h5")) and list(folder.glob(".traj_*.tmp"))),
+        "a trajectory file mid-write",
+    )
     done = sorted(p.name for p in folder.glob("traj_*.h5"))
     assert 1 <= len(done) < 3 and list(folder.glob(".traj_*.tmp"))
     partial = json.loads((folder / INDEX_NAME).read_text())

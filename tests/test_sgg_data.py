@@ -5,11 +5,6 @@ valid_unseen (four floor plans) and one shared env keep it fast."""
 from __future__ import annotations
 
 import json
-import os
-import signal
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import cv2
@@ -112,7 +107,7 @@ def test_killed_run_resumes_to_the_uninterrupted_one(env, reference, tmp_path):
 
 
 @pytest.mark.slow
-def test_kill_9_mid_block_then_resume_gives_the_uninterrupted_set(env, reference, tmp_path):
+def test_kill_9_mid_block_then_resume_gives_the_uninterrupted_set(env, reference, tmp_path, kill_9):
     """A real ``kill -9`` of a run in its own process (its own, fresh env), resumed here."""
     out = tmp_path / "killed"
     code = (
@@ -121,27 +116,12 @@ def test_kill_9_mid_block_then_resume_gives_the_uninterrupted_set(env, reference
         f"render_frames({SPLIT!r}, {FRAMES}, {str(out)!r}, seed={SEED}, size={SIZE}, "
         "progress=lambda done, total: time.sleep(0.3))"
     )
-    log = tmp_path / "killed.log"
-    with log.open("w") as stderr:
-        process = subprocess.Popen(
-            [sys.executable, "-c", code],
-            stdout=subprocess.DEVNULL,
-            stderr=stderr,
-            env={**os.environ, "OMP_NUM_THREADS": "1"},
-        )
-    try:
-        deadline = time.monotonic() + 240
-        jsonl = out / FRAMES_NAME
-        while not (jsonl.exists() and jsonl.read_bytes().count(b"\n") > BLOCK_FRAMES):
-            assert process.poll() is None, f"the run ended before it could be killed: {log.read_text()[-2000:]}"
-            assert time.monotonic() < deadline, "no frames appeared"
-            time.sleep(0.01)
-        os.kill(process.pid, signal.SIGKILL)
-    finally:
-        if process.poll() is None:
-            os.kill(process.pid, signal.SIGKILL)
-        process.wait()
-    assert process.returncode == -signal.SIGKILL
+    jsonl = out / FRAMES_NAME
+    kill_9(
+        code,
+        lambda: jsonl.exists() and jsonl.read_bytes().count(b"\n") > BLOCK_FRAMES,
+        "the second block's first frame",
+    )
     done = len(_records(out))
     assert BLOCK_FRAMES < done < FRAMES and not (out / COCO_NAME).exists()
     summary = render_frames(SPLIT, FRAMES, out, seed=SEED, size=SIZE, env=env)
