@@ -201,3 +201,8 @@ def test_a_list_file_is_written_as_json_dumps_writes_it_after_appends_and_replac
     expected = {"version": generation.LIST_VERSION, **meta, "episodes": [e.to_dict() for e in episodes]}
     assert path.read_text() == json.dumps(expected, indent=None, separators=(",", ":"))
     assert generation._read(path) == episodes
+
+
+@pytest.mark.parametrize("split", ["valid_seen", "valid_unseen", "tests_seen", "tests_unseen"])
+def test_the_shipped_evaluation_lists_have_alfreds_per_type_counts(split):
+    assert generation.listed_per_type(generation.episodes_path(split)) == generation.alfred_sizes(split)
