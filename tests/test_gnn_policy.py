@@ -285,8 +285,9 @@ def test_shipped_training_configs_load_and_name_their_ablation():
     assert TrainConfig.load("vsgm_jaccard").feature_settings() == FeatureSettings(global_method="jaccard")
     with pytest.raises(ValueError, match="unknown feature settings .'map_side'."):
         TrainConfig(features={"map_side": 8}).feature_settings()
-    with pytest.raises(ValueError, match="unknown perception source 'sgg'"):
-        TrainConfig(features={"perception": "sgg"}).feature_settings()
+    assert TrainConfig(features={"perception": "sgg"}).feature_settings() == FeatureSettings(perception="sgg")
+    with pytest.raises(ValueError, match="unknown perception source 'detector'"):
+        TrainConfig(features={"perception": "detector"}).feature_settings()
     with pytest.raises(ValueError, match="unknown global-graph method 'dice'"):
         TrainConfig(features={"global_method": "dice"}).feature_settings()
     assert TrainConfig.load("moca", epochs=3).epochs == 3
