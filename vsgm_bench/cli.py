@@ -92,9 +92,9 @@ def _check_agent(agent: str, checkpoint: Path | None, track: str | None = None, 
         try:
             requirements = learned_requirements(agent, checkpoint, perception)
             if perception == "sgg":  # the SGG model loads here: a missing or mismatched one fails now
-                from vsgm_bench.agents.perception.sgg import check_predictor, load_shipped_predictor
+                from vsgm_bench.agents.perception.sgg import load_shipped_predictor
 
-                check_predictor(load_shipped_predictor())
+                load_shipped_predictor()
         except ValueError as err:
             fail(str(err))
         from vsgm_bench.agents.perception import SGGPerception

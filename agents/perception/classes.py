@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import re
+from collections.abc import Sequence
 from functools import lru_cache
 from pathlib import Path
 
@@ -35,6 +36,21 @@ def class_vocabulary() -> tuple[str, ...]:
     that index = the observation's ``instance_class`` value. Structure classes (Floor, Wall,
     Robot), whose indices come after these, are not objects and are never perceived."""
     return tuple(load_catalog().names())
+
+
+def check_class_names(names: Sequence[str], what: str) -> None:
+    """ValueError naming ``what`` and the first class that differs when ``names`` is not
+    ``class_vocabulary()``, in order: a model or data set made for another catalog."""
+    names, vocabulary = tuple(names), class_vocabulary()
+    if names == vocabulary:
+        return
+    first = next((k for k, (a, b) in enumerate(zip(names, vocabulary)) if a != b), min(len(names), len(vocabulary)))
+    found = names[first] if first < len(names) else "(none)"
+    wanted = vocabulary[first] if first < len(vocabulary) else "(none)"
+    raise ValueError(
+        f"{what} was made for another class list ({len(names)} classes) than the catalog's vocabulary "
+        f"({len(vocabulary)}): class {first} is {found!r}, expected {wanted!r}"
+    )
 
 
 def class_phrase(name: str) -> str:

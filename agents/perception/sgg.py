@@ -16,7 +16,7 @@ import numpy as np
 
 from vsgm_bench.agents.base import Track
 from vsgm_bench.agents.perception.backbone import Backbone
-from vsgm_bench.agents.perception.classes import class_vocabulary
+from vsgm_bench.agents.perception.classes import check_class_names
 from vsgm_bench.agents.perception.instances import InstancePredictor, Instances
 from vsgm_bench.agents.perception.scene_graph import InstancePerception
 
@@ -26,23 +26,15 @@ SGG_TRAIN_COMMAND = "vsgm-bench sgg train"
 
 def check_predictor(predictor: InstancePredictor) -> InstancePredictor:
     """``predictor`` when it predicts the vocabulary's classes (``class_vocabulary()``, in order);
-    else ValueError naming the first difference."""
-    names, vocabulary = tuple(predictor.class_names), class_vocabulary()
-    if names != vocabulary:
-        first = next((k for k, (a, b) in enumerate(zip(names, vocabulary)) if a != b), min(len(names), len(vocabulary)))
-        found = names[first] if first < len(names) else "(none)"
-        wanted = vocabulary[first] if first < len(vocabulary) else "(none)"
-        raise ValueError(
-            f"the SGG model predicts another class list ({len(names)} classes) than the catalog's "
-            f"vocabulary ({len(vocabulary)}): class {first} is {found!r}, expected {wanted!r}; "
-            f"retrain it with `{SGG_TRAIN_COMMAND}`"
-        )
+    else ValueError naming the first difference (``check_class_names``)."""
+    check_class_names(predictor.class_names, f"the SGG model (retrain it with `{SGG_TRAIN_COMMAND}`)")
     return predictor
 
 
 def load_shipped_predictor() -> InstancePredictor:
-    """The SGG model shipped with the package (``vsgm_bench.agents.sgg.load_sgg()``); ValueError
-    naming ``SGG_TRAIN_COMMAND`` when the SGG package or its model is missing."""
+    """The SGG model shipped with the package (``vsgm_bench.agents.sgg.load_sgg()``), checked
+    against the vocabulary (``check_predictor``); ValueError naming ``SGG_TRAIN_COMMAND`` when it is
+    missing."""
     try:
         from vsgm_bench.agents.sgg import load_sgg
     except ImportError as err:
@@ -51,12 +43,9 @@ def load_shipped_predictor() -> InstancePredictor:
             f"lacks ({err}); train one with `{SGG_TRAIN_COMMAND}`"
         ) from None
     try:
-        return load_sgg()
+        return check_predictor(load_sgg())
     except FileNotFoundError as err:
-        message = str(err)
-        if SGG_TRAIN_COMMAND not in message:
-            message = f"no SGG model to load ({message}); train one with `{SGG_TRAIN_COMMAND}`"
-        raise ValueError(message) from None
+        raise ValueError(str(err)) from None
 
 
 class SGGPerception(InstancePerception):
@@ -84,7 +73,7 @@ class SGGPerception(InstancePerception):
     def predictor(self) -> InstancePredictor:
         """The instance predictor (the shipped one is loaded on first use)."""
         if self._predictor is None:
-            self._predictor = check_predictor(load_shipped_predictor())
+            self._predictor = load_shipped_predictor()
         return self._predictor
 
     def instances(self, obs: dict[str, Any]) -> Instances:

@@ -16,7 +16,7 @@ import numpy as np
 from PIL import Image
 from pycocotools import mask as mask_utils
 
-from vsgm_bench.agents.perception.classes import class_vocabulary
+from vsgm_bench.agents.perception.classes import check_class_names
 from vsgm_bench.envs.catalog import STATE_FLAGS
 
 FRAME_SET_VERSION = 1
@@ -32,14 +32,7 @@ BACKGROUND = 0
 def check_vocabulary(classes: list[str] | tuple[str, ...], state_flags: list[str] | tuple[str, ...], what: str) -> None:
     """ValueError naming ``what`` when its class list differs from ``class_vocabulary()`` or its
     state flags from ``STATE_FLAGS`` (a frame set or checkpoint of another catalog)."""
-    vocabulary = class_vocabulary()
-    if tuple(classes) != vocabulary:
-        extra = sorted(set(classes) - set(vocabulary))
-        missing = sorted(set(vocabulary) - set(classes))
-        raise ValueError(
-            f"{what} was made for another class list ({len(classes)} classes, catalog {len(vocabulary)}; "
-            f"not in the catalog: {extra[:5]}, missing: {missing[:5]}{'' if extra or missing else ', other order'})"
-        )
+    check_class_names(classes, what)
     if tuple(state_flags) != STATE_FLAGS:
         raise ValueError(f"{what} was made for other state flags {list(state_flags)}, not {list(STATE_FLAGS)}")
 

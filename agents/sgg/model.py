@@ -32,6 +32,7 @@ from torch import nn
 
 from vsgm_bench.agents.perception.classes import class_vocabulary
 from vsgm_bench.agents.perception.instances import Instances
+from vsgm_bench.agents.perception.sgg import SGG_TRAIN_COMMAND
 from vsgm_bench.agents.sgg.frames import BACKGROUND, check_vocabulary
 from vsgm_bench.agents.sgg.pyramid import PYRAMID_CHANNELS, Pyramid, normalise, padded_side
 from vsgm_bench.envs.catalog import STATE_FLAGS
@@ -329,7 +330,7 @@ def read_checkpoint(path: Path) -> dict[str, Any]:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(
-            f"no SGG checkpoint at {path}: train one with `vsgm-bench sgg train --frames DIR --out {path}`"
+            f"no SGG checkpoint at {path}: train one with `{SGG_TRAIN_COMMAND} --frames DIR --out {path}`"
         )
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
