@@ -46,6 +46,15 @@ import numpy as np
 from pycocotools import mask as mask_util
 
 from vsgm_bench.agents.perception.classes import attribute_vectors, class_vocabulary
+from vsgm_bench.agents.sgg.frames import (
+    COCO_NAME,
+    DEPTH_DIR,
+    FRAME_SET_VERSION,
+    FRAMES_NAME,
+    META_NAME,
+    RGB_DIR,
+    encode_masks,
+)
 from vsgm_bench.envs.actions import HEADINGS, HORIZON_STEP, Action, NavState
 from vsgm_bench.envs.catalog import STATE_FLAGS
 from vsgm_bench.envs.floor_plans import SPLITS
@@ -55,8 +64,6 @@ from vsgm_bench.tasks.demos import depth_to_stored
 from vsgm_bench.tasks.episodes import Episode, load_episodes
 from vsgm_bench.tasks.expert import expert_mask
 
-FORMAT_VERSION = 1
-"""``meta.json``'s ``version`` (the format of /work/briefs/format_sgg.md, docs/SGG.md)."""
 FRAME_SIZE = 300
 """Head-camera side in pixels: ALFRED's 300x300 frames."""
 BLOCK_FRAMES = 10
@@ -85,11 +92,6 @@ SEED_RANGE = 2**31
 PNG_COMPRESSION = 3
 """zlib level of the PNGs (OpenCV's ``IMWRITE_PNG_COMPRESSION``): lossless at any level."""
 
-META_NAME = "meta.json"
-FRAMES_NAME = "frames.jsonl"
-COCO_NAME = "coco.json"
-RGB_DIR = "rgb"
-DEPTH_DIR = "depth"
 SOURCES = ("expert", "random")
 META_KEYS = ("version", "split", "seed", "frames", "width", "height", "classes", "state_flags")
 """The settings a resumed run must share with the folder's ``meta.json``."""
@@ -292,18 +294,15 @@ def annotations(obs: dict[str, Any]) -> list[dict[str, Any]]:
     ids = [int(i) for i in np.unique(seg) if i > 0 and 0 <= table[i] < len(class_vocabulary())]
     if not ids:
         return []
-    masks = np.asfortranarray(np.stack([seg == i for i in ids], axis=-1).astype(np.uint8))
-    rles = mask_util.encode(masks)
-    areas = mask_util.area(rles)
-    boxes = mask_util.toBbox(rles)
+    rles = encode_masks(np.stack([seg == i for i in ids]))
     classes = table[ids]
     attributes = attribute_vectors(classes, state[ids])
     return [
         {
             "category_id": int(classes[k]) + 1,
-            "segmentation": {"size": [int(v) for v in rle["size"]], "counts": rle["counts"].decode("ascii")},
-            "area": float(areas[k]),
-            "bbox": [float(v) for v in boxes[k]],
+            "segmentation": rle,
+            "area": float(mask_util.area(rle)),
+            "bbox": [float(v) for v in mask_util.toBbox(rle)],
             "iscrowd": 0,
             "attributes": [float(v) for v in attributes[k]],
             "state": [float(v) for v in state[ids[k]]],
@@ -371,7 +370,7 @@ def read_frames(out: Path) -> list[dict[str, Any]]:
 
 def _meta(split: str, seed: int, frames: int, width: int, height: int) -> dict[str, Any]:
     return {
-        "version": FORMAT_VERSION,
+        "version": FRAME_SET_VERSION,
         "split": split,
         "seed": seed,
         "frames": frames,

@@ -27,7 +27,7 @@ from pycocotools.cocoeval import COCOeval
 
 from vsgm_bench.agents.perception.classes import class_vocabulary
 from vsgm_bench.agents.perception.instances import InstancePredictor, Instances
-from vsgm_bench.agents.sgg.frames import Frame, FrameSet
+from vsgm_bench.agents.sgg.frames import Frame, FrameSet, encode_masks
 from vsgm_bench.envs.catalog import STATE_FLAGS
 from vsgm_bench.files import write_json
 
@@ -78,15 +78,6 @@ class SGGEvaluation:
         return asdict(self)
 
 
-def _rles(masks: np.ndarray) -> list[dict]:
-    if not len(masks):
-        return []
-    rles = mask_utils.encode(np.asfortranarray(np.moveaxis(masks.astype(np.uint8), 0, -1)))
-    for rle in rles:
-        rle["counts"] = rle["counts"].decode("ascii")
-    return rles
-
-
 def coco_segm(
     truths: list[Frame], predictions: list[Instances], shape: tuple[int, int]
 ) -> dict[str, tuple[float, float]]:
@@ -95,7 +86,7 @@ def coco_segm(
     images, annotations, detections = [], [], []
     for image_id, (truth, predicted) in enumerate(zip(truths, predictions), start=1):
         images.append({"id": image_id, "width": width, "height": height})
-        for cls, rle in zip(truth.classes, _rles(truth.masks)):
+        for cls, rle in zip(truth.classes, encode_masks(truth.masks)):
             annotations.append(
                 {
                     "id": len(annotations) + 1,
@@ -107,7 +98,7 @@ def coco_segm(
                     "iscrowd": 0,
                 }
             )
-        for cls, score, rle in zip(predicted.classes, predicted.scores, _rles(predicted.masks)):
+        for cls, score, rle in zip(predicted.classes, predicted.scores, encode_masks(predicted.masks)):
             detections.append(
                 {"image_id": image_id, "category_id": int(cls) + 1, "segmentation": rle, "score": float(score)}
             )
@@ -144,7 +135,7 @@ def _match(truth: Frame, predicted: Instances) -> list[tuple[int, int]]:
     """(prediction, ground truth) pairs of one frame: same class, IoU >= ``MATCH_IOU``, greedy by score."""
     if not len(predicted) or not len(truth.classes):
         return []
-    ious = mask_utils.iou(_rles(predicted.masks), _rles(truth.masks), [0] * len(truth.classes))
+    ious = mask_utils.iou(encode_masks(predicted.masks), encode_masks(truth.masks), [0] * len(truth.classes))
     taken, pairs = set(), []
     for p in np.argsort(-predicted.scores, kind="stable"):
         candidates = [

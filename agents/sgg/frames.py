@@ -17,13 +17,17 @@ from PIL import Image
 from pycocotools import mask as mask_utils
 
 from vsgm_bench.agents.perception.classes import check_class_names
+from vsgm_bench.envs.camera import depth_to_metres
 from vsgm_bench.envs.catalog import STATE_FLAGS
 
 FRAME_SET_VERSION = 1
-"""The ``meta.json`` version this reader understands."""
+"""``meta.json``'s ``version``: the format ``vsgm-bench sgg data`` writes and this reader reads."""
 
-DEPTH_UNIT_M = 1e-3
-"""Metres per unit of the depth PNGs (whole millimetres; 0 = no reading)."""
+META_NAME = "meta.json"
+FRAMES_NAME = "frames.jsonl"
+COCO_NAME = "coco.json"
+RGB_DIR = "rgb"
+DEPTH_DIR = "depth"
 
 BACKGROUND = 0
 """Label of pixels that belong to no catalog object (floor, wall, robot, nothing)."""
@@ -67,6 +71,14 @@ class Frame:
     floor_plan: str | int | None
 
 
+def encode_masks(masks: np.ndarray) -> list[dict]:
+    """COCO RLEs (``counts`` an ASCII str, JSON-ready) of (N, H, W) masks; ``decode_masks``'s inverse."""
+    if not len(masks):
+        return []
+    rles = mask_utils.encode(np.asfortranarray(np.moveaxis(masks.astype(np.uint8), 0, -1)))
+    return [{"size": [int(v) for v in rle["size"]], "counts": rle["counts"].decode("ascii")} for rle in rles]
+
+
 def decode_masks(annotations: list[dict], shape: tuple[int, int]) -> np.ndarray:
     """(N, H, W) bool masks of COCO annotations with RLE ``segmentation``s."""
     if not annotations:
@@ -102,7 +114,7 @@ class FrameSet:
 
     def __init__(self, directory: Path):
         self.directory = Path(directory)
-        meta_file, lines_file = self.directory / "meta.json", self.directory / "frames.jsonl"
+        meta_file, lines_file = self.directory / META_NAME, self.directory / FRAMES_NAME
         for file in (meta_file, lines_file):
             if not file.is_file():
                 raise FileNotFoundError(f"{file} is missing: make a frame set with `vsgm-bench sgg data`")
@@ -137,7 +149,7 @@ class FrameSet:
         record = self.records[k]
         annotations = record["annotations"]
         rgb = np.asarray(Image.open(self.directory / record["rgb"]).convert("RGB"))
-        depth = np.asarray(Image.open(self.directory / record["depth"]), dtype=np.float32) * DEPTH_UNIT_M
+        depth = depth_to_metres(np.asarray(Image.open(self.directory / record["depth"])))
         states = np.array([a["state"] for a in annotations], dtype=np.float32).reshape(-1, len(STATE_FLAGS))
         return Frame(
             index=int(record["index"]),
