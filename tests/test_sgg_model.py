@@ -19,7 +19,8 @@ from vsgm_bench.agents.perception.classes import class_vocabulary
 from vsgm_bench.agents.perception.instances import Instances
 from vsgm_bench.agents.sgg import SGGConfig, evaluate_sgg, load_sgg, train_sgg
 from vsgm_bench.agents.sgg.frames import FrameSet
-from vsgm_bench.agents.sgg.model import DenseMaps, group_instances
+from vsgm_bench.agents.sgg.model import DenseMaps, group_instances, read_checkpoint
+from vsgm_bench.cli import app
 from vsgm_bench.envs.catalog import STATE_FLAGS
 
 SIDE = 64
@@ -163,6 +164,21 @@ def test_training_resumes_where_it_stopped(frame_set, tmp_path):
         torch.testing.assert_close(a[key], b[key], rtol=1e-5, atol=1e-6)
     with pytest.raises(ValueError, match="another configuration or seed"):
         train_sgg(frame_set, tmp_path / "split.pt", config, seed=6, progress=False)
+
+
+def test_sgg_train_command_takes_the_decoder_sizes_and_refuses_other_ones_on_resume(frame_set, tmp_path):
+    from typer.testing import CliRunner
+
+    out = tmp_path / "small.pt"
+    sizes = ["--width", "8", "--stem", "4", "--fused", "8", "--batch", "2", "--threads", "1"]
+    args = ["sgg", "train", "--frames", str(frame_set), "--out", str(out), "--steps", "2", *sizes]
+    result = CliRunner().invoke(app, args)
+    assert result.exit_code == 0, result.output
+    saved = read_checkpoint(out)
+    assert (saved["config"]["width"], saved["config"]["stem"], saved["config"]["fused"]) == (8, 4, 8)
+    assert saved["config"]["batch"] == 2 and saved["step"] == 2
+    other = CliRunner().invoke(app, [*args[: -len(sizes)], "--width", "16"])
+    assert other.exit_code != 0 and "another configuration" in other.output
 
 
 def test_perfect_prediction_scores_ap_one(frame_set, tmp_path):

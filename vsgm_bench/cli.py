@@ -1150,15 +1150,25 @@ def sgg_train(
     steps: int = typer.Option(2000, min=1, help="Optimizer steps of the whole run (the schedule spans them)."),
     minutes: float | None = typer.Option(None, min=0, help="Stop this call after so many minutes; rerun to go on."),
     seed: int = typer.Option(0),
+    width: int | None = typer.Option(None, min=1, help="Channels of the decoder's FPN path [default: SGGConfig's]."),
+    stem: int | None = typer.Option(None, min=1, help="Channels of the RGB stem at stride 4 [default: SGGConfig's]."),
+    fused: int | None = typer.Option(None, min=1, help="Channels of the stride-4 fuse [default: SGGConfig's]."),
+    batch: int | None = typer.Option(None, min=1, help="Frames per optimizer step [default: SGGConfig's]."),
+    threads: int = typer.Option(1, min=1, help="torch and ONNX Runtime threads (training renders nothing)."),
 ) -> None:
     """Trains the SGG's decoder on a frame set (docs/SGG.md); seeded, resumable (checkpoints every
     100 steps; a rerun with the same settings continues)."""
+    import torch
+
     from vsgm_bench.agents.sgg import SGGConfig, train_sgg
     from vsgm_bench.runtime import configure_threads
 
     configure_threads()
+    torch.set_num_threads(threads)
+    sizes = {"width": width, "stem": stem, "fused": fused, "batch": batch}
+    config = SGGConfig(candidate=candidate, steps=steps, **{k: v for k, v in sizes.items() if v is not None})
     try:
-        result = train_sgg(frames, out, SGGConfig(candidate=candidate, steps=steps), seed=seed, minutes=minutes)
+        result = train_sgg(frames, out, config, seed=seed, minutes=minutes)
     except (FileNotFoundError, ValueError) as err:
         fail(str(err))
     state = "finished" if result.finished else "stopped (rerun to continue)"
