@@ -8,6 +8,7 @@ import math
 import pytest
 from typer.testing import CliRunner
 
+from vsgm_bench.agents.base import Track
 from vsgm_bench.bench import (
     THROUGHPUT_RUNS,
     THROUGHPUT_WORKERS,
@@ -31,11 +32,25 @@ def test_bench_agent_times_act_on_an_episode():
     assert f"| random act() | {act['median_ms']:.3f} ms" in "\n".join(_agent_lines(report))
 
 
+def test_bench_agent_runs_in_the_rgbd_track_and_the_table_names_it():
+    report = bench_agent("random", episodes=1, width=64, height=64, track=Track.RGBD)
+    assert report["track"] == "rgbd" and report["perception"] is None and "sgg" not in report
+    lines = _agent_lines(report)
+    assert lines[1].startswith("| agent (random, rgbd track, 1 episode) |")
+    with_sgg = report | {"perception": "sgg", "sgg": {"median_ms": 21.5, "p95_ms": 30.25, "n": 7}}
+    lines = _agent_lines(with_sgg)
+    assert lines[1].startswith("| agent (random, rgbd track, sgg perception, 1 episode) |")
+    assert lines[-1] == "| SGG predict() | 21.500 ms | 30.250 ms | 7 |"
+
+
 @pytest.mark.parametrize(
     "args, message",
     [
         (["bench", "--agent", "oracle"], "unknown agent 'oracle'; registered agents:"),
         (["bench", "--agent", "vsgm", "--checkpoint", "/nonexistent.pt"], "checkpoint /nonexistent.pt does not exist"),
+        (["bench", "--agent", "expert", "--track", "rgbd"], "runs in the oracle track only"),
+        (["bench", "--agent", "random", "--track", "depth"], "unknown track 'depth'"),
+        (["bench", "--track", "rgbd"], "--track and --perception are options of --agent"),
     ],
 )
 def test_bench_rejects_a_bad_agent_in_one_line(args, message):

@@ -5,7 +5,8 @@ segmentation): step time of navigation and of interaction actions (median and p9
 a new floor plan (a scene rebuild) and for a new episode on the same plan, and ManiSkill's own
 ``PickCube-v1`` stepped with the same camera resolution in the same process, so that the ratios
 compare like with like on a shared, noisy machine. ``--agent`` adds an agent's ``act()`` time on
-real episode observations; ``--throughput`` adds items per minute, with one and two workers, of
+real episode observations in a track (``--track``; with the ``sgg`` perception, the SGG's own
+``predict`` time too); ``--throughput`` adds items per minute, with one and two workers, of
 the expert's and VSGM's evaluation, demo recording and episode generation, with each one's
 2-worker speed-up. Numbers are written down, never asserted.
 """
@@ -18,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vsgm_bench.agents.base import AgentDebug, AgentTask
+from vsgm_bench.agents.base import AgentDebug, AgentTask, Track, check_track
 from vsgm_bench.envs.actions import Action
 
 NAVIGATION = (Action.MoveAhead, Action.RotateLeft, Action.RotateRight, Action.LookUp, Action.LookDown)
@@ -181,17 +182,21 @@ def run_benchmark(floor_plans: list[int], steps: int, width: int, height: int, s
 
 class _TimedAgent:
     """Forwards to an agent and records the seconds each ``act()`` takes, so that the evaluation
-    loop itself (``evaluate_episode``) drives the agent exactly as a benchmark run does."""
+    loop itself (``evaluate_episode``) drives the agent exactly as a benchmark run does; with
+    ``frames``, it also keeps every observation's RGB and depth (to time the SGG on them)."""
 
-    def __init__(self, agent, samples: list[float]):
+    def __init__(self, agent, samples: list[float], frames: list[tuple[np.ndarray, np.ndarray]] | None = None):
         self.agent = agent
         self.requirements = agent.requirements
         self.samples = samples
+        self.frames = frames
 
     def reset(self, task: AgentTask) -> None:
         self.agent.reset(task)
 
     def act(self, obs: dict) -> dict:
+        if self.frames is not None:
+            self.frames.append((obs["rgb"], obs["depth"]))
         begin = time.perf_counter()
         action = self.agent.act(obs)
         self.samples.append(time.perf_counter() - begin)
@@ -201,46 +206,77 @@ class _TimedAgent:
         return self.agent.debug_state()
 
 
+def _time_predictor(frames: list[tuple[np.ndarray, np.ndarray]]) -> dict[str, float]:
+    """``_stats`` of the shipped SGG's ``predict`` on each (rgb, depth) frame."""
+    from vsgm_bench.agents.perception.sgg import load_shipped_predictor
+
+    predictor = load_shipped_predictor()
+    samples = []
+    for rgb, depth in frames:
+        begin = time.perf_counter()
+        predictor.predict(rgb, depth)
+        samples.append(time.perf_counter() - begin)
+    return _stats(samples)
+
+
 def bench_agent(
-    agent: str, checkpoint: str | None = None, episodes: int = 1, width: int = 300, height: int = 300, progress=None
+    agent: str,
+    checkpoint: str | None = None,
+    episodes: int = 1,
+    width: int = 300,
+    height: int = 300,
+    progress=None,
+    track: Track = Track.ORACLE,
+    perception: str | None = None,
 ) -> dict:
     """Times ``agent.act(obs)`` on real observations: the agent runs the first ``episodes``
-    valid_seen pick_and_place_simple episodes through ``evaluate_episode``; the Stop is timed too.
-    A fresh agent per episode, as the runner makes them.
+    valid_seen pick_and_place_simple episodes through ``evaluate_episode`` in ``track`` (its env's
+    ``obs_mode``); the Stop is timed too. A fresh agent per episode, as the runner makes them. With
+    the ``sgg`` perception, the SGG's ``predict`` is also timed alone on every observation seen.
 
     Raises:
-        ValueError: unknown agent or unusable checkpoint (from ``make_agent``).
+        ValueError: unknown agent, unusable checkpoint or perception (from ``make_agent``), or an
+            agent that needs what the track lacks (``check_track``).
     """
     import gymnasium as gym
     import torch
 
     import vsgm_bench  # noqa: F401
     from vsgm_bench.agents import make_agent
+    from vsgm_bench.agents.perception import SGGPerception
     from vsgm_bench.evaluation import evaluate_episode
     from vsgm_bench.runner import select_jobs
     from vsgm_bench.tasks.episodes import MIXED_ENV_ID
 
-    kwargs = {"checkpoint": checkpoint} if checkpoint else {}
+    kwargs = ({"checkpoint": checkpoint} if checkpoint else {}) | ({"perception": perception} if perception else {})
     jobs = select_jobs(["pick_and_place_simple"], "valid_seen", episodes, agent, checkpoint, False, annotations=1)
-    env = gym.make(MIXED_ENV_ID, split=jobs[0].split, width=width, height=height).unwrapped
+    env = gym.make(MIXED_ENV_ID, split=jobs[0].split, width=width, height=height, obs_mode=track.obs_mode).unwrapped
     samples: list[float] = []
+    frames = [] if perception == SGGPerception.name else None
     results = []
     try:
         for job in jobs:
-            results.append(evaluate_episode(env, _TimedAgent(make_agent(agent, **kwargs), samples), job.episode_index))
+            made = make_agent(agent, **kwargs)
+            check_track(agent, made.requirements, track)
+            results.append(evaluate_episode(env, _TimedAgent(made, samples, frames), job.episode_index))
             if progress is not None:
                 progress()
     finally:
         env.close()
-    return {
+    report = {
         "agent": agent,
         "checkpoint": checkpoint,
+        "track": track.value,
+        "perception": perception,
         "episodes": len(results),
         "resolution": [width, height],
         "torch_threads": torch.get_num_threads(),
         "act": _stats(samples),
         "success_rate": sum(r.success for r in results) / len(results),
     }
+    if frames is not None:
+        report["sgg"] = _time_predictor(frames)
+    return report
 
 
 def _per_minute(count: int, seconds: float) -> float:
@@ -364,13 +400,17 @@ def speedups(runs: list[ThroughputRun]) -> dict[str, float]:
 
 
 def _agent_lines(bench: dict) -> list[str]:
-    s = bench["act"]
     episodes = f"{bench['episodes']} episode{'s' * (bench['episodes'] != 1)}"
+    track = bench.get("track", Track.ORACLE)
+    perception = f", {bench['perception']} perception" if bench.get("perception") else ""
+    rows = [(f"{bench['agent']} act()", bench["act"])]
+    if "sgg" in bench:
+        rows.append(("SGG predict()", bench["sgg"]))
     return [
         "",
-        f"| agent act() ({bench['agent']}, {episodes}) | median | p95 | n |",
+        f"| agent ({bench['agent']}, {track} track{perception}, {episodes}) | median | p95 | n |",
         "|---|---|---|---|",
-        f"| {bench['agent']} act() | {s['median_ms']:.3f} ms | {s['p95_ms']:.3f} ms | {s['n']} |",
+        *(f"| {label} | {s['median_ms']:.3f} ms | {s['p95_ms']:.3f} ms | {s['n']} |" for label, s in rows),
     ]
 
 

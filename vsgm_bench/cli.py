@@ -16,7 +16,7 @@ import typer
 from typer.core import TyperGroup
 
 if TYPE_CHECKING:
-    from vsgm_bench.agents.base import ActionLevel
+    from vsgm_bench.agents.base import ActionLevel, Track
     from vsgm_bench.metrics import Accounting
     from vsgm_bench.runner import RunSettings
 
@@ -113,6 +113,26 @@ def _check_agent(agent: str, checkpoint: Path | None, track: str | None = None, 
             check_track(agent, requirements, Track(track), hint)
         except ValueError as err:
             fail(str(err))
+
+
+def _track_and_perception(
+    agent: str, checkpoint: Path | None, track: str, perception: str | None
+) -> tuple[Track, str | None]:
+    """The ``--track`` and the learned agents' ``--perception`` (``sgg`` by default in the rgbd
+    track), with ``_check_agent`` passed: a one-line error before any episode otherwise."""
+    from vsgm_bench.agents.base import LEARNED_AGENTS, Track
+    from vsgm_bench.agents.perception import SGGPerception
+
+    try:
+        chosen = Track(track.lower())
+    except ValueError:
+        fail(f"unknown track {track!r}; choose from {', '.join(Track)}")
+    if perception is not None and agent not in LEARNED_AGENTS:
+        fail(f"--perception is an option of the learned agents ({', '.join(LEARNED_AGENTS)})")
+    if agent in LEARNED_AGENTS and perception is None and chosen == Track.RGBD:
+        perception = SGGPerception.name
+    _check_agent(agent, checkpoint, chosen, perception)
+    return chosen, perception
 
 
 def _writable_dir(path: Path) -> Path:
@@ -228,6 +248,12 @@ def bench(
     agent: str | None = typer.Option(None, help="Also time this registered agent's act() on real episodes."),
     checkpoint: Path | None = typer.Option(None, help="With --agent: its checkpoint (learned agents)."),
     episodes: int = typer.Option(1, min=1, help="With --agent: valid_seen pick_and_place_simple episodes to run."),
+    track: str = typer.Option(
+        "oracle", "--track", metavar="oracle|rgbd|rgb", help="With --agent: the track it runs in (as `run --track`)."
+    ),
+    perception: str | None = typer.Option(
+        None, "--perception", help="With a learned --agent: its perception source (as `run --perception`)."
+    ),
     throughput: bool = typer.Option(
         False,
         "--throughput",
@@ -263,7 +289,9 @@ def bench(
         except ValueError as err:
             fail(str(err))
     if agent is not None:
-        _check_agent(agent, checkpoint)
+        chosen_track, perception = _track_and_perception(agent, checkpoint, track, perception)
+    elif track != "oracle" or perception is not None:
+        fail("--track and --perception are options of --agent")
     if out is not None:
         _writable_dir(out.parent)
     configure_threads()
@@ -271,7 +299,14 @@ def bench(
     if agent is not None:
         with tqdm(total=episodes, desc=f"{agent} act()", unit="episode") as bar:
             report["agent"] = bench_agent(
-                agent, str(checkpoint) if checkpoint else None, episodes, width, height, progress=bar.update
+                agent,
+                str(checkpoint) if checkpoint else None,
+                episodes,
+                width,
+                height,
+                progress=bar.update,
+                track=chosen_track,
+                perception=perception,
             )
     if throughput:
         given = {
@@ -553,20 +588,12 @@ def run(
 ) -> None:
     """Evaluates an agent on a split's fixed episodes; writes results.json and episodes.csv. Resumes
     the interrupted run of the same command in --out, skipping the episodes already done."""
-    from vsgm_bench.agents.base import LEARNED_AGENTS, ActionLevel, Track
+    from vsgm_bench.agents.base import ActionLevel, Track
     from vsgm_bench.runner import RayAddressError, RunFolderError, RunSettings, check_ray_address, run_folder_lock
     from vsgm_bench.runtime import configure_threads
 
     _check_split(split)
-    try:
-        chosen_track = Track(track.lower())
-    except ValueError:
-        fail(f"unknown track {track!r}; choose from {', '.join(Track)}")
-    if perception is not None and agent not in LEARNED_AGENTS:
-        fail(f"--perception is an option of the learned agents ({', '.join(LEARNED_AGENTS)})")
-    if agent in LEARNED_AGENTS and perception is None and chosen_track == Track.RGBD:
-        perception = "sgg"
-    _check_agent(agent, checkpoint, chosen_track, perception)
+    chosen_track, perception = _track_and_perception(agent, checkpoint, track, perception)
     chosen_accounting = _accounting(accounting)
     chosen_level = _level(level, agent, split, subset, subgoals, chosen_accounting, resolution)
     if chosen_level != ActionLevel.LOW and chosen_track != Track.ORACLE:
