@@ -43,7 +43,7 @@ from vsgm_bench.envs.household import MIN_VISIBLE_PIXELS, PRIVILEGED_CHANNELS
 from vsgm_bench.evaluation import evaluate_episode
 from vsgm_bench.replay import EpisodeRecorder
 from vsgm_bench.results import results_markdown, summarise
-from vsgm_bench.runner import run_jobs, select_jobs
+from vsgm_bench.runner import run_jobs, run_label, select_jobs
 
 runner = CliRunner()
 
@@ -316,3 +316,15 @@ def test_results_tables_and_resume_name_the_track(tmp_path):
     summary = summarise(tmp_path / "runs", resamples=100)
     assert summary["random"]["valid_seen"]["track"] == "rgbd"
     assert "| random (rgbd track) |" in results_markdown(summary)
+
+
+def test_merged_reports_name_the_track_and_the_perception_source():
+    base = {"agent": "vsgm", "split": "valid_seen", "level": "low", "track": "oracle", "agent_options": {}}
+    assert run_label(base) == "vsgm (valid_seen)"
+    assert run_label(base | {"agent_options": {"perception": "oracle"}}) == "vsgm (valid_seen)"
+    sgg = base | {"track": "rgbd", "agent_options": {"perception": "sgg"}}
+    assert run_label(sgg) == "vsgm (valid_seen, rgbd track, sgg perception)"
+    assert run_label(base | {"agent_options": {"perception": "sgg"}}) == "vsgm (valid_seen, sgg perception)"
+    skill = {"agent": "skill-bc", "split": "valid_unseen", "level": "skill", "subset": None, "accounting": "alfred"}
+    assert run_label(skill) == "skill-bc (valid_unseen, skill, listed, ALFRED accounting)"
+    assert run_label({"agent": "expert", "split": "valid_seen"}) == "expert (valid_seen)", "a run of before the tracks"

@@ -680,7 +680,6 @@ def report(
     import json
 
     from vsgm_bench.files import write_text
-    from vsgm_bench.metrics import Accounting
     from vsgm_bench.runner import (
         RESULTS_NAME,
         is_skill_report,
@@ -688,6 +687,7 @@ def report(
         merge_skill_reports,
         plot_reports,
         plot_skill_reports,
+        run_label,
     )
 
     reports, labels = [], []
@@ -701,10 +701,7 @@ def report(
         except (json.JSONDecodeError, KeyError):
             fail(f"{file} is not a vsgm-bench results.json")
         reports.append(data)
-        config = data["config"]
-        alfred = config.get("accounting") == Accounting.ALFRED
-        detail = f", {config['level']}, {config.get('subset') or 'listed'}" if is_skill_report(data) else ""
-        labels.append(f"{config['agent']} ({config['split']}{detail}{', ALFRED accounting' if alfred else ''})")
+        labels.append(run_label(data["config"]))
     skill = {is_skill_report(r) for r in reports}
     if len(skill) > 1:
         fail("these runs mix the low level with the skill or text level; report each level on its own")

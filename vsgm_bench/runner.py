@@ -872,6 +872,24 @@ def plot_skill_reports(reports: list[dict], labels: list[str], out: Path) -> Pat
     return out
 
 
+def run_label(config: dict[str, Any]) -> str:
+    """A run's row name in merged reports (``vsgm-bench report``), from results.json's ``config``:
+    agent and split, then the level and subset (skill and text levels) or the track and a learned
+    agent's perception source when they are not the oracle's, and ALFRED's accounting."""
+    details = [config["split"]]
+    if is_skill_level(config):
+        details += [config["level"], config.get("subset") or "listed"]
+    else:
+        perception = config.get("agent_options", {}).get("perception")
+        if config.get("track", Track.ORACLE) != Track.ORACLE:
+            details.append(f"{config['track']} track")
+        if perception not in (None, "oracle"):
+            details.append(f"{perception} perception")
+    if config.get("accounting") == Accounting.ALFRED:
+        details.append("ALFRED accounting")
+    return f"{config['agent']} ({', '.join(details)})"
+
+
 def merge_reports(reports: list[dict], labels: list[str]) -> str:
     """One markdown table of several runs: a row per run, SR (GC) and PLW per task type."""
     kinds = sorted({k for r in reports for k in r["aggregates"] if k != "all"}) + ["all"]
