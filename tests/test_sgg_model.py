@@ -14,6 +14,7 @@ import pytest
 import torch
 from PIL import Image
 from pycocotools import mask as mask_utils
+from typer.testing import CliRunner
 
 from vsgm_bench.agents.perception.classes import class_vocabulary
 from vsgm_bench.agents.perception.instances import Instances
@@ -148,6 +149,24 @@ def test_prediction_is_valid_instances_and_reloads(trained, frame_set):
     np.testing.assert_array_equal(again.masks, instances.masks)
 
 
+def test_an_exported_sgg_predicts_the_same_and_cannot_be_resumed(trained, frame_set, tmp_path):
+    out, _ = trained
+    shipped = tmp_path / "assets" / "sgg.pt"
+    result = CliRunner().invoke(app, ["sgg", "export", str(out), "--out", str(shipped)])
+    assert result.exit_code == 0 and f"wrote {shipped}" in result.output, result.output
+    payload = read_checkpoint(shipped)
+    assert "optimizer" not in payload and "rng" not in payload and payload["source"] == str(out)
+    assert shipped.stat().st_size < out.stat().st_size
+    rgb = FrameSet(frame_set).frame(1).rgb
+    mine, theirs = load_sgg(out).predict(rgb), load_sgg(shipped).predict(rgb)
+    np.testing.assert_array_equal(mine.masks, theirs.masks)
+    np.testing.assert_array_equal(mine.scores, theirs.scores)
+    with pytest.raises(ValueError, match="holds no optimizer state"):
+        train_sgg(frame_set, shipped, TINY, seed=0, progress=False)
+    missing = CliRunner().invoke(app, ["sgg", "export", str(tmp_path / "none.pt"), "--out", str(shipped)])
+    assert missing.exit_code == 2 and "vsgm-bench sgg train" in missing.output
+
+
 def test_training_resumes_where_it_stopped(frame_set, tmp_path):
     config = SGGConfig(
         candidate="centre", steps=6, batch=2, points=256, warmup=2, flip=True, jitter=0.2, checkpoint_every=3
@@ -167,8 +186,6 @@ def test_training_resumes_where_it_stopped(frame_set, tmp_path):
 
 
 def test_sgg_train_command_takes_the_decoder_sizes_and_refuses_other_ones_on_resume(frame_set, tmp_path):
-    from typer.testing import CliRunner
-
     out = tmp_path / "small.pt"
     sizes = ["--width", "8", "--stem", "4", "--fused", "8", "--batch", "2", "--threads", "1"]
     args = ["sgg", "train", "--frames", str(frame_set), "--out", str(out), "--steps", "2", *sizes]

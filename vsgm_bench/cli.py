@@ -1203,6 +1203,25 @@ def sgg_train(
     )
 
 
+@sgg_app.command("export")
+def sgg_export(
+    checkpoint: Path = typer.Argument(..., help="A trained SGG checkpoint (`vsgm-bench sgg train --out`)."),
+    out: Path | None = typer.Option(
+        None, help="Output file (default: the package's assets/sgg/sgg.pt, the one the sgg perception loads)."
+    ),
+) -> None:
+    """Slims a trained SGG checkpoint for shipping: no optimizer or random-stream state."""
+    from vsgm_bench.agents.sgg import default_sgg_path, export_sgg
+
+    target = out or default_sgg_path()
+    _writable_dir(target.parent)
+    try:
+        export_sgg(checkpoint, target)
+    except (FileNotFoundError, ValueError) as err:
+        fail(str(err))
+    typer.echo(f"wrote {target} ({target.stat().st_size / 1e6:.1f} MB)")
+
+
 @sgg_app.command("eval")
 def sgg_eval(
     model: Path = typer.Option(..., help="An SGG checkpoint (`vsgm-bench sgg train`)."),

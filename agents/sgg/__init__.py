@@ -15,7 +15,14 @@ from pathlib import Path
 from vsgm_bench.agents.perception.instances import InstancePredictor
 from vsgm_bench.agents.sgg.evaluate import SGGEvaluation, evaluate_sgg
 from vsgm_bench.agents.sgg.frames import FrameSet
-from vsgm_bench.agents.sgg.model import CANDIDATES, SGGConfig, SGGModel, model_from_checkpoint, read_checkpoint
+from vsgm_bench.agents.sgg.model import (
+    CANDIDATES,
+    SGGConfig,
+    SGGModel,
+    export_sgg,
+    model_from_checkpoint,
+    read_checkpoint,
+)
 from vsgm_bench.agents.sgg.train import TrainResult, train_sgg
 from vsgm_bench.envs.catalog import assets_dir
 
@@ -49,6 +56,7 @@ __all__ = [
     "TrainResult",
     "default_sgg_path",
     "evaluate_sgg",
+    "export_sgg",
     "load_sgg",
     "train_sgg",
 ]

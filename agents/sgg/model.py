@@ -37,6 +37,7 @@ from vsgm_bench.agents.sgg.frames import BACKGROUND, check_vocabulary
 from vsgm_bench.agents.sgg.pyramid import PYRAMID_CHANNELS, Pyramid, normalise, padded_side
 from vsgm_bench.envs.catalog import STATE_FLAGS
 from vsgm_bench.envs.household import MIN_VISIBLE_PIXELS
+from vsgm_bench.files import atomic_path
 
 CANDIDATES = ("dense", "centre")
 """The SGG designs: ``dense`` (per-class connected components), ``centre`` (+ Panoptic-DeepLab's
@@ -340,6 +341,25 @@ def read_checkpoint(path: Path) -> dict[str, Any]:
         raise ValueError(f"{path} is not an SGG checkpoint (format {SGG_CHECKPOINT_FORMAT!r})")
     check_vocabulary(payload["classes"], payload["state_flags"], f"SGG checkpoint {path}")
     return payload
+
+
+TRAINING_ONLY_KEYS = ("optimizer", "rng")
+"""Checkpoint entries only a resumed training run reads; ``export_sgg`` leaves them out."""
+
+
+def export_sgg(source: Path, target: Path) -> Path:
+    """Writes what prediction needs of the SGG checkpoint ``source`` to ``target``: the config,
+    decoder weights, class list, state flags, seed, steps, losses and versions, without the
+    training-only state (``TRAINING_ONLY_KEYS``), so the file can ship in the package and cannot be
+    resumed by mistake. ``read_checkpoint``'s errors for a bad ``source``."""
+    payload = read_checkpoint(source)
+    shipped = {key: value for key, value in payload.items() if key not in TRAINING_ONLY_KEYS}
+    shipped["source"] = str(source)
+    target = Path(target)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(target) as tmp:
+        torch.save(shipped, tmp)
+    return target
 
 
 def model_from_checkpoint(payload: dict[str, Any]) -> SGGModel:
