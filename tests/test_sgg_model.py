@@ -204,6 +204,9 @@ def test_perfect_prediction_scores_ap_one(frame_set, tmp_path):
     assert perfect.ap == pytest.approx(1.0) and perfect.ap50 == pytest.approx(1.0)
     assert perfect.ap_ge100 == pytest.approx(1.0) and perfect.mean_iou == pytest.approx(1.0)
     assert perfect.matched == perfect.instances and all(v == 1.0 for v in perfect.state_accuracy.values())
+    flags = np.concatenate([frames.frame(k).states for k in range(len(frames))]) > 0.5
+    share = flags.mean(0)  # the majority baseline over all objects (every one is matched here)
+    assert perfect.state_majority == pytest.approx(dict(zip(STATE_FLAGS, np.maximum(share, 1 - share))))
     assert (tmp_path / "eval" / "predictions.png").stat().st_size > 0
     assert json.loads((tmp_path / "eval" / "metrics.json").read_text())["ap"] == pytest.approx(1.0)
     missing = evaluate_sgg(_Oracle(frames, drop_every=2), frame_set, progress=False)

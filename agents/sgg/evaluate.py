@@ -69,6 +69,10 @@ class SGGEvaluation:
     """Mean of ``class_iou``."""
     state_accuracy: dict[str, float]
     """Accuracy per state flag over matched instances."""
+    state_majority: dict[str, float]
+    """Per state flag, the accuracy of always answering its more common ground-truth value over the
+    same matched instances: the baseline ``state_accuracy`` is to be read against (most flags are
+    rarely set, so a model that never sets them scores near 1.0)."""
     matched: int
     """Predictions matched to a ground-truth object (the state accuracy's sample)."""
     ms_per_frame: float
@@ -203,7 +207,7 @@ def evaluate_sgg(
     coco = coco_segm(truths, predictions, frames.shape)
     labels = len(class_vocabulary()) + 1
     confusion = np.zeros((labels, labels), dtype=np.int64)
-    correct, matched = np.zeros(len(STATE_FLAGS)), 0
+    correct, positives, matched = np.zeros(len(STATE_FLAGS)), np.zeros(len(STATE_FLAGS)), 0
     for truth, predicted in zip(truths, predictions):
         truth_map, predicted_map = (
             _paint(
@@ -217,6 +221,7 @@ def evaluate_sgg(
         )
         for p, g in _match(truth, predicted):
             correct += (predicted.states[p] > 0.5) == (truth.states[g] > 0.5)
+            positives += truth.states[g] > 0.5
             matched += 1
     inter = np.diag(confusion)
     union = confusion.sum(0) + confusion.sum(1) - inter
@@ -236,6 +241,10 @@ def evaluate_sgg(
         mean_iou=float(np.mean(list(class_iou.values()))) if class_iou else float("nan"),
         state_accuracy={
             flag: float(correct[i] / matched) if matched else float("nan") for i, flag in enumerate(STATE_FLAGS)
+        },
+        state_majority={
+            flag: float(max(positives[i], matched - positives[i]) / matched) if matched else float("nan")
+            for i, flag in enumerate(STATE_FLAGS)
         },
         matched=matched,
         ms_per_frame=1e3 * float(np.median(times)),
