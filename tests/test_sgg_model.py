@@ -21,6 +21,7 @@ from vsgm_bench.agents.perception.instances import Instances
 from vsgm_bench.agents.sgg import SGGConfig, evaluate_sgg, load_sgg, train_sgg
 from vsgm_bench.agents.sgg.frames import FrameSet
 from vsgm_bench.agents.sgg.model import DenseMaps, group_instances, read_checkpoint
+from vsgm_bench.agents.sgg.pyramid import normalise, padded_side
 from vsgm_bench.cli import app
 from vsgm_bench.envs.catalog import STATE_FLAGS
 
@@ -147,6 +148,18 @@ def test_prediction_is_valid_instances_and_reloads(trained, frame_set):
     assert set(instances.classes) & set(frame.classes)
     again = load_sgg(out).predict(frame.rgb)
     np.testing.assert_array_equal(again.masks, instances.masks)
+
+
+def test_the_decoder_in_onnx_runtime_gives_the_torch_decoders_maps(trained, frame_set):
+    model = load_sgg(trained[0])
+    rgbs = np.stack([FrameSet(frame_set).frame(k).rgb for k in range(2)])
+    side = padded_side(SIDE, SIDE)
+    image = normalise(rgbs, side)
+    levels = model.pyramid(side).features(image)
+    with torch.inference_mode():
+        expected = model.decoder.heads(image, *levels).numpy()
+    feed = dict(zip(("image", "c3", "c4", "c5"), (t.numpy() for t in (image, *levels))))
+    np.testing.assert_allclose(model.heads(side).run(None, feed)[0], expected, atol=1e-4)
 
 
 def test_an_exported_sgg_predicts_the_same_and_cannot_be_resumed(trained, frame_set, tmp_path):

@@ -94,17 +94,23 @@ def export_backbone(path: Path, input_size: int) -> Path:
     return path
 
 
-def onnx_session(path: Path, export: Callable[[], Path]):
-    """An ONNX Runtime session (CPU, torch's intra-op thread count, one inter-op thread) of the
-    model at ``path``; ``export()`` writes it first when the file is missing or unreadable."""
+def onnx_session_of(model: str | bytes):
+    """An ONNX Runtime session (CPU, torch's intra-op thread count, one inter-op thread) of a model
+    file's path or of a serialised model."""
     import onnxruntime
 
     options = onnxruntime.SessionOptions()
     options.intra_op_num_threads = torch.get_num_threads()
     options.inter_op_num_threads = 1
+    return onnxruntime.InferenceSession(model, options, providers=["CPUExecutionProvider"])
+
+
+def onnx_session(path: Path, export: Callable[[], Path]):
+    """``onnx_session_of`` the model at ``path``; ``export()`` writes it first when the file is
+    missing or unreadable."""
 
     def load():
-        return onnxruntime.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+        return onnx_session_of(str(path))
 
     if path.is_file():
         try:

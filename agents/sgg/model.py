@@ -20,6 +20,8 @@ probabilities. feat^V is not the SGG's job: perception pools the policy's backbo
 
 from __future__ import annotations
 
+import io
+import warnings
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -30,11 +32,12 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from vsgm_bench.agents.perception.backbone import onnx_session_of
 from vsgm_bench.agents.perception.classes import class_vocabulary
 from vsgm_bench.agents.perception.instances import Instances
 from vsgm_bench.agents.perception.sgg import SGG_TRAIN_COMMAND
 from vsgm_bench.agents.sgg.frames import BACKGROUND, check_vocabulary
-from vsgm_bench.agents.sgg.pyramid import PYRAMID_CHANNELS, Pyramid, normalise, padded_side
+from vsgm_bench.agents.sgg.pyramid import PYRAMID_CHANNELS, PYRAMID_STRIDES, Pyramid, normalise, padded_side
 from vsgm_bench.envs.catalog import STATE_FLAGS
 from vsgm_bench.envs.household import MIN_VISIBLE_PIXELS
 from vsgm_bench.files import atomic_path
@@ -167,13 +170,20 @@ class Decoder(nn.Module):
             self.head.weight[num_labels() + len(STATE_FLAGS) :].zero_()
             self.head.bias[num_labels() + len(STATE_FLAGS) :].zero_()
 
-    def forward(self, image: torch.Tensor, c3: torch.Tensor, c4: torch.Tensor, c5: torch.Tensor) -> HeadOutput:
+    def heads(self, image: torch.Tensor, c3: torch.Tensor, c4: torch.Tensor, c5: torch.Tensor) -> torch.Tensor:
+        """The 1x1 heads' stacked stride-4 output (what ``split`` divides; what the ONNX export traces)."""
         p = self.laterals[2](c5)
         p = self.laterals[1](c4) + F.interpolate(p, size=c4.shape[-2:], mode="nearest")
         p = self.laterals[0](c3) + F.interpolate(p, size=c3.shape[-2:], mode="nearest")
         s = self.stem(image)
         p = F.interpolate(self.smooth(p), size=s.shape[-2:], mode="bilinear", align_corners=False)
-        out = self.head(self.fuse(torch.cat([s, p], 1)))
+        return self.head(self.fuse(torch.cat([s, p], 1)))
+
+    def forward(self, image: torch.Tensor, c3: torch.Tensor, c4: torch.Tensor, c5: torch.Tensor) -> HeadOutput:
+        return self.split(self.heads(image, c3, c4, c5))
+
+    def split(self, out: torch.Tensor) -> HeadOutput:
+        """The heads' stacked output as its maps."""
         labels, flags = num_labels(), len(STATE_FLAGS)
         centre = out[:, labels + flags : labels + flags + 1] if self.candidate == "centre" else None
         offset = out[:, labels + flags + 1 :] if self.candidate == "centre" else None
@@ -213,9 +223,9 @@ def dense_maps(out: HeadOutput, shape: tuple[int, int], centre_threshold: float)
     states = _upsample(out.states[crop].sigmoid())[full]
     result = []
     for b, one in enumerate(logits):
-        winners = torch.unique(one.argmax(0))
+        winners = torch.unique(one.max(0).indices)  # max(0), not argmax(0): 7x faster over dim 0 here
         if len(winners) > 1:
-            labels = winners[_upsample(one[winners][None])[full][0].argmax(0)]
+            labels = winners[_upsample(one[winners][None])[full][0].max(0).indices]
         else:
             labels = winners.expand(height, width)
         centres = offsets = None
@@ -253,36 +263,76 @@ def _split_at_centres(component: np.ndarray, centres: np.ndarray, offsets: np.nd
 
 
 def group_instances(maps: DenseMaps, min_pixels: int) -> Instances:
-    """A frame's instances from its dense maps (see the module docstring)."""
-    masks, classes = [], []
+    """A frame's instances from its dense maps (see the module docstring), in class order and, per
+    class, in ``scipy.ndimage.label``'s component order."""
+    ids = np.zeros(maps.labels.shape, dtype=np.int64)
+    classes: list[int] = []
     for label in np.unique(maps.labels):
         if label == BACKGROUND:
             continue
         components, count = ndi.label(maps.labels == label)
+        if maps.centres is None:
+            inside = components > 0
+            ids[inside] = components[inside] + len(classes)
+            classes.extend([int(label) - 1] * count)
+            continue
         for k in range(1, count + 1):
-            component = components == k
-            parts = [component] if maps.centres is None else _split_at_centres(component, maps.centres, maps.offsets)
-            for part in parts:
-                if part.sum() >= min_pixels:
-                    masks.append(part)
-                    classes.append(label - 1)
-    if not masks:
+            for part in _split_at_centres(components == k, maps.centres, maps.offsets):
+                classes.append(int(label) - 1)
+                ids[part] = len(classes)
+    flat, size = ids.ravel(), len(classes) + 1
+    area = np.bincount(flat, minlength=size)[1:]
+    keep = np.flatnonzero(area >= min_pixels)
+    if not len(keep):
         return Instances.empty(maps.labels.shape)
-    stack = np.stack(masks)
-    area = stack.reshape(len(stack), -1).sum(1).astype(np.float32)
-    flat = stack.reshape(len(stack), -1).astype(np.float32)
-    scores = flat @ maps.confidence.ravel() / area
-    states = flat @ maps.states.reshape(len(STATE_FLAGS), -1).T / area[:, None]
+
+    def mean_in_instances(values: np.ndarray) -> np.ndarray:
+        return np.bincount(flat, weights=values.ravel(), minlength=size)[1:][keep] / area[keep]
+
+    scores = mean_in_instances(maps.confidence)
+    states = np.stack([mean_in_instances(flag) for flag in maps.states], 1)
     return Instances(
-        stack,
-        np.array(classes, dtype=np.int64),
+        ids[None] == (keep + 1)[:, None, None],
+        np.array(classes, dtype=np.int64)[keep],
         np.clip(scores, 0, 1).astype(np.float32),
         np.clip(states, 0, 1).astype(np.float32),
     )
 
 
+def export_decoder(decoder: Decoder, side: int) -> bytes:
+    """The decoder's ``heads`` (batch dimension dynamic) for ``side``-pixel inputs as a serialised
+    ONNX model: ONNX Runtime runs it 2.4x faster than PyTorch with one thread (docs/SGG.md)."""
+
+    class Heads(nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.decoder = decoder
+
+        def forward(self, image, c3, c4, c5):
+            return self.decoder.heads(image, c3, c4, c5)
+
+    levels = [torch.zeros(1, c, side // s, side // s) for c, s in zip(PYRAMID_CHANNELS, PYRAMID_STRIDES)]
+    names = ["image", "c3", "c4", "c5"]
+    buffer = io.BytesIO()
+    with warnings.catch_warnings(), torch.no_grad():  # the TorchScript exporter warns about itself
+        warnings.simplefilter("ignore")
+        torch.onnx.export(
+            Heads().eval(),
+            (torch.zeros(1, 3, side, side), *levels),
+            buffer,
+            dynamo=False,
+            opset_version=17,
+            input_names=names,
+            output_names=["heads"],
+            dynamic_axes={name: {0: "batch"} for name in (*names, "heads")},
+        )
+    return buffer.getvalue()
+
+
 class SGGModel:
-    """A trained SGG: an ``InstancePredictor`` (``agents/perception/instances.py``).
+    """A trained SGG: an ``InstancePredictor`` (``agents/perception/instances.py``). The frozen
+    pyramid and the decoder run in ONNX Runtime (``export_decoder``), exported on first use per
+    padded side.
 
     Args:
         config: the model's configuration.
@@ -295,6 +345,7 @@ class SGGModel:
         self.decoder = decoder.eval()
         self.class_names = class_vocabulary()
         self._pyramid = pyramid
+        self._heads: tuple[int, Any] | None = None
 
     def pyramid(self, side: int) -> Pyramid:
         """The frozen pyramid for a padded side, built on first use."""
@@ -302,12 +353,20 @@ class SGGModel:
             self._pyramid = Pyramid(side)
         return self._pyramid
 
+    def heads(self, side: int):
+        """The decoder's ONNX Runtime session for a padded side, exported on first use."""
+        if self._heads is None or self._heads[0] != side:
+            self._heads = (side, onnx_session_of(export_decoder(self.decoder, side)))
+        return self._heads[1]
+
     @torch.inference_mode()
     def dense(self, rgbs: np.ndarray) -> list[DenseMaps]:
         """(B, H, W, 3) uint8 -> each frame's full-resolution maps."""
         side = padded_side(*rgbs.shape[1:3])
         image = normalise(rgbs, side)
-        out = self.decoder(image, *self.pyramid(side).features(image))
+        levels = self.pyramid(side).features(image)
+        feed = dict(zip(("image", "c3", "c4", "c5"), (t.numpy() for t in (image, *levels))))
+        out = self.decoder.split(torch.from_numpy(self.heads(side).run(None, feed)[0]))
         return dense_maps(out, rgbs.shape[1:3], self.config.centre_threshold)
 
     def predict(self, rgb: np.ndarray, depth: np.ndarray | None = None) -> Instances:
