@@ -39,6 +39,16 @@ flock "$DEMOS/.generate.lock" $BIN generate --split train "${TASK_FLAGS[@]}" $TR
 flock "$DEMOS/.generate.lock" $BIN generate --split valid_seen "${TASK_FLAGS[@]}" $VALID_DEMOS --out "$DEMOS/valid_seen" --workers "$WORKERS"
 
 agent_of() { .venv/bin/python -c "from vsgm_bench.agents.training import TrainConfig; print(TrainConfig.load('$1').agent)"; }
+# A configuration whose perception reads only RGB-D (moca_sgg, vsgm_sgg: the learned SGG) is evaluated
+# in the rgbd track, the others in the oracle track.
+track_of() {
+    .venv/bin/python -c "
+from vsgm_bench.agents.base import Track
+from vsgm_bench.agents.perception import perception_source
+from vsgm_bench.agents.training import TrainConfig
+source = perception_source(TrainConfig.load('$1').feature_settings().perception)
+print(Track.RGBD if source.channels <= Track.RGBD.channels else Track.ORACLE)"
+}
 # Subgoal evaluation where the paper reports it: seen and unseen for Table 2's rows, seen only for
 # Table 4's graph ablations, none on the test splits (SUBGOAL_SPLITS overrides).
 subgoal_splits() { case "$1" in vsgm_*) echo valid_seen ;; *) echo valid_seen valid_unseen ;; esac; }
@@ -47,13 +57,14 @@ for config in $CONFIGS; do
     for seed in $SEEDS; do
         run="$RUNS/$config-s$seed"
         agent=$(agent_of "$config")
+        track=$(track_of "$config")
         $BIN train --agent "$agent" --config "$config" --seed "$seed" $EPOCHS --data "$DEMOS/train" \
             --valid "$DEMOS/valid_seen" --cache "$DEMOS/features" --out "$run"
         for split in $SPLITS; do
             [ -f "$run/$split/results.json" ] && continue
             subgoals=""; case " ${SUBGOAL_SPLITS:-$(subgoal_splits "$config")} " in *" $split "*) subgoals=--subgoals ;; esac
             $BIN run --agent "$agent" --checkpoint "$run/best.pt" "${TASK_FLAGS[@]}" --split "$split" \
-                $EPISODES $subgoals --workers "$WORKERS" --out "$run/$split"
+                $EPISODES $subgoals --track "$track" --workers "$WORKERS" --out "$run/$split"
         done
     done
 done

@@ -4,6 +4,7 @@ small hand-built inputs (no rendering)."""
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import pytest
 import torch
@@ -272,6 +273,7 @@ def test_shipped_training_configs_load_and_name_their_ablation():
     names = sorted(p.stem for p in CONFIG_DIR.glob("*.yaml"))
     assert names == [
         "moca",
+        "moca_sgg",
         "seq2seq",
         "vsgm",
         "vsgm_global",
@@ -279,10 +281,15 @@ def test_shipped_training_configs_load_and_name_their_ablation():
         "vsgm_jaccard",
         "vsgm_prior",
         "vsgm_prior_current",
+        "vsgm_sgg",
     ]
     assert TrainConfig.load("vsgm").policy["graphs"] == ["prior", "current", "global", "map"]
     assert TrainConfig.load("vsgm").feature_settings() == FeatureSettings()
     assert TrainConfig.load("vsgm_jaccard").feature_settings() == FeatureSettings(global_method="jaccard")
+    for name in ("moca", "vsgm"):  # the paper's * rows: the same policy on the learned SGG's instances
+        sgg = TrainConfig.load(f"{name}_sgg")
+        assert sgg.feature_settings() == FeatureSettings(perception="sgg")
+        assert replace(sgg, features={}) == TrainConfig.load(name)
     with pytest.raises(ValueError, match="unknown feature settings .'map_side'."):
         TrainConfig(features={"map_side": 8}).feature_settings()
     assert TrainConfig(features={"perception": "sgg"}).feature_settings() == FeatureSettings(perception="sgg")
