@@ -267,18 +267,21 @@ def group_instances(maps: DenseMaps, min_pixels: int) -> Instances:
     class, in ``scipy.ndimage.label``'s component order."""
     ids = np.zeros(maps.labels.shape, dtype=np.int64)
     classes: list[int] = []
-    for label in np.unique(maps.labels):
-        if label == BACKGROUND:
+    # find_objects: the bounding box of each label 1, 2, ... (BACKGROUND, 0, has none), in one pass
+    for label, box in enumerate(ndi.find_objects(maps.labels), start=BACKGROUND + 1):
+        if box is None:
             continue
-        components, count = ndi.label(maps.labels == label)
+        components, count = ndi.label(maps.labels[box] == label)
         if maps.centres is None:
             inside = components > 0
-            ids[inside] = components[inside] + len(classes)
-            classes.extend([int(label) - 1] * count)
+            ids[box][inside] = components[inside] + len(classes)
+            classes.extend([label - 1] * count)
             continue
         for k in range(1, count + 1):
-            for part in _split_at_centres(components == k, maps.centres, maps.offsets):
-                classes.append(int(label) - 1)
+            component = np.zeros(maps.labels.shape, dtype=bool)
+            component[box] = components == k
+            for part in _split_at_centres(component, maps.centres, maps.offsets):
+                classes.append(label - 1)
                 ids[part] = len(classes)
     flat, size = ids.ravel(), len(classes) + 1
     area = np.bincount(flat, minlength=size)[1:]
