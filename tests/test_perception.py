@@ -17,6 +17,7 @@ import pytest
 import torch
 
 import vsgm_bench  # noqa: F401  (registers the envs)
+import vsgm_bench.sgg_frames
 from vsgm_bench.agents import make_agent
 from vsgm_bench.agents.perception import (
     ATTRIBUTE_DIM,
@@ -404,11 +405,6 @@ def _channel_reads(tree: ast.AST) -> list[tuple[int, str]]:
     return reads
 
 
-LABEL_READERS = frozenset({"sgg/frames.py"})
-"""Modules that read a COCO annotation's ``segmentation`` (the SGG's training labels in a frame
-set), never an observation."""
-
-
 def test_no_module_of_agents_but_perception_reads_the_segmentation_channels():
     agents = Path(vsgm_bench.agents.__file__).parent
     readers = {}
@@ -416,10 +412,11 @@ def test_no_module_of_agents_but_perception_reads_the_segmentation_channels():
         reads = _channel_reads(ast.parse(path.read_text()))
         if reads:
             readers[path.relative_to(agents).as_posix()] = reads
-    assert set(readers) >= LABEL_READERS, "the check finds the frame set's label reads"
-    observation_readers = {name: reads for name, reads in readers.items() if name not in LABEL_READERS}
-    assert all(name.startswith("perception/") for name in observation_readers), observation_readers
+    assert all(name.startswith("perception/") for name in readers), readers
     assert "perception/oracle.py" in readers, "the check finds the oracle's reads"
+    # the SGG's training labels (a COCO annotation's segmentation) are read outside the agents
+    labels = Path(vsgm_bench.sgg_frames.__file__)
+    assert _channel_reads(ast.parse(labels.read_text())), "the check finds the frame set's label reads"
 
 
 class _DoublePerception:

@@ -53,6 +53,14 @@ def check_class_names(names: Sequence[str], what: str) -> None:
     )
 
 
+def check_vocabulary(classes: list[str] | tuple[str, ...], state_flags: list[str] | tuple[str, ...], what: str) -> None:
+    """ValueError naming ``what`` when its class list differs from ``class_vocabulary()`` or its
+    state flags from ``STATE_FLAGS`` (a frame set or checkpoint of another catalog)."""
+    check_class_names(classes, what)
+    if tuple(state_flags) != STATE_FLAGS:
+        raise ValueError(f"{what} was made for other state flags {list(state_flags)}, not {list(STATE_FLAGS)}")
+
+
 def class_phrase(name: str) -> str:
     """A readable phrase for a class name: ``ButterKnife`` -> "butter knife", ``TVStand`` -> "tv
     stand", ``AppleSliced`` -> "sliced apple"."""

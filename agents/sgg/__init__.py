@@ -1,7 +1,6 @@
 """The learned SGG (issue 15 item 2; docs/SGG.md): instances with mask, class, score and state
 flags from an RGB frame, the VSGM paper's SGG(I_t^rgb) (§3, Figure 2) trained on simulator frames.
 
-* ``frames``: reading a frame set (``vsgm-bench sgg data``);
 * ``pyramid``: the frozen EfficientNet-Lite0 pyramid in ONNX Runtime;
 * ``model``: the decoder, the two candidates (``dense``, ``centre``) and their instance grouping;
 * ``train``: ``train_sgg``, seeded and resumable;
@@ -14,7 +13,6 @@ from pathlib import Path
 
 from vsgm_bench.agents.perception.instances import InstancePredictor
 from vsgm_bench.agents.sgg.evaluate import SGGEvaluation, evaluate_sgg
-from vsgm_bench.agents.sgg.frames import FrameSet
 from vsgm_bench.agents.sgg.model import (
     CANDIDATES,
     SGGConfig,
@@ -25,6 +23,7 @@ from vsgm_bench.agents.sgg.model import (
 )
 from vsgm_bench.agents.sgg.train import TrainResult, train_sgg
 from vsgm_bench.envs.catalog import assets_dir
+from vsgm_bench.sgg_frames import FrameSet
 
 DEFAULT_SGG = "sgg.pt"
 """The shipped SGG's file name in ``assets/sgg/``."""

@@ -33,14 +33,17 @@ import torch.nn.functional as F
 from torch import nn
 
 from vsgm_bench.agents.perception.backbone import onnx_session_of
-from vsgm_bench.agents.perception.classes import class_vocabulary
+from vsgm_bench.agents.perception.classes import check_vocabulary, class_vocabulary
 from vsgm_bench.agents.perception.instances import Instances
 from vsgm_bench.agents.perception.sgg import SGG_TRAIN_COMMAND
-from vsgm_bench.agents.sgg.frames import BACKGROUND, check_vocabulary
 from vsgm_bench.agents.sgg.pyramid import PYRAMID_CHANNELS, PYRAMID_STRIDES, Pyramid, normalise, padded_side
 from vsgm_bench.envs.catalog import STATE_FLAGS
 from vsgm_bench.envs.household import MIN_VISIBLE_PIXELS
 from vsgm_bench.files import atomic_path
+
+BACKGROUND = 0
+"""Label of pixels that belong to no catalog object (floor, wall, robot, nothing)."""
+
 
 CANDIDATES = ("dense", "centre")
 """The SGG designs: ``dense`` (per-class connected components), ``centre`` (+ Panoptic-DeepLab's

@@ -29,8 +29,8 @@ import torch
 import torch.nn.functional as F
 
 from vsgm_bench.agents.perception.classes import class_vocabulary
-from vsgm_bench.agents.sgg.frames import FrameSet, label_maps
 from vsgm_bench.agents.sgg.model import (
+    BACKGROUND,
     OFFSET_UNIT,
     SGG_CHECKPOINT_FORMAT,
     Decoder,
@@ -41,9 +41,22 @@ from vsgm_bench.agents.sgg.model import (
 from vsgm_bench.agents.sgg.pyramid import Pyramid, normalise, padded_side
 from vsgm_bench.envs.catalog import STATE_FLAGS
 from vsgm_bench.files import atomic_path
+from vsgm_bench.sgg_frames import FrameSet
 
 MEMORY_CACHE_FRAMES = 4000
 """Largest frame set kept in memory during training (about 3 GB with features)."""
+
+
+def label_maps(masks: np.ndarray, classes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-pixel targets of a frame's instances: (labels (H, W) int64, ``BACKGROUND`` or class index
+    + 1; instance ids (H, W) int64, 0 or instance index + 1). Masks are painted largest first, so
+    that a small object wins a pixel two masks would share."""
+    labels = np.full(masks.shape[1:], BACKGROUND, dtype=np.int64)
+    ids = np.zeros(masks.shape[1:], dtype=np.int64)
+    for k in np.argsort(-masks.sum(axis=(1, 2)), kind="stable"):
+        labels[masks[k]] = classes[k] + 1
+        ids[masks[k]] = k + 1
+    return labels, ids
 
 
 @dataclass(frozen=True)

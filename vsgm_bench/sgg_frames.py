@@ -1,4 +1,7 @@
-"""Reading an SGG frame set: the folder ``vsgm-bench sgg data`` writes (docs/SGG.md, "Frame sets").
+"""The SGG's frame-set format and its reader: the folder ``vsgm-bench sgg data`` writes
+(``sgg_data``; docs/SGG.md, "Frame sets"), which ``sgg train`` and ``sgg eval`` read. Its labels are
+privileged (the simulator's instance segments), so the format lives with the data tooling, not with
+the agents: the SGG itself never reads it when it predicts.
 
 A frame set holds ``meta.json``, ``rgb/*.png``, ``depth/*.png`` (16-bit, whole millimetres) and
 ``frames.jsonl``, one JSON line per finished frame whose annotations are COCO instances (RLE masks,
@@ -16,7 +19,7 @@ import numpy as np
 from PIL import Image
 from pycocotools import mask as mask_utils
 
-from vsgm_bench.agents.perception.classes import check_class_names
+from vsgm_bench.agents.perception.classes import check_vocabulary
 from vsgm_bench.envs.camera import depth_to_metres
 from vsgm_bench.envs.catalog import STATE_FLAGS
 
@@ -28,17 +31,6 @@ FRAMES_NAME = "frames.jsonl"
 COCO_NAME = "coco.json"
 RGB_DIR = "rgb"
 DEPTH_DIR = "depth"
-
-BACKGROUND = 0
-"""Label of pixels that belong to no catalog object (floor, wall, robot, nothing)."""
-
-
-def check_vocabulary(classes: list[str] | tuple[str, ...], state_flags: list[str] | tuple[str, ...], what: str) -> None:
-    """ValueError naming ``what`` when its class list differs from ``class_vocabulary()`` or its
-    state flags from ``STATE_FLAGS`` (a frame set or checkpoint of another catalog)."""
-    check_class_names(classes, what)
-    if tuple(state_flags) != STATE_FLAGS:
-        raise ValueError(f"{what} was made for other state flags {list(state_flags)}, not {list(STATE_FLAGS)}")
 
 
 @dataclass(frozen=True)
@@ -87,18 +79,6 @@ def decode_masks(annotations: list[dict], shape: tuple[int, int]) -> np.ndarray:
         {"size": a["segmentation"]["size"], "counts": a["segmentation"]["counts"].encode("ascii")} for a in annotations
     ]
     return np.moveaxis(mask_utils.decode(rles), -1, 0).astype(bool)
-
-
-def label_maps(masks: np.ndarray, classes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per-pixel targets of a frame's instances: (labels (H, W) int64, ``BACKGROUND`` or class index
-    + 1; instance ids (H, W) int64, 0 or instance index + 1). Masks are painted largest first, so
-    that a small object wins a pixel two masks would share."""
-    labels = np.zeros(masks.shape[1:], dtype=np.int64)
-    ids = np.zeros(masks.shape[1:], dtype=np.int64)
-    for k in np.argsort(-masks.sum(axis=(1, 2)), kind="stable"):
-        labels[masks[k]] = classes[k] + 1
-        ids[masks[k]] = k + 1
-    return labels, ids
 
 
 class FrameSet:
