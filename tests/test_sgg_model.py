@@ -209,6 +209,8 @@ def test_sgg_train_command_takes_the_decoder_sizes_and_refuses_other_ones_on_res
     assert saved["config"]["batch"] == 2 and saved["step"] == 2
     other = CliRunner().invoke(app, [*args[: -len(sizes)], "--width", "16"])
     assert other.exit_code != 0 and "another configuration" in other.output
+    unknown = CliRunner().invoke(app, [*args, "--candidate", "mask-rcnn"])
+    assert unknown.exit_code == 2 and "unknown SGG candidate 'mask-rcnn'" in unknown.output
 
 
 def test_perfect_prediction_scores_ap_one(frame_set, tmp_path):

@@ -1190,8 +1190,8 @@ def sgg_train(
     configure_threads()
     torch.set_num_threads(threads)
     sizes = {"width": width, "stem": stem, "fused": fused, "batch": batch}
-    config = SGGConfig(candidate=candidate, steps=steps, **{k: v for k, v in sizes.items() if v is not None})
     try:
+        config = SGGConfig(candidate=candidate, steps=steps, **{k: v for k, v in sizes.items() if v is not None})
         result = train_sgg(frames, out, config, seed=seed, minutes=minutes)
     except (FileNotFoundError, ValueError) as err:
         fail(str(err))
