@@ -5,6 +5,7 @@ valid_unseen (four floor plans) and one shared env keep it fast."""
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import cv2
@@ -26,11 +27,11 @@ from vsgm_bench.sgg_data import (
     DEPTH_DIR,
     FRAMES_NAME,
     RGB_DIR,
-    FrameSetError,
     block_frames,
     frame_name,
     render_frames,
 )
+from vsgm_bench.sgg_frames import FrameSet, FrameSetError
 from vsgm_bench.tasks.demos import depth_to_stored
 
 SPLIT = "valid_unseen"
@@ -198,6 +199,21 @@ def test_bad_settings_and_mismatched_resumes_are_refused(reference, tmp_path):
     (broken / FRAMES_NAME).write_text('{"index": 0}\nnot json\n')
     with pytest.raises(FrameSetError, match="line 2 is not valid JSON"):
         render_frames(SPLIT, FRAMES, broken, seed=SEED, size=SIZE)
+
+
+def test_the_reader_reads_frames_jsonl_as_a_resumed_writer_does(reference, tmp_path):
+    """``FrameSet`` (``sgg train`` / ``eval``) skips a torn last line, as a resumed run does, and
+    refuses a damaged line before it instead of training on a set with a hole."""
+    copy = tmp_path / "copy"
+    shutil.copytree(reference, copy)
+    lines = (reference / FRAMES_NAME).read_bytes()
+    (copy / FRAMES_NAME).write_bytes(lines + b'{"index": 99, "rgb": "rgb/00')
+    frames = FrameSet(copy)
+    assert len(frames) == FRAMES and frames.records == [json.loads(line) for line in lines.splitlines()]
+    first, second, *rest = lines.splitlines(keepends=True)
+    (copy / FRAMES_NAME).write_bytes(b"".join([first, *rest]))
+    with pytest.raises(FrameSetError, match="line 2 is not frame 1"):
+        FrameSet(copy)
 
 
 def test_cli_reports_bad_input_in_one_line(tmp_path):

@@ -58,7 +58,9 @@ from vsgm_bench.sgg_frames import (
     FRAMES_NAME,
     META_NAME,
     RGB_DIR,
+    FrameSetError,
     encode_masks,
+    finished_frames,
 )
 from vsgm_bench.tasks.demos import depth_to_stored
 from vsgm_bench.tasks.episodes import Episode, load_episodes
@@ -97,14 +99,9 @@ META_KEYS = ("version", "split", "seed", "frames", "width", "height", "classes",
 """The settings a resumed run must share with the folder's ``meta.json``."""
 
 
-class FrameSetError(ValueError):
-    """A frame-set folder that cannot be resumed (other settings, damaged ``frames.jsonl``), or one
-    that another run is writing."""
-
-
 @dataclass(frozen=True)
-class Frame:
-    """One rendered frame, before it is written."""
+class RenderedFrame:
+    """One rendered frame, before it is written (``sgg_frames.Frame`` is one read back)."""
 
     index: int
     floor_plan: int
@@ -268,7 +265,7 @@ def _random_frames(env, floor_plan: int, rng: np.random.Generator, count: int) -
         yield env.view(_random_pose(env, rng, changed))
 
 
-def block_frames(env, split: str, seed: int, block: int, frames: int) -> Iterator[Frame]:
+def block_frames(env, split: str, seed: int, block: int, frames: int) -> Iterator[RenderedFrame]:
     """The frames of block ``block`` (indices ``block * BLOCK_FRAMES`` up to ``frames``), rendered
     from a reset in ``env`` (an unwrapped ``VSGM-Household-v0`` of the set's resolution)."""
     plan = block_plan(seed, split, block)
@@ -283,7 +280,7 @@ def block_frames(env, split: str, seed: int, block: int, frames: int) -> Iterato
         observations = _random_frames(env, plan.floor_plan, rng, count)
     source = SOURCES[plan.episode is None]
     for offset, obs in enumerate(observations):
-        yield Frame(start + offset, plan.floor_plan, plan.episode, source, obs)
+        yield RenderedFrame(start + offset, plan.floor_plan, plan.episode, source, obs)
 
 
 def annotations(obs: dict[str, Any]) -> list[dict[str, Any]]:
@@ -320,7 +317,7 @@ def _png(image: np.ndarray) -> bytes:
     return buffer.tobytes()
 
 
-def write_frame(out: Path, frame: Frame, jsonl) -> int:
+def write_frame(out: Path, frame: RenderedFrame, jsonl) -> int:
     """Writes a frame's PNGs, then appends its line to the open ``frames.jsonl`` (flush + fsync);
     returns the bytes written."""
     name = frame_name(frame.index)
@@ -345,26 +342,16 @@ def write_frame(out: Path, frame: Frame, jsonl) -> int:
 
 
 def read_frames(out: Path) -> list[dict[str, Any]]:
-    """The finished frames of ``out/frames.jsonl``, cutting a torn last line (a run killed while
-    appending it) off the file; FrameSetError for a damaged line before it or indices out of order."""
+    """The finished frames of ``out/frames.jsonl`` (``finished_frames``), cutting a torn last line (a
+    run killed while appending it) off the file so that the next frame is appended after them."""
     path = out / FRAMES_NAME
     if not path.exists():
         return []
-    data = path.read_bytes()
-    whole = data[: data.rfind(b"\n") + 1]
-    if len(whole) < len(data):
+    records, length = finished_frames(path)
+    if path.stat().st_size > length:
         with open(path, "r+b") as file:
-            file.truncate(len(whole))
+            file.truncate(length)
             os.fsync(file.fileno())
-    records = []
-    for number, line in enumerate(whole.splitlines(), start=1):
-        try:
-            record = json.loads(line)
-        except (json.JSONDecodeError, UnicodeDecodeError) as err:
-            raise FrameSetError(f"{path} line {number} is not valid JSON ({err}); delete the folder and rerun") from err
-        if not isinstance(record, dict) or record.get("index") != number - 1:
-            raise FrameSetError(f"{path} line {number} is not frame {number - 1}; delete the folder and rerun")
-        records.append(record)
     return records
 
 

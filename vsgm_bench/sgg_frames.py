@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from PIL import Image
@@ -31,6 +32,29 @@ FRAMES_NAME = "frames.jsonl"
 COCO_NAME = "coco.json"
 RGB_DIR = "rgb"
 DEPTH_DIR = "depth"
+
+
+class FrameSetError(ValueError):
+    """A frame set that cannot be read or resumed: a damaged ``frames.jsonl``, settings other than a
+    resumed run's, or a folder that another run is writing."""
+
+
+def finished_frames(path: Path) -> tuple[list[dict[str, Any]], int]:
+    """The records of a ``frames.jsonl``'s complete lines and those lines' length in bytes: a torn
+    last line (its writer killed while appending it) is not a frame. FrameSetError for a damaged line
+    before it, or a line that is not the next frame."""
+    data = path.read_bytes()
+    whole = data[: data.rfind(b"\n") + 1]
+    records = []
+    for number, line in enumerate(whole.splitlines(), start=1):
+        try:
+            record = json.loads(line)
+        except (json.JSONDecodeError, UnicodeDecodeError) as err:
+            raise FrameSetError(f"{path} line {number} is not valid JSON ({err}); delete the folder and rerun") from err
+        if not isinstance(record, dict) or record.get("index") != number - 1:
+            raise FrameSetError(f"{path} line {number} is not frame {number - 1}; delete the folder and rerun")
+        records.append(record)
+    return records, len(whole)
 
 
 @dataclass(frozen=True)
@@ -89,7 +113,8 @@ class FrameSet:
 
     Raises:
         FileNotFoundError: no ``meta.json`` or ``frames.jsonl`` in it.
-        ValueError: another format version, another class list or state flags, or no frame.
+        ValueError: another format version, another class list or state flags, or no frame;
+            FrameSetError (a ValueError): a damaged ``frames.jsonl`` (``finished_frames``).
     """
 
     def __init__(self, directory: Path):
@@ -107,12 +132,7 @@ class FrameSet:
         self.meta = FrameSetMeta(
             meta["split"], int(meta["seed"]), int(meta["frames"]), int(meta["width"]), int(meta["height"])
         )
-        self.records = []
-        for line in lines_file.read_text().splitlines():
-            try:
-                self.records.append(json.loads(line))
-            except json.JSONDecodeError:  # the torn last line of a writer killed mid-line
-                break
+        self.records, _ = finished_frames(lines_file)
         if not self.records:
             raise ValueError(f"{lines_file} holds no finished frame")
 

@@ -36,7 +36,14 @@ from vsgm_bench.agents.perception.backbone import onnx_session_of
 from vsgm_bench.agents.perception.classes import check_vocabulary, class_vocabulary
 from vsgm_bench.agents.perception.instances import Instances
 from vsgm_bench.agents.perception.sgg import SGG_TRAIN_COMMAND
-from vsgm_bench.agents.sgg.pyramid import PYRAMID_CHANNELS, PYRAMID_STRIDES, Pyramid, normalise, padded_side
+from vsgm_bench.agents.sgg.pyramid import (
+    PYRAMID_BLOCKS,
+    PYRAMID_CHANNELS,
+    PYRAMID_STRIDES,
+    Pyramid,
+    normalise,
+    padded_side,
+)
 from vsgm_bench.envs.catalog import STATE_FLAGS
 from vsgm_bench.envs.household import MIN_VISIBLE_PIXELS
 from vsgm_bench.files import atomic_path
@@ -305,6 +312,10 @@ def group_instances(maps: DenseMaps, min_pixels: int) -> Instances:
     )
 
 
+DECODER_INPUTS = ("image", *PYRAMID_BLOCKS)
+"""The exported decoder's inputs: the normalised image, then the pyramid's levels (c3, c4, c5)."""
+
+
 def export_decoder(decoder: Decoder, side: int) -> bytes:
     """The decoder's ``heads`` (batch dimension dynamic) for ``side``-pixel inputs as a serialised
     ONNX model: ONNX Runtime runs it 2.4x faster than PyTorch with one thread (docs/SGG.md)."""
@@ -318,7 +329,6 @@ def export_decoder(decoder: Decoder, side: int) -> bytes:
             return self.decoder.heads(image, c3, c4, c5)
 
     levels = [torch.zeros(1, c, side // s, side // s) for c, s in zip(PYRAMID_CHANNELS, PYRAMID_STRIDES)]
-    names = ["image", "c3", "c4", "c5"]
     buffer = io.BytesIO()
     with warnings.catch_warnings(), torch.no_grad():  # the TorchScript exporter warns about itself
         warnings.simplefilter("ignore")
@@ -328,9 +338,9 @@ def export_decoder(decoder: Decoder, side: int) -> bytes:
             buffer,
             dynamo=False,
             opset_version=17,
-            input_names=names,
+            input_names=list(DECODER_INPUTS),
             output_names=["heads"],
-            dynamic_axes={name: {0: "batch"} for name in (*names, "heads")},
+            dynamic_axes={name: {0: "batch"} for name in (*DECODER_INPUTS, "heads")},
         )
     return buffer.getvalue()
 
@@ -371,7 +381,7 @@ class SGGModel:
         side = padded_side(*rgbs.shape[1:3])
         image = normalise(rgbs, side)
         levels = self.pyramid(side).features(image)
-        feed = dict(zip(("image", "c3", "c4", "c5"), (t.numpy() for t in (image, *levels))))
+        feed = dict(zip(DECODER_INPUTS, (t.numpy() for t in (image, *levels)), strict=True))
         out = self.decoder.split(torch.from_numpy(self.heads(side).run(None, feed)[0]))
         return dense_maps(out, rgbs.shape[1:3], self.config.centre_threshold)
 
