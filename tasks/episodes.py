@@ -147,10 +147,14 @@ def load_episodes(split: str) -> tuple[Episode, ...]:
     return tuple(episodes)
 
 
-def select_episodes(split: str, task_types: Sequence[str] | None = None, per_type: int | None = None) -> list[int]:
-    """The first ``per_type`` listed episodes (all when None) of each task type (all types when
-    None), type after type, as indices into the split's list: the one index space of an episode,
-    shared by ``vsgm-bench run`` and the demo files (``VSGM-Mixed-v0``'s ``options={"episode": i}``).
+def select_episodes(
+    split: str, task_types: Sequence[str] | None = None, per_type: int | Mapping[str, int] | None = None
+) -> list[int]:
+    """The first ``per_type`` listed episodes of each task type (all types when None), type after
+    type, as indices into the split's list: the one index space of an episode, shared by
+    ``vsgm-bench run`` and the demo files (``VSGM-Mixed-v0``'s ``options={"episode": i}``).
+    ``per_type`` caps every type alike (an int), or each type it names (a mapping: a type it does
+    not name keeps all its listed episodes); None keeps all.
 
     Raises:
         ValueError: an unknown task type.
@@ -162,7 +166,8 @@ def select_episodes(split: str, task_types: Sequence[str] | None = None, per_typ
     episodes = load_episodes(split)
     selected = []
     for name in names:
-        selected.extend([i for i, e in enumerate(episodes) if e.params.task_type == name][:per_type])
+        cap = per_type.get(name) if isinstance(per_type, Mapping) else per_type
+        selected.extend([i for i, e in enumerate(episodes) if e.params.task_type == name][:cap])
     return selected
 
 

@@ -277,6 +277,33 @@ def test_cli_warns_about_unsolved_episodes_and_exits_0(monkeypatch, tmp_path):
     assert len(warnings) == 1 and "valid_seen-0042" in warnings[0]
 
 
+def test_per_type_caps_each_named_type_over_the_plain_cap(monkeypatch, tmp_path):
+    """``--per-type 1 --per-type pick_and_place_simple=3`` (the second round's "100 pick & place, 15 of
+    each other type"), and a capped type beside an uncapped one in ``select_episodes``."""
+    calls = []
+    summary = DemoSummary(str(tmp_path), 0, 0, 0, 0, 0, 0, 0.0, ())
+    monkeypatch.setattr(datasets, "generate_demos", lambda *args, **kwargs: calls.append(args) or summary)
+    pick, look = "pick_and_place_simple", "look_at_obj_in_light"
+    tasks = ["--tasks", pick, "--tasks", TASK_TYPES[look].env_id]
+    result = runner.invoke(app, _generate_args(tmp_path, *tasks, "--per-type", f"{TASK_TYPES[pick].env_id}=3"))
+    assert result.exit_code == 0, result.output
+    assert calls[-1][3] == {pick: 3, look: 1}
+    result = runner.invoke(
+        app, ["generate", "--split", SPLIT, "--out", str(tmp_path), "--per-type", f"{look}=2", *tasks]
+    )
+    assert result.exit_code == 0 and calls[-1][3] == {look: 2}, "a type not named keeps all its episodes"
+    result = runner.invoke(app, _generate_args(tmp_path, *tasks, "--per-type", "all=4"))
+    assert result.exit_code == 0 and calls[-1][3] == {pick: 4, look: 4}
+    every_pick = select_episodes(SPLIT, [pick])
+    assert select_episodes(SPLIT, [pick, look], {look: 2}) == every_pick + select_episodes(SPLIT, [look], 2)
+    _one_line_error(runner.invoke(app, _generate_args(tmp_path, "--per-type", "0")), "--per-type '0': give N or")
+    _one_line_error(runner.invoke(app, _generate_args(tmp_path, "--per-type", "juggle=2")), "unknown task 'juggle'")
+    _one_line_error(
+        runner.invoke(app, _generate_args(tmp_path, "--tasks", pick, "--per-type", f"{look}=2")),
+        f"{look} is not one of the --tasks",
+    )
+
+
 def test_cli_bad_split_task_compression_and_out(tmp_path):
     _one_line_error(
         runner.invoke(app, ["generate", "--split", "validation", "--out", str(tmp_path)]), "unknown split 'validation'"

@@ -71,6 +71,26 @@ def _task_names(tasks: list[str]) -> list[str]:
     return list(dict.fromkeys(chosen))
 
 
+def _per_type_caps(values: list[str], chosen: list[str]) -> dict[str, int] | None:
+    """``--per-type``'s caps for the chosen task types: ``N`` (or ``all=N``) caps every type, ``TYPE=N``
+    (an ALFRED name or env id) one type, over the plain ``N``; None when none is given (all listed)."""
+    caps: dict[str, int] = {}
+    default = None
+    for value in values:
+        name, _, count = value.rpartition("=")
+        if not count.isdecimal() or int(count) < 1:
+            fail(f"--per-type {value!r}: give N or TYPE=N with a whole number N >= 1")
+        if name in ("", "all"):
+            default = int(count)
+            continue
+        (task,) = _task_names([name])
+        if task not in chosen:
+            fail(f"--per-type {value!r}: {task} is not one of the --tasks ({', '.join(chosen)})")
+        caps[task] = int(count)
+    chosen_caps = {task: caps.get(task, default) for task in chosen}
+    return {task: cap for task, cap in chosen_caps.items() if cap is not None} or None
+
+
 def _check_agent(agent: str, checkpoint: Path | None, track: str | None = None, perception: str | None = None) -> None:
     """A registered agent and, for a learned one, a readable checkpoint of its own kind (given, or
     shipped) and a perception source that loads; with a ``track``, a low-level agent that reads
@@ -397,7 +417,11 @@ def generate(
     split: str = typer.Option(..., help="train, valid_seen, valid_unseen, tests_seen or tests_unseen."),
     out: Path = typer.Option(..., help="Demo folder: trajectories.json and one traj_{id}.h5 per episode."),
     tasks: list[str] = typer.Option(["all"], "--tasks", help="Task types (ALFRED names or env ids), or all."),
-    per_type: int | None = typer.Option(None, min=1, help="Episodes per task type (default: all listed)."),
+    per_type: list[str] = typer.Option(
+        [],
+        "--per-type",
+        help="Episodes per task type: N for every type, TYPE=N for one (repeatable; default: all listed).",
+    ),
     workers: int = typer.Option(1, min=1, help="Recording processes; the files do not depend on it."),
     width: int = typer.Option(300, min=16),
     height: int = typer.Option(300, min=16),
@@ -412,12 +436,11 @@ def generate(
     if compression not in COMPRESSIONS:
         fail(f"unknown compression {compression!r}; choose from {', '.join(COMPRESSIONS)}")
     chosen = _task_names(tasks)
+    caps = _per_type_caps(per_type, chosen)
     _writable_dir(out)
     configure_threads()
     try:
-        summary = generate_demos(
-            split, out, chosen, per_type, workers, width=width, height=height, compression=compression
-        )
+        summary = generate_demos(split, out, chosen, caps, workers, width=width, height=height, compression=compression)
     except (DemoFolderError, FileNotFoundError) as err:
         fail(str(err))
     typer.echo(summary.describe())

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import asdict, dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -369,7 +369,7 @@ def generate_demos(
     split: str,
     out: str | Path,
     task_types: Sequence[str] | None = None,
-    episodes_per_type: int | None = None,
+    episodes_per_type: int | Mapping[str, int] | None = None,
     workers: int = 1,
     progress: bool = True,
     width: int = 300,
@@ -383,7 +383,8 @@ def generate_demos(
         split: train, valid_seen, valid_unseen, tests_seen or tests_unseen.
         out: dataset folder (created).
         task_types: ALFRED type names (all when None).
-        episodes_per_type: the first N listed episodes of each type (all when None).
+        episodes_per_type: the first N listed episodes of each type, or of each type a mapping
+            names (``select_episodes``; all when None).
         workers: spawned recording processes (one torch thread each); the files do not depend on it.
         progress: show a tqdm bar (trajectories, frames).
         width, height: head-camera resolution.
