@@ -10,9 +10,10 @@
 #   TASKS=all DEMOS=runs/demos_all RUNS=runs/results_all OUT=docs/results_all CONFIGS="moca vsgm" \
 #     EPISODES=4 SUBGOAL_SPLITS="valid_seen valid_unseen" bash scripts/results.sh   # all seven types
 #   TASKS="pick_and_place_simple look_at_obj_in_light" ...                        # several types
-#   TRAIN_DEMOS=100 VALID_DEMOS=10 EPISODES=10 bash scripts/results.sh            # the first round
+#   TRAIN_DEMOS=100 VALID_DEMOS=10 EPISODES=10 ANNOTATIONS=1 bash scripts/results.sh   # the first round
 # TRAIN_DEMOS / VALID_DEMOS cap the train / valid_seen demos per task type (default: all listed),
-# so a round stays reproducible after the episode lists grow (new episodes are appended).
+# so a round stays reproducible after the episode lists grow (new episodes are appended): each word
+# is a `generate --per-type`, N for every type or TYPE=N for one ("15 pick_and_place_simple=100").
 # SUBGOAL_SPLITS=none evaluates task metrics only.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -25,8 +26,9 @@ SEEDS=${SEEDS:-"1 2"}
 WORKERS=${WORKERS:-2}
 EPOCHS=${EPOCHS:+--epochs $EPOCHS}
 EPISODES=${EPISODES:+--episodes $EPISODES}
-TRAIN_DEMOS=${TRAIN_DEMOS:+--per-type $TRAIN_DEMOS}
-VALID_DEMOS=${VALID_DEMOS:+--per-type $VALID_DEMOS}
+ANNOTATIONS=${ANNOTATIONS:+--annotations $ANNOTATIONS}   # language annotations per episode (default: all three)
+TRAIN_CAPS=(); for cap in ${TRAIN_DEMOS:-}; do TRAIN_CAPS+=(--per-type "$cap"); done   # generate's caps
+VALID_CAPS=(); for cap in ${VALID_DEMOS:-}; do VALID_CAPS+=(--per-type "$cap"); done
 TASKS=${TASKS:-pick_and_place_simple}
 SPLITS=${SPLITS:-"valid_seen valid_unseen"}
 OUT=${OUT:-docs/results}
@@ -35,36 +37,41 @@ TASK_FLAGS=(); for task in $TASKS; do TASK_FLAGS+=(--tasks "$task"); done   # th
 # Several copies of this script may run side by side (one per configuration, say): they take
 # turns at writing the demos instead of failing on the folder lock.
 mkdir -p "$DEMOS"
-flock "$DEMOS/.generate.lock" $BIN generate --split train "${TASK_FLAGS[@]}" $TRAIN_DEMOS --out "$DEMOS/train" --workers "$WORKERS"
-flock "$DEMOS/.generate.lock" $BIN generate --split valid_seen "${TASK_FLAGS[@]}" $VALID_DEMOS --out "$DEMOS/valid_seen" --workers "$WORKERS"
+flock "$DEMOS/.generate.lock" $BIN generate --split train "${TASK_FLAGS[@]}" "${TRAIN_CAPS[@]}" --out "$DEMOS/train" --workers "$WORKERS"
+flock "$DEMOS/.generate.lock" $BIN generate --split valid_seen "${TASK_FLAGS[@]}" "${VALID_CAPS[@]}" --out "$DEMOS/valid_seen" --workers "$WORKERS"
 
-agent_of() { .venv/bin/python -c "from vsgm_bench.agents.training import TrainConfig; print(TrainConfig.load('$1').agent)"; }
-# A configuration whose perception reads only RGB-D (moca_sgg, vsgm_sgg: the learned SGG) is evaluated
-# in the rgbd track, the others in the oracle track.
-track_of() {
+# A configuration's agent, track and feature cache, read from it in one start of Python. A
+# configuration whose perception reads only RGB-D (moca_sgg, vsgm_sgg: the learned SGG) is evaluated
+# in the rgbd track, the others in the oracle track. Features are cached per perception source (a
+# cache never mixes settings): the default (oracle) source's in $DEMOS/features, another's in
+# $DEMOS/features_<source> (features_sgg).
+config_facts() {
     .venv/bin/python -c "
 from vsgm_bench.agents.base import Track
+from vsgm_bench.agents.features import FeatureSettings
 from vsgm_bench.agents.perception import perception_source
 from vsgm_bench.agents.training import TrainConfig
-source = perception_source(TrainConfig.load('$1').feature_settings().perception)
-print(Track.RGBD if source.channels <= Track.RGBD.channels else Track.ORACLE)"
+config = TrainConfig.load('$1')
+perception = config.feature_settings().perception
+track = Track.RGBD if perception_source(perception).channels <= Track.RGBD.channels else Track.ORACLE
+print(config.agent, track, '$DEMOS/features' + ('' if perception == FeatureSettings().perception else f'_{perception}'))"
 }
-# Subgoal evaluation where the paper reports it: seen and unseen for Table 2's rows, seen only for
-# Table 4's graph ablations, none on the test splits (SUBGOAL_SPLITS overrides).
-subgoal_splits() { case "$1" in vsgm_*) echo valid_seen ;; *) echo valid_seen valid_unseen ;; esac; }
+# Subgoal evaluation where the paper reports it: seen and unseen for Table 2's rows (the *_sgg rows
+# too), seen only for Table 4's graph ablations, none on the test splits (SUBGOAL_SPLITS overrides).
+subgoal_splits() { case "$1" in *_sgg) echo valid_seen valid_unseen ;; vsgm_*) echo valid_seen ;; *) echo valid_seen valid_unseen ;; esac; }
 
 for config in $CONFIGS; do
     for seed in $SEEDS; do
         run="$RUNS/$config-s$seed"
-        agent=$(agent_of "$config")
-        track=$(track_of "$config")
+        facts=$(config_facts "$config")   # its own line, so that set -e stops on a bad configuration
+        read -r agent track cache <<< "$facts"
         $BIN train --agent "$agent" --config "$config" --seed "$seed" $EPOCHS --data "$DEMOS/train" \
-            --valid "$DEMOS/valid_seen" --cache "$DEMOS/features" --out "$run"
+            --valid "$DEMOS/valid_seen" --cache "$cache" --out "$run"
         for split in $SPLITS; do
             [ -f "$run/$split/results.json" ] && continue
             subgoals=""; case " ${SUBGOAL_SPLITS:-$(subgoal_splits "$config")} " in *" $split "*) subgoals=--subgoals ;; esac
             $BIN run --agent "$agent" --checkpoint "$run/best.pt" "${TASK_FLAGS[@]}" --split "$split" \
-                $EPISODES $subgoals --track "$track" --workers "$WORKERS" --out "$run/$split"
+                $EPISODES $ANNOTATIONS $subgoals --track "$track" --workers "$WORKERS" --out "$run/$split"
         done
     done
 done

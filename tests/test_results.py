@@ -31,13 +31,14 @@ def _write(
     subgoal_successes: list[bool] = (),
     tasks: list[str] = (),
     subgoal_kind: str = "GotoLocation",
+    track: str = "oracle",
 ):
     subgoals = [SubgoalResult(f"e/{i}", 0, subgoal_kind, s, 5, 5) for i, s in enumerate(subgoal_successes)]
     tasks = list(tasks) or ["pick_and_place_simple"] * len(successes)
     results = [
         JobResult(_episode(i, s, task=t), subgoals if i == 0 else []) for i, (s, t) in enumerate(zip(successes, tasks))
     ]
-    write_results(root / f"{row}-s{seed}" / split, {"agent": row, "split": split}, results)
+    write_results(root / f"{row}-s{seed}" / split, {"agent": row, "split": split, "track": track}, results)
 
 
 @pytest.fixture
@@ -95,6 +96,17 @@ def test_markdown_has_the_paper_columns_and_numbers(runs):
     assert "| MOCA | 2 | 4, 4 | 12.5 [" in text
     assert "| 5 (5) | 0 (0) |" in text, "MOCA's Table 2 numbers"
     assert "| VSGM (all SGs + map) |" in text and "| 54 / 60 / 16 |" in text
+
+
+def test_an_sgg_row_follows_its_oracle_namesake_names_its_track_and_gets_the_papers_numbers(runs):
+    """The paper measured VSGM with its SGG ("VSGM •*"): ``vsgm_sgg`` in the rgbd track is set beside
+    the same Table 2 numbers, right after the oracle ``vsgm`` row."""
+    _write(runs, "vsgm_sgg", 1, "valid_seen", [True, False, False, False], [False, False], track="rgbd")
+    summary = summarise(runs, resamples=200)
+    assert list(summary) == ["moca", "vsgm", "vsgm_sgg"]
+    lines = results_markdown(summary).splitlines()
+    sgg = [line for line in lines if line.startswith("| VSGM + SGG (rgbd track) | 1 | 4, 0 | 25.0 [")]
+    assert len(sgg) == 1 and "| 15 (15) | 1 (1) |" in sgg[0]
 
 
 def test_several_task_types_get_a_per_type_table_and_no_paper_columns(tmp_path):

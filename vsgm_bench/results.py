@@ -45,25 +45,38 @@ PAPER_SCOPE = ("pick_and_place_simple",)
 ROW_TITLES = {
     "seq2seq": "Seq2Seq+PM",
     "moca": "MOCA",
+    "moca_sgg": "MOCA + SGG",
     "vsgm_prior": "MOCA + prior SG",
     "vsgm_prior_current": "MOCA + prior + current SG",
     "vsgm_global": "MOCA + global SG",
     "vsgm_graphs": "MOCA + all three SGs",
     "vsgm": "VSGM (all SGs + map)",
+    "vsgm_sgg": "VSGM + SGG",
 }
-"""Rows in the paper's order (Table 2, then Table 4's ablations)."""
+"""Rows in the paper's order (Table 2, then Table 4's ablations); a ``_sgg`` row is its namesake
+with the learned SGG's perception (evaluated in the rgbd track, docs/SGG.md)."""
+
+PAPER_MOCA = {"valid_seen": (5, 5), "valid_unseen": (0, 0), "subgoals_seen": (40, 65, 6), "table4_task": 2}
+"""Table 2's MOCA row: MOCA as published, its interaction masks from its own Mask R-CNN."""
+
+PAPER_VSGM = {"valid_seen": (15, 15), "valid_unseen": (1, 1), "subgoals_seen": (54, 60, 16)}
+"""Table 2's "VSGM •*" row: semantic graphs and map from the paper's SGG model (the "*")."""
 
 PAPER = {
     "seq2seq": {"valid_seen": (0, 0), "valid_unseen": (0, 0), "subgoals_seen": (20, 31, 64)},
-    "moca": {"valid_seen": (5, 5), "valid_unseen": (0, 0), "subgoals_seen": (40, 65, 6), "table4_task": 2},
+    "moca": PAPER_MOCA,
+    "moca_sgg": PAPER_MOCA,
     "vsgm_global": {"table4_task": 6},
     "vsgm_prior": {"table4_task": 6},
     "vsgm_prior_current": {"table4_task": 5},
     "vsgm_graphs": {"table4_task": 8},
-    "vsgm": {"valid_seen": (15, 15), "valid_unseen": (1, 1), "subgoals_seen": (54, 60, 16)},
+    "vsgm": PAPER_VSGM,
+    "vsgm_sgg": PAPER_VSGM,
 }
 """The VSGM paper's pick & place numbers (%): Table 2 Task (GC) seen/unseen and seen subgoal
-Goto/Pickup/Put; Table 4's task success of the graph ablations (seen)."""
+Goto/Pickup/Put; Table 4's task success of the graph ablations (seen). The paper measured MOCA
+and VSGM with learned perception only: the oracle-track ``moca`` and ``vsgm`` rows are set beside
+the same numbers as their ``_sgg`` rows, which are the like-for-like comparison."""
 
 
 @dataclass

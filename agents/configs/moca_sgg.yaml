@@ -1,5 +1,6 @@
 # MOCA (Table 2) trained and evaluated on the learned SGG's instances instead of the simulator's
-# segmentation: its interaction masks are the SGG's predicted ones (rgbd track, docs/SGG.md).
+# segmentation: its interaction masks are the SGG's predicted ones (rgbd track, docs/SGG.md). MOCA
+# reads no scene graph, so with the same seed it trains the weights `moca` trains: only the masks differ.
 agent: moca
 policy: {arch: moca}
 features: {perception: sgg}
