@@ -25,3 +25,10 @@ def boxes_overlap(a: np.ndarray, b: np.ndarray, margin: float = 0.0) -> bool:
     """Whether two (2, D) boxes overlap on every axis, a gap smaller than ``margin`` counting as
     overlap (with ``margin`` 0, boxes that only touch do not overlap)."""
     return bool(np.all(a[0] < b[1] + margin) and np.all(b[0] < a[1] + margin))
+
+
+def overlaps_any(box: np.ndarray, boxes: np.ndarray, margin: float = 0.0) -> bool:
+    """Whether a (2, D) box overlaps any of the (N, 2, D) ``boxes`` (``boxes_overlap`` with each of
+    them, the same comparisons at once; False for none)."""
+    low, high = boxes[:, 0], boxes[:, 1]
+    return bool(np.any(np.all(box[0] < high + margin, axis=1) & np.all(low < box[1] + margin, axis=1)))

@@ -227,6 +227,11 @@ class FloorPlan:
     """How many layouts were rejected before this one (kept for reproducibility reports)."""
     reachable: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), dtype=bool))
     """(nx, ny) bool: grid points the robot can stand on and reach from the others."""
+    _approach: dict[str, tuple[tuple[int, int], ...]] = field(
+        default_factory=dict, init=False, repr=False, compare=False
+    )
+    """Furniture name -> its approach points, computed once (the planner and the expert ask for
+    them at every episode and every GotoLocation)."""
 
     @property
     def recipe(self) -> RoomRecipe:
@@ -244,8 +249,12 @@ class FloorPlan:
 
     def approach_points(self, name: str) -> list[tuple[int, int]]:
         """Reachable grid points within reach of a piece of furniture's footprint."""
-        box = self.placement(name).footprint()
-        return [(i, j) for i, j in self.reachable_points() if point_box_distance(self.grid_point(i, j), box) <= REACH]
+        if name not in self._approach:
+            box = self.placement(name).footprint()
+            self._approach[name] = tuple(
+                (i, j) for i, j in self.reachable_points() if point_box_distance(self.grid_point(i, j), box) <= REACH
+            )
+        return list(self._approach[name])
 
     def placement(self, name: str) -> Placement:
         for item in self.furniture:

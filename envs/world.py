@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import sapien
 
-from vsgm_bench.envs.boxes import boxes_overlap, point_box_distance
+from vsgm_bench.envs.boxes import boxes_overlap, overlaps_any, point_box_distance
 from vsgm_bench.envs.catalog import STATE_FLAGS, Catalog, ObjectClass, Zone
 from vsgm_bench.envs.objects import JOINT_DAMPING, StateMaterials, load_manifest
 
@@ -130,7 +130,10 @@ class WorldObject:
         return self.cls.articulated
 
     def pose(self) -> sapien.Pose:
-        return self.entity.pose.sp
+        """The simulated pose. A rigid object's is read from its one SAPIEN entity (``Actor._objs``,
+        as ManiSkill's CPU ``Actor.pose`` reads it before wrapping it in tensors): the same pose,
+        bit for bit, at a fortieth of the cost (placement reads every object's at every try)."""
+        return self.entity.pose.sp if self.articulated else self.entity._objs[0].pose
 
     def exact_pose(self) -> sapien.Pose:
         """The pose the world last gave a resting object (bit-exact), else the simulated one.
@@ -173,6 +176,10 @@ class WorldObject:
         return catalog.attribute_vector(self.cls.name, self.flags)
 
 
+BOX_CORNERS = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)])
+"""(8, 3): which row of a (2, 3) box, low or high, each coordinate of each of its corners takes."""
+
+
 def box_at(cls_name: str, pose: sapien.Pose) -> np.ndarray:
     """(2, 3) world axis-aligned bounds of a class's closed visuals placed at ``pose``."""
     return placed_box(np.asarray(load_manifest()[cls_name]["bounds"]), pose)
@@ -180,11 +187,15 @@ def box_at(cls_name: str, pose: sapien.Pose) -> np.ndarray:
 
 def placed_box(bounds: np.ndarray, pose: sapien.Pose) -> np.ndarray:
     """(2, 3) world axis-aligned bounds of the (2, 3) local box ``bounds`` placed at ``pose``."""
-    (x0, y0, z0), (x1, y1, z1) = bounds
-    corners = np.array([[x, y, z] for x in (x0, x1) for y in (y0, y1) for z in (z0, z1)])
+    corners = bounds[BOX_CORNERS, np.arange(3)]
     matrix = pose.to_transformation_matrix()
     world = corners @ matrix[:3, :3].T + matrix[:3, 3]
     return np.stack([world.min(axis=0), world.max(axis=0)])
+
+
+def _stacked(boxes: list[np.ndarray]) -> np.ndarray:
+    """(N, 2, 3): a list of (2, 3) world boxes as one array (``overlaps_any``), (0, 2, 3) for none."""
+    return np.reshape(boxes, (-1, 2, 3))
 
 
 def zone_walls(cls: ObjectClass, zone: Zone, link_pose: sapien.Pose) -> list[np.ndarray]:
@@ -504,6 +515,7 @@ class HouseholdWorld:
         candidates = []
         for zone, (zmin, zmax, link_pose) in zip(receptacle.cls.receptacle.zones, self.zones_world(receptacle)):
             walls = zone_walls(receptacle.cls, zone, link_pose) if rng is None else []
+            blocking = _stacked(occupied + walls)
             if high[2] - low[2] > zmax[2] - zmin[2]:
                 continue
             for quarter in [int(rng.integers(4))] if rng is not None else [0, 1]:
@@ -524,15 +536,15 @@ class HouseholdWorld:
                 local_q = sapien.Pose(q=[math.cos(quarter * math.pi / 4), 0, 0, math.sin(quarter * math.pi / 4)])
                 for px, py in points:
                     pose = link_pose * sapien.Pose([px, py, zmin[2]]) * local_q
-                    candidates.append((pose, walls))
-        free = (p for p, walls in candidates if not self._collides(obj, p, occupied + walls))
+                    candidates.append((pose, blocking))
+        free = (p for p, blocking in candidates if not self._collides(obj, p, blocking))
         if near is None:
             return next(free, None)
         return min(free, key=lambda p: float(np.linalg.norm(p.p - near)), default=None)
 
-    def _collides(self, obj: WorldObject, pose: sapien.Pose, occupied: list[np.ndarray]) -> bool:
-        box = box_at(obj.cls.name, pose)
-        return any(boxes_overlap(box, other, FREE_MARGIN) for other in occupied)
+    def _collides(self, obj: WorldObject, pose: sapien.Pose, occupied: np.ndarray) -> bool:
+        """Whether ``obj`` at ``pose`` overlaps any of the (N, 2, 3) ``occupied`` boxes (``FREE_MARGIN``)."""
+        return overlaps_any(box_at(obj.cls.name, pose), occupied, FREE_MARGIN)
 
     # ------------------------------------------------------------------ holding
     def follow_hand(self, hand: sapien.Pose) -> None:
@@ -782,7 +794,7 @@ class HouseholdWorld:
         """Whether ``obj`` at ``pose`` stands on the floor of a zone of ``support``, inside it, clear
         of its walls and of the boxes ``others``."""
         for zone, (zmin, zmax, link_pose) in zip(support.cls.receptacle.zones, self.zones_world(support)):
-            if self._collides(obj, pose, others + zone_walls(support.cls, zone, link_pose)):
+            if self._collides(obj, pose, _stacked(others + zone_walls(support.cls, zone, link_pose))):
                 continue
             local = box_at(obj.cls.name, link_pose.inv() * pose)
             on_floor = abs(local[0, 2] - zmin[2]) < ZONE_FLOOR_TOLERANCE

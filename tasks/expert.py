@@ -27,7 +27,7 @@ import numpy as np
 from vsgm_bench.envs.actions import HORIZON_STEP, Action, NavState
 from vsgm_bench.envs.world import WorldObject
 from vsgm_bench.tasks.definitions import TaskParams, goal_satisfied
-from vsgm_bench.tasks.navigation import shortest_path
+from vsgm_bench.tasks.navigation import path_lengths, shortest_path
 from vsgm_bench.tasks.planner import HighLevelAction, plan_episode
 
 if TYPE_CHECKING:
@@ -130,12 +130,12 @@ def _views_nearest_first(sim: HouseholdSimEnv, obj: WorldObject) -> list[NavStat
     """``obj``'s candidate views that a grid path reaches, nearest first (by A* steps, then
     LookUp/LookDown steps)."""
     here = sim.nav
-    start = (here.i, here.j, here.heading)
+    steps = path_lengths(sim.layout, (here.i, here.j, here.heading))
     scored = []
     for view in sim.candidate_views(obj):
-        path = shortest_path(sim.layout, start, (view.i, view.j, view.heading))
-        if path is not None:
-            scored.append((len(path) + abs(view.horizon - here.horizon) / HORIZON_STEP, view))
+        moves = steps.get((view.i, view.j, view.heading))
+        if moves is not None:
+            scored.append((moves + abs(view.horizon - here.horizon) / HORIZON_STEP, view))
     scored.sort(key=lambda item: item[0])
     return [view for _, view in scored]
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import heapq
 import itertools
+from collections import deque
 
 from vsgm_bench.envs.actions import HEADINGS, Action
 from vsgm_bench.envs.floor_plans import FloorPlan
@@ -53,6 +54,21 @@ def shortest_path(layout: FloorPlan, start: State, goal: State) -> list[Action] 
                 came[nxt] = (state, action)
                 heapq.heappush(frontier, (new_cost + _heuristic(nxt, goal), next(tie), nxt))
     return None
+
+
+def path_lengths(layout: FloorPlan, start: State) -> dict[State, int]:
+    """The length of the shortest MoveAhead/RotateLeft/RotateRight sequence from ``start`` to every
+    state one reaches (``len(shortest_path(layout, start, state))`` for all of them at once, by
+    breadth-first search: every move costs one)."""
+    lengths = {start: 0}
+    frontier = deque([start])
+    while frontier:
+        state = frontier.popleft()
+        for _, nxt in _moves(layout, state):
+            if nxt not in lengths:
+                lengths[nxt] = lengths[state] + 1
+                frontier.append(nxt)
+    return lengths
 
 
 def path_length(layout: FloorPlan, start: State, goal: State) -> float:

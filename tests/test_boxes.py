@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vsgm_bench.envs.boxes import box_gaps, boxes_overlap, point_box_distance
+from vsgm_bench.envs.boxes import box_gaps, boxes_overlap, overlaps_any, point_box_distance
 
 UNIT = np.array([[0.0, 0.0, 0.0], [1.0, 1.0, 1.0]])
 
@@ -29,3 +29,13 @@ def test_touching_boxes_overlap_only_within_a_margin():
     assert not boxes_overlap(UNIT, touching)
     assert boxes_overlap(UNIT, touching + [0.005, 0.0, 0.0], margin=0.01)
     assert not boxes_overlap(UNIT, touching + [0.02, 0.0, 0.0], margin=0.01)
+
+
+def test_overlaps_any_is_boxes_overlap_with_each():
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        box = np.sort(rng.integers(0, 4, size=(2, 3)).astype(float), axis=0)
+        others = np.sort(rng.integers(0, 4, size=(int(rng.integers(0, 5)), 2, 3)).astype(float), axis=1)
+        for margin in (0.0, 0.5):
+            assert overlaps_any(box, others, margin) == any(boxes_overlap(box, o, margin) for o in others)
+    assert not overlaps_any(UNIT, np.zeros((0, 2, 3)))

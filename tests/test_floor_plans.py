@@ -74,3 +74,13 @@ def test_layout_is_sound(number):
         assert classes & {"DeskLamp", "FloorLamp"}, "look_at_obj_in_light needs a lamp"
     if layout.room_type == "Kitchen":
         assert {"Fridge", "Microwave", "SinkBasin", "Faucet", "StoveBurner"} <= classes
+
+
+def test_approach_points_are_computed_once_and_handed_out_as_copies():
+    layout = load_floor_plan(2)
+    name = next(p.name for p in layout.furniture if layout.approach_points(p.name))
+    fresh = _generate(2, layout.attempt)
+    first = layout.approach_points(name)
+    assert first == fresh.approach_points(name)
+    first.clear()
+    assert layout.approach_points(name) == fresh.approach_points(name), "a caller's change leaves the cache alone"
