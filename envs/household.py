@@ -245,6 +245,19 @@ class HouseholdSimEnv(BaseEnv):
         self._update_visibility(obs)
         return obs, reward, terminated, truncated, info
 
+    def step_without_frame(self, act: Action) -> ActionResult:
+        """A navigation action exactly as ``step`` executes it, its physics included, but without
+        rendering the frame after it: the last frame and the ``visible`` flags stay those of the
+        frame before. Privileged: for the expert's walk to a pose it has already previewed, where
+        only the frame at the end is looked at (``tasks.expert.ExpertRunner.goto``); rendering
+        moves nothing, so the world ends as after ``step``. ValueError for an interaction, whose
+        mask needs the frame it was drawn on."""
+        if act.interactive:
+            raise ValueError(f"{act.name} is an interaction: it needs a frame to draw its mask on (use step)")
+        self._step_action({"action": int(act), "mask": None})
+        self._elapsed_steps += 1
+        return self.last_result
+
     def _step_action(self, action):
         """Executes one ALFRED action, ``{"action": id, "mask": (H, W) bool array}`` or a batch of one
         (``action_space``); ValueError for a malformed one (``validate_action``), before anything moves."""

@@ -328,13 +328,23 @@ class ExpertRunner:
         return obj
 
     def goto(self, obj: WorldObject, high_idx: int) -> NavState:
+        """Walks to the nearest view of ``obj`` (``view_for``). Only the frame at the end is looked
+        at, so the moves before the last are taken without rendering theirs
+        (``HouseholdSimEnv.step_without_frame``: the same world, a frame less per move)."""
         view = view_for(self.sim, obj)
         if view is None:
             raise ExpertFailed(f"no pose sees {obj.object_id}")
-        for action in moves_to(self.sim, view):
-            info = self._step(action, high_idx)
-            if not info["last_action_success"]:
-                raise ExpertFailed(f"navigation failed: {info['error']}")
+        moves = moves_to(self.sim, view)
+        for k, action in enumerate(moves):
+            if k < len(moves) - 1:
+                result = self.sim.step_without_frame(action)
+                self.steps.append(ExpertStep(action, high_idx))
+                success, error = result.success, result.error
+            else:
+                info = self._step(action, high_idx)
+                success, error = info["last_action_success"], info["error"]
+            if not success:
+                raise ExpertFailed(f"navigation failed: {error}")
         return view
 
     def interact(self, action: Action, object_id: str, high_idx: int) -> None:

@@ -9,6 +9,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
+import torch
 from gymnasium.utils.env_checker import check_env
 
 import vsgm_bench  # noqa: F401  (registers the envs)
@@ -503,3 +504,39 @@ def test_settled_objects_do_not_interpenetrate(env, room):
     for obj in env.world.active():
         if not obj.fixed:
             assert obj.parent is not None and obj.pose().p[2] > 0.0, obj.object_id
+
+
+def _walk(env, moves, framed: bool):
+    obs, _ = start(env, "Kitchen")
+    before = env.sim.instance_segmentation().copy()
+    for move in moves[:-1]:
+        if framed:
+            act(env, move, obs)
+        else:
+            env.sim.step_without_frame(move)
+            assert np.array_equal(env.sim.instance_segmentation(), before), "the last frame stays the one before"
+    obs, _ = act(env, moves[-1], obs)
+    return obs, env.sim.get_state_dict()
+
+
+def test_moves_without_frames_end_in_the_world_that_steps_end_in(env):
+    moves = [
+        Action.RotateLeft,
+        Action.MoveAhead,
+        Action.MoveAhead,
+        Action.LookDown,
+        Action.RotateRight,
+        Action.MoveAhead,
+    ]
+    framed_obs, framed = _walk(env, moves, framed=True)
+    obs, state = _walk(env, moves, framed=False)
+    assert torch.equal(state["nav"], framed["nav"])
+    for key, value in framed["world"].items():
+        assert torch.equal(state["world"][key], value), key
+    for group in ("actors", "articulations"):
+        for name, value in framed[group].items():
+            assert torch.equal(state[group][name], value), name
+    assert np.array_equal(obs["segmentation"], framed_obs["segmentation"])
+    assert np.array_equal(obs["rgb"], framed_obs["rgb"])
+    with pytest.raises(ValueError, match="PickupObject is an interaction"):
+        env.sim.step_without_frame(Action.PickupObject)
