@@ -288,7 +288,10 @@ def to_subgoals(plan: list[HighLevelAction], faucets: dict[str, str]) -> list[Su
 
 
 class ExpertRunner:
-    """Executes an expert plan in a ``VSGM-Household-v0`` (or task) env through its real actions."""
+    """Executes an expert plan in a ``VSGM-Household-v0`` env through its real actions (episode
+    generation, ``tasks.episodes.solve_episode``). A GotoLocation's moves but its last go to the
+    sim without a frame (``goto``), past ``env.step``: a task env's per-step bookkeeping would miss
+    them, so replays of the listed actions, not this runner, drive task envs."""
 
     def __init__(self, env):
         self.env = env
