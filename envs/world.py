@@ -514,10 +514,10 @@ class HouseholdWorld:
         occupied = self._occupied_boxes(exclude | {receptacle.object_id})
         candidates = []
         for zone, (zmin, zmax, link_pose) in zip(receptacle.cls.receptacle.zones, self.zones_world(receptacle)):
-            walls = zone_walls(receptacle.cls, zone, link_pose) if rng is None else []
-            blocking = _stacked(occupied + walls)
             if high[2] - low[2] > zmax[2] - zmin[2]:
                 continue
+            walls = zone_walls(receptacle.cls, zone, link_pose) if rng is None else []
+            blocking = _stacked(occupied + walls)
             for quarter in [int(rng.integers(4))] if rng is not None else [0, 1]:
                 c, s = math.cos(quarter * math.pi / 2), math.sin(quarter * math.pi / 2)
                 corners = np.array([[x, y] for x in (low[0], high[0]) for y in (low[1], high[1])]) @ np.array(

@@ -127,8 +127,8 @@ def expert_mask(sim: HouseholdSimEnv, object_id: str) -> np.ndarray:
 
 
 def _views_nearest_first(sim: HouseholdSimEnv, obj: WorldObject) -> list[NavState]:
-    """``obj``'s candidate views that a grid path reaches, nearest first (by A* steps, then
-    LookUp/LookDown steps)."""
+    """``obj``'s candidate views that a grid path reaches, nearest first (by grid moves on the
+    shortest path, ``path_lengths``, then LookUp/LookDown steps)."""
     here = sim.nav
     steps = path_lengths(sim.layout, (here.i, here.j, here.heading))
     scored = []
@@ -141,7 +141,7 @@ def _views_nearest_first(sim: HouseholdSimEnv, obj: WorldObject) -> list[NavStat
 
 
 def view_for(sim: HouseholdSimEnv, obj: WorldObject, limit: int | None = MAX_VIEW_CANDIDATES) -> NavState | None:
-    """The nearest (by A* steps, then LookUp/LookDown steps) grid pose from which ``obj`` is seen
+    """The nearest (by grid moves, then LookUp/LookDown steps) grid pose from which ``obj`` is seen
     within reach: the ``limit`` nearest candidate views (all when None) are previewed (privileged
     renders), and the robot is back at its pose afterwards. None when none of them sees it."""
     return _first_view(sim, _views_nearest_first(sim, obj)[:limit], lambda: sim.sees(obj))
@@ -340,14 +340,12 @@ class ExpertRunner:
         moves = moves_to(self.sim, view)
         for k, action in enumerate(moves):
             if k < len(moves) - 1:
-                result = self.sim.step_without_frame(action)
+                self.sim.step_without_frame(action)
                 self.steps.append(ExpertStep(action, high_idx))
-                success, error = result.success, result.error
             else:
-                info = self._step(action, high_idx)
-                success, error = info["last_action_success"], info["error"]
-            if not success:
-                raise ExpertFailed(f"navigation failed: {error}")
+                self._step(action, high_idx)
+            if not self.sim.last_result.success:
+                raise ExpertFailed(f"navigation failed: {self.sim.last_result.error}")
         return view
 
     def interact(self, action: Action, object_id: str, high_idx: int) -> None:
