@@ -125,7 +125,8 @@ READABLE_VERSIONS = (1, LIST_VERSION)
 """List versions the loader reads (``Episode.from_dict`` reads a version-1 entry as one annotation)."""
 
 
-def _read(path: Path) -> list[Episode]:
+def read_list(path: Path) -> list[Episode]:
+    """The episodes of a list file; [] when there is none. ValueError for a version it cannot read."""
     if not path.exists():
         return []
     data = json.loads(path.read_text())
@@ -141,7 +142,7 @@ def load_episodes(split: str) -> tuple[Episode, ...]:
     if split not in SPLITS:
         raise ValueError(f"unknown split {split!r}; choose from {', '.join(SPLITS)}")
     path = episodes_path(split)
-    episodes = _read(path)
+    episodes = read_list(path)
     if not episodes:
         raise FileNotFoundError(f"no episode list for {split} at {path}; run `vsgm-bench episodes --split {split}`")
     return tuple(episodes)
@@ -266,7 +267,7 @@ def _counts(episodes: list[Episode]) -> dict[str, int]:
 def listed_per_type(path: Path) -> dict[str, int]:
     """Episodes per task type already in the list at ``path`` (none when there is no list yet), so
     a progress bar of a grown list starts where the list stands."""
-    return _counts(_read(path))
+    return _counts(read_list(path))
 
 
 def slot_stream(seed: int, split: str, task_type: str, slot: int) -> np.random.Generator:
@@ -311,9 +312,9 @@ def _frozen_heap() -> Iterator[None]:
 
 
 @lru_cache(maxsize=1)
-def _process_env():
-    """The env of this worker process: built once (with the heap frozen, ``_frozen_heap``), it
-    lives as long as the process."""
+def worker_env():
+    """The env of this worker process (generation's, verification's): built once (with the heap
+    frozen, ``_frozen_heap``), it lives as long as the process."""
     import gymnasium as gym
 
     gc.freeze()
@@ -327,7 +328,7 @@ TryKey = tuple[str, int, int]
 def _solve_in_worker(item: tuple[TryKey, str, SampledTask, int]) -> tuple[TryKey, Episode | None]:
     """A try's solved episode (or None), with its key (workers return them as each one ends)."""
     key, split, task, seed = item
-    return key, solve_episode(_process_env(), split, task, seed, key[1])
+    return key, solve_episode(worker_env(), split, task, seed, key[1])
 
 
 class _TryFeed:
@@ -483,7 +484,7 @@ def generate_split(
     if unknown:
         raise ValueError(f"per_type names unknown task type {unknown[0]!r}; choose from {', '.join(TASK_TYPES)}")
     path = out or episodes_path(split)
-    episodes = _read(path)
+    episodes = read_list(path)
     listed = _ListFile(path, episodes)
     sampler = TaskSampler(split)
     for episode in episodes:
@@ -531,21 +532,6 @@ def _least_busy(chains: list[_Chain]) -> _Chain | None:
     return min(ready, key=lambda chain: len(chain.tries) - len(chain.outcomes), default=None)
 
 
-def verify(env, episodes: list[Episode], progress: Callable[[Episode, bool], None] | None = None) -> list[str]:
-    """Replays every episode's expert actions; returns the ids of those that do not end solved."""
-    from vsgm_bench.tasks.definitions import goal_satisfied
-
-    failed = []
-    for episode in episodes:
-        replay(env, episode)
-        solved = goal_satisfied(env.world, episode.params)
-        if not solved:
-            failed.append(episode.id)
-        if progress is not None:
-            progress(episode, solved)
-    return failed
-
-
 def replays_cleanly(env, episode: Episode) -> bool:
     """Whether every listed expert action still succeeds and the replay ends solved."""
     from vsgm_bench.tasks.definitions import goal_satisfied
@@ -588,7 +574,7 @@ def repair(
     path = out or episodes_path(split)
     data = json.loads(path.read_text())
     meta = {key: data[key] for key in ("split", "seed", "per_type")}
-    episodes = _read(path)
+    episodes = read_list(path)
     listed = _ListFile(path, episodes)
     env = gym.make("VSGM-Household-v0").unwrapped
     replanned, redrawn, unsolved = [], [], []
@@ -644,7 +630,7 @@ def annotate(
     path = out or episodes_path(split)
     data = json.loads(path.read_text())
     meta = {key: data[key] for key in ("split", "seed", "per_type")}
-    episodes = _read(path)
+    episodes = read_list(path)
     listed = _ListFile(path, episodes)
     env = gym.make("VSGM-Household-v0").unwrapped
     annotated, differs = [], []

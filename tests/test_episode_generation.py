@@ -200,7 +200,7 @@ def test_a_list_file_is_written_as_json_dumps_writes_it_after_appends_and_replac
     episodes = [listed[1], listed[1], listed[2]]
     expected = {"version": generation.LIST_VERSION, **meta, "episodes": [e.to_dict() for e in episodes]}
     assert path.read_text() == json.dumps(expected, indent=None, separators=(",", ":"))
-    assert generation._read(path) == episodes
+    assert generation.read_list(path) == episodes
 
 
 @pytest.mark.parametrize("split", ["valid_seen", "valid_unseen", "tests_seen", "tests_unseen"])

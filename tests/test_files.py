@@ -1,5 +1,6 @@
 """``vsgm_bench.files``: atomic writes leave the complete file or the old one, never a partial one; a
-folder lock has one holder at a time and is released when its holder dies."""
+JSON-lines record reads back its complete lines and resumes after a torn one; a folder lock has one
+holder at a time and is released when its holder dies."""
 
 from __future__ import annotations
 
@@ -10,7 +11,17 @@ import sys
 
 import pytest
 
-from vsgm_bench.files import atomic_path, exclusive_lock, temp_path, temp_pattern, write_json, write_text
+from vsgm_bench.files import (
+    append_json_line,
+    atomic_path,
+    exclusive_lock,
+    json_lines,
+    resume_json_lines,
+    temp_path,
+    temp_pattern,
+    write_json,
+    write_text,
+)
 
 
 def test_a_write_replaces_the_file_and_leaves_no_temp_file(tmp_path):
@@ -45,6 +56,32 @@ HOLD = "import fcntl, os, sys; fd = os.open(sys.argv[1], os.O_RDONLY); fcntl.flo
 
 class Held(Exception):
     """What the tests' locks raise when they are held."""
+
+
+def test_a_json_lines_record_reads_its_complete_lines_and_resumes_after_a_torn_one(tmp_path):
+    record = tmp_path / "train.jsonl"
+    assert resume_json_lines(record) == []
+    with open(record, "ab") as file:
+        written = append_json_line(file, {"id": "a", "solved": True}) + append_json_line(file, [1, 2])
+    assert record.read_bytes() == b'{"id":"a","solved":true}\n[1,2]\n' and written == record.stat().st_size
+    with open(record, "ab") as file:
+        file.write(b'{"id":"b","sol')  # the writer killed while appending its third line
+    assert json_lines(record) == ([{"id": "a", "solved": True}, [1, 2]], written)
+    assert record.stat().st_size > written  # reading leaves the file as it is; resuming cuts the torn line
+    assert resume_json_lines(record) == [{"id": "a", "solved": True}, [1, 2]] and record.stat().st_size == written
+    with open(record, "ab") as file:
+        append_json_line(file, "c")
+    assert json_lines(record)[0] == [{"id": "a", "solved": True}, [1, 2], "c"]
+
+
+def test_a_damaged_line_before_the_last_is_an_error_naming_it(tmp_path):
+    record = tmp_path / "train.jsonl"
+    record.write_bytes(b'{"id":"a"}\n{"id":\n"c"\n')
+    with pytest.raises(ValueError, match=r"train.jsonl line 2 is not valid JSON"):
+        json_lines(record)
+    with pytest.raises(ValueError, match="line 2"):
+        resume_json_lines(record)
+    assert record.read_bytes() == b'{"id":"a"}\n{"id":\n"c"\n'
 
 
 def test_a_lock_is_exclusive_to_one_open_file_and_released_with_the_block(tmp_path):

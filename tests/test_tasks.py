@@ -334,7 +334,7 @@ def test_listed_instructions_align_with_subgoals():
 @pytest.mark.slow
 @pytest.mark.parametrize("split", ["train", "valid_seen", "valid_unseen", "tests_seen", "tests_unseen"])
 def test_expert_solves_every_listed_episode(world_env, split):
-    from vsgm_bench.tasks.episodes import verify
+    from vsgm_bench.tasks.verification import verify
 
     assert verify(world_env, list(load_episodes(split))) == []
 

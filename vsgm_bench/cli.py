@@ -1071,29 +1071,47 @@ def episodes_strips(
 @episodes_app.command("verify")
 def episodes_verify(
     split: list[str] = typer.Option(["valid_seen"], "--split", help="Splits to verify (repeat)."),
+    record: Path = typer.Option(
+        Path("runs/verify"),
+        help="Folder of each split's record (<split>.jsonl, resumed by the next run) and summary (<split>.json).",
+    ),
+    workers: int = typer.Option(1, min=1, help="Replaying processes; the outcomes do not depend on it."),
+    list_file: Path | None = typer.Option(
+        None, "--list", help="List file to verify instead of the shipped one (one --split: its split)."
+    ),
 ) -> None:
-    """Replays every listed expert demonstration and checks that it solves its episode."""
-    import gymnasium as gym
+    """Replays every listed expert demonstration and checks that it solves its episode; an interrupted
+    run resumes from its record, replaying only what it had not verified (or the list changed since)."""
     from tqdm import tqdm
 
-    import vsgm_bench  # noqa: F401
     from vsgm_bench.runtime import configure_threads
-    from vsgm_bench.tasks.episodes import load_episodes, verify
+    from vsgm_bench.tasks.episodes import episodes_path, listed_per_type
+    from vsgm_bench.tasks.verification import verify_split
 
     for name in split:
         _check_split(name)
+    if list_file is not None and len(split) != 1:
+        fail(f"--list verifies one split's list; got {len(split)} --split")
+    if list_file is not None and not list_file.is_file():
+        fail(f"no list file at {list_file}")
+    _writable_dir(record)
     configure_threads()
-    env = gym.make("VSGM-Household-v0").unwrapped
-    try:
-        for name in split:
-            episodes = list(load_episodes(name))
-            with tqdm(total=len(episodes), desc=f"verify {name}", unit="episode") as bar:
-                failed = verify(env, episodes, progress=lambda e, ok: bar.update())
-            typer.echo(f"{name}: {len(episodes) - len(failed)}/{len(episodes)} solved by the expert replay")
-            if failed:
-                fail(f"{len(failed)} {name} episodes are not solved: {', '.join(failed[:5])}")
-    finally:
-        env.close()
+    unsolved = []
+    for name in split:
+        path = list_file or episodes_path(name)
+        with tqdm(total=sum(listed_per_type(path).values()), desc=f"verify {name}", unit="episode") as bar:
+            try:
+                verification = verify_split(name, record, workers, progress=bar.update, path=path)
+            except ValueError as err:
+                fail(str(err))
+        typer.echo(
+            f"{name}: {verification.solved}/{verification.listed} solved by the expert replay "
+            f"({verification.resumed} from the record in {record})"
+        )
+        if verification.failed:
+            unsolved.append(f"{len(verification.failed)} {name} ({', '.join(verification.failed[:5])})")
+    if unsolved:
+        fail(f"episodes not solved: {'; '.join(unsolved)}")
 
 
 def _over_lists(splits: list[str], verb: str, work):

@@ -5,8 +5,13 @@ folder, so the rename stays on one file system; the pid, so that parallel writer
 one), fsynced, then ``os.replace``d over the target, and the folder is fsynced so that the new
 name survives a crash too. A write that raises removes its temp file; one killed outright leaves
 it behind, and ``temp_pattern`` finds such stale files. ``exclusive_lock`` keeps two writers
-out of one folder, so that neither removes the other's temp files as stale. This module imports
-only the standard library, so that every layer (envs, tasks, agents, the app) can use it.
+out of one folder, so that neither removes the other's temp files as stale.
+
+A resumable record is a JSON-lines file, one value per line, appended (``append_json_line``: flushed
+and fsynced line by line) and read back by ``json_lines``, which leaves out a torn last line (its
+writer killed while appending it); ``resume_json_lines`` also cuts that line off the file, so that
+the next one starts on a line of its own. This module imports only the standard library, so that
+every layer (envs, tasks, agents, the app) can use it.
 """
 
 from __future__ import annotations
@@ -17,7 +22,7 @@ import json
 import os
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 TEMP_SUFFIX = ".tmp"
 """How every temp file's name ends."""
@@ -80,6 +85,58 @@ def write_json(path: str | Path, payload: Any, indent: int | None = 1) -> Path:
     """Writes ``payload`` as JSON (``indent`` spaces per level, a final newline) to ``path``
     atomically; returns ``path``."""
     return write_text(path, json.dumps(payload, indent=indent) + "\n")
+
+
+def json_lines(path: str | Path) -> tuple[list[Any], int]:
+    """The JSON values of a JSON-lines file's complete lines, and those lines' length in bytes (a
+    torn last line, one without its newline, is not read). ValueError naming the file and the first
+    line that is not valid JSON."""
+    path = Path(path)
+    data = path.read_bytes()
+    whole = data[: data.rfind(b"\n") + 1]
+    values = []
+    for number, line in enumerate(whole.splitlines(), start=1):
+        try:
+            values.append(json.loads(line))
+        except (json.JSONDecodeError, UnicodeDecodeError) as err:
+            raise ValueError(f"{path} line {number} is not valid JSON ({err})") from err
+    return values, len(whole)
+
+
+def cut_to(path: str | Path, length: int) -> None:
+    """Cuts a file to its first ``length`` bytes, durably, if it is longer (``json_lines``'s length:
+    a torn last line off the file, so that the next line appended starts on a line of its own)."""
+    path = Path(path)
+    if path.stat().st_size > length:
+        with open(path, "r+b") as file:
+            file.truncate(length)
+            os.fsync(file.fileno())
+
+
+def resume_json_lines(path: str | Path) -> list[Any]:
+    """``json_lines``'s values of a record about to be appended to, its torn last line cut off
+    (``cut_to``); [] when there is no file yet."""
+    path = Path(path)
+    if not path.exists():
+        return []
+    values, length = json_lines(path)
+    cut_to(path, length)
+    return values
+
+
+def json_line(value: Any) -> bytes:
+    """``value`` as one line of a JSON-lines file: compact JSON, UTF-8, a final newline."""
+    return (json.dumps(value, separators=(",", ":")) + "\n").encode()
+
+
+def append_json_line(file: BinaryIO, value: Any) -> int:
+    """Appends ``value`` as one line (``json_line``) to a file open for binary appending, flushed and
+    fsynced (durable before the next starts); returns the bytes written."""
+    line = json_line(value)
+    file.write(line)
+    file.flush()
+    os.fsync(file.fileno())
+    return len(line)
 
 
 @contextlib.contextmanager

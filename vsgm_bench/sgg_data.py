@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -50,7 +49,7 @@ from vsgm_bench.envs.actions import HEADINGS, HORIZON_STEP, Action, NavState
 from vsgm_bench.envs.catalog import STATE_FLAGS
 from vsgm_bench.envs.floor_plans import SPLITS
 from vsgm_bench.envs.robot import HORIZON_LIMITS
-from vsgm_bench.files import exclusive_lock, fsync_path, temp_pattern, write_bytes, write_json
+from vsgm_bench.files import append_json_line, cut_to, exclusive_lock, fsync_path, temp_pattern, write_bytes, write_json
 from vsgm_bench.sgg_frames import (
     COCO_NAME,
     DEPTH_DIR,
@@ -334,11 +333,7 @@ def write_frame(out: Path, frame: RenderedFrame, jsonl) -> int:
         "source": frame.source,
         "annotations": annotations(frame.obs),
     }
-    line = (json.dumps(record, separators=(",", ":")) + "\n").encode()
-    jsonl.write(line)
-    jsonl.flush()
-    os.fsync(jsonl.fileno())
-    return len(rgb) + len(depth) + len(line)
+    return len(rgb) + len(depth) + append_json_line(jsonl, record)
 
 
 def read_frames(out: Path) -> list[dict[str, Any]]:
@@ -348,10 +343,7 @@ def read_frames(out: Path) -> list[dict[str, Any]]:
     if not path.exists():
         return []
     records, length = finished_frames(path)
-    if path.stat().st_size > length:
-        with open(path, "r+b") as file:
-            file.truncate(length)
-            os.fsync(file.fileno())
+    cut_to(path, length)
     return records
 
 

@@ -23,6 +23,7 @@ from pycocotools import mask as mask_utils
 from vsgm_bench.agents.perception.classes import check_vocabulary
 from vsgm_bench.envs.camera import depth_to_metres
 from vsgm_bench.envs.catalog import STATE_FLAGS
+from vsgm_bench.files import json_lines
 
 FRAME_SET_VERSION = 1
 """``meta.json``'s ``version``: the format ``vsgm-bench sgg data`` writes and this reader reads."""
@@ -40,21 +41,17 @@ class FrameSetError(ValueError):
 
 
 def finished_frames(path: Path) -> tuple[list[dict[str, Any]], int]:
-    """The records of a ``frames.jsonl``'s complete lines and those lines' length in bytes: a torn
-    last line (its writer killed while appending it) is not a frame. FrameSetError for a damaged line
-    before it, or a line that is not the next frame."""
-    data = path.read_bytes()
-    whole = data[: data.rfind(b"\n") + 1]
-    records = []
-    for number, line in enumerate(whole.splitlines(), start=1):
-        try:
-            record = json.loads(line)
-        except (json.JSONDecodeError, UnicodeDecodeError) as err:
-            raise FrameSetError(f"{path} line {number} is not valid JSON ({err}); delete the folder and rerun") from err
+    """The records of a ``frames.jsonl``'s complete lines and those lines' length in bytes
+    (``files.json_lines``: a torn last line, its writer killed while appending it, is not a frame).
+    FrameSetError for a damaged line before it, or a line that is not the next frame."""
+    try:
+        records, length = json_lines(path)
+    except ValueError as err:
+        raise FrameSetError(f"{err}; delete the folder and rerun") from err
+    for number, record in enumerate(records, start=1):
         if not isinstance(record, dict) or record.get("index") != number - 1:
             raise FrameSetError(f"{path} line {number} is not frame {number - 1}; delete the folder and rerun")
-        records.append(record)
-    return records, len(whole)
+    return records, length
 
 
 @dataclass(frozen=True)
