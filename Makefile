@@ -10,7 +10,8 @@ demo: setup
 test: setup
 	bash scripts/test.sh
 
-test-all: setup
+test-all:
+	VSGM_EXTRAS=dev,lerobot bash scripts/setup.sh
 	bash scripts/test.sh -m "slow or not slow"
 
 assets: setup

@@ -6,7 +6,8 @@
 #    backports source is derived from the machine's own Debian apt source (no mirror is hard-coded).
 #    Debian 13's stock package is new enough.
 # 2. .venv with torch==2.13.0 first (the CPU build on local disk; an unpinned torch pulls CUDA),
-#    then the project with its dev extras.
+#    then the project with its dev extras ($VSGM_EXTRAS: `make test-all` adds lerobot, the LeRobot
+#    export's, and lerobot itself without its dependencies, whose pins are older than ours).
 # 3. A check that SAPIEN finds a rendering device, with a clear message when it does not.
 # When everything is already in place the whole script takes a few seconds.
 set -euo pipefail
@@ -14,6 +15,7 @@ cd "$(dirname "$0")/.."
 
 MIN_MESA=24.3
 VENV=${VSGM_VENV:-.venv}
+EXTRAS=${VSGM_EXTRAS:-dev}
 TORCH_VERSION=2.13.0
 SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
 
@@ -69,13 +71,20 @@ install_python_env() {
         log "installing torch==$TORCH_VERSION (CPU build)"
         "$py" -m pip install -q "torch==$TORCH_VERSION" 2>&1 | quiet_pip
     fi
-    local stamp="$VENV/.vsgm-installed"
+    local stamp="$VENV/.vsgm-installed-${EXTRAS//,/-}"
     if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
-        log "installing vsgm-bench with dev extras"
-        "$py" -m pip install -q -e ".[dev]" 2>&1 | quiet_pip
+        log "installing vsgm-bench with extras $EXTRAS"
+        "$py" -m pip install -q -e ".[$EXTRAS]" 2>&1 | quiet_pip
         touch "$stamp"
     else
-        log "vsgm-bench already installed in $VENV"
+        log "vsgm-bench already installed in $VENV (extras $EXTRAS)"
+    fi
+    if [[ ",$EXTRAS," == *",lerobot,"* ]]; then
+        local lerobot; lerobot=$("$py" -c "from vsgm_bench.lerobot_export import LEROBOT_VERSION; print(LEROBOT_VERSION)")
+        if ! "$py" -c "import importlib.metadata as m, sys; sys.exit(m.version('lerobot') != '$lerobot')" 2>/dev/null; then
+            log "installing lerobot==$lerobot without its dependencies"
+            "$py" -m pip install -q --no-deps "lerobot==$lerobot" 2>&1 | quiet_pip
+        fi
     fi
 }
 

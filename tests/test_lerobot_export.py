@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import sys
+import types
 
 import numpy as np
 import pytest
@@ -90,6 +91,36 @@ def test_missing_lerobot_names_the_install_command(monkeypatch):
         lerobot_dataset_class()
 
 
+class _LeRobotModule(types.ModuleType):
+    """A stand-in for ``lerobot.datasets.lerobot_dataset`` whose ``LeRobotDataset`` raises ``errors``
+    in turn (as an import that fails does), then is a class."""
+
+    def __init__(self, errors: list[Exception]):
+        super().__init__("lerobot.datasets.lerobot_dataset")
+        self.errors = errors
+
+    def __getattr__(self, name: str):
+        if self.errors:
+            raise self.errors.pop(0)
+        return type(name, (), {"finalize": None})
+
+
+def test_torchvisions_missing_ops_are_declared_and_other_import_errors_name_the_install(monkeypatch):
+    from vsgm_bench import lerobot_export
+
+    declared = []
+    monkeypatch.setattr(lerobot_export, "_declare_torchvision_ops", lambda: declared.append(True))
+    missing = RuntimeError("operator torchvision::nms does not exist")
+    monkeypatch.setitem(sys.modules, "lerobot.datasets.lerobot_dataset", _LeRobotModule([missing]))
+    assert lerobot_dataset_class().__name__ == "LeRobotDataset" and declared == [True]
+    declared.clear()
+    other = RuntimeError("Couldn't load custom C++ ops")
+    monkeypatch.setitem(sys.modules, "lerobot.datasets.lerobot_dataset", _LeRobotModule([other]))
+    with pytest.raises(LeRobotExportError, match=r"cannot be imported \(Couldn't load custom C\+\+ ops\).*--no-deps"):
+        lerobot_dataset_class()
+    assert declared == []
+
+
 # ---------------------------------------------------------------------------- the round trip
 def _shortest_types(count: int) -> list[str]:
     """The task types whose first listed episode is shortest."""
@@ -100,7 +131,8 @@ def _shortest_types(count: int) -> list[str]:
 
 @pytest.fixture(scope="module")
 def exported(tmp_path_factory):
-    pytest.importorskip("lerobot.datasets.lerobot_dataset")
+    pytest.importorskip("lerobot")
+    lerobot_dataset_class()  # with PyPI's torchvision (a CUDA build), after declaring the ops its import needs
     from vsgm_bench.datasets import generate_demos
 
     root = tmp_path_factory.mktemp("lerobot")
@@ -112,11 +144,9 @@ def exported(tmp_path_factory):
 @pytest.mark.slow
 def test_lerobots_loader_reads_back_every_frame_action_and_task(exported, monkeypatch):
     monkeypatch.setenv("HF_HUB_OFFLINE", "1")
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
     demos_folder, out, summary = exported
     demos = DemoDataset(demos_folder, obs_keys=("rgb", "depth"))
-    loaded = LeRobotDataset("local/test", root=out)
+    loaded = lerobot_dataset_class()("local/test", root=out)
     items = [demos[i] for i in range(len(demos))]
     assert loaded.num_episodes == summary.episodes == len(demos) == TRAJECTORIES
     assert loaded.num_frames == summary.frames == sum(len(item["actions"]) + 1 for item in items)

@@ -44,6 +44,7 @@ import shutil
 import time
 import warnings
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -58,6 +59,18 @@ FORMATS = ("lerobot",)
 """The ``--format`` values ``export-demos`` writes."""
 LEROBOT_VERSION = "0.4.4"
 """The ``lerobot`` release the export is tested with (pyproject's ``lerobot`` extra)."""
+TORCHVISION_OPS_NAMESPACE = "torchvision"
+TORCHVISION_IMPORT_OPS = (
+    "nms(Tensor dets, Tensor scores, float iou_threshold) -> Tensor",
+    "qnms(Tensor dets, Tensor scores, float iou_threshold) -> Tensor",
+)
+"""The torchvision C++ ops whose fake kernels ``import torchvision`` (0.28) registers even when its
+C++ library did not load, which then fails ("operator torchvision::nms does not exist"): PyPI's
+torchvision wheel is a CUDA build, whose library does not load beside torch's CPU build, and lerobot's
+dataset module imports torchvision. It calls none of torchvision's C++ ops, so where they did not
+load the export declares these two (``_declare_torchvision_ops``: schemas without a kernel; a call
+raises torchvision's "Couldn't load custom C++ ops") and imports again. With a torchvision whose
+library loads (the CPU build of download.pytorch.org) nothing is declared."""
 INSTALL_HINT = f"pip install 'vsgm-bench[lerobot]' && pip install --no-deps lerobot=={LEROBOT_VERSION}"
 """How to install the export's dependencies (lerobot's own metadata pins an older torch and rerun-sdk)."""
 FPS = 1
@@ -102,12 +115,37 @@ class LeRobotExport:
         )
 
 
+@lru_cache(maxsize=1)
+def _declare_torchvision_ops():
+    """Declares ``TORCHVISION_IMPORT_OPS`` (schemas, no kernel); the returned library holds the
+    declarations, which last as long as it does (the cache keeps it)."""
+    import torch
+
+    library = torch.library.Library(TORCHVISION_OPS_NAMESPACE, "DEF")
+    for schema in TORCHVISION_IMPORT_OPS:
+        library.define(schema)
+    return library
+
+
+def _import_lerobot_dataset():
+    """``LeRobotDataset``, imported; where torchvision's C++ ops did not load (``TORCHVISION_IMPORT_OPS``),
+    after declaring the two its import needs."""
+    try:
+        from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    except RuntimeError as err:
+        if f"operator {TORCHVISION_OPS_NAMESPACE}::" not in str(err):
+            raise
+        _declare_torchvision_ops()
+        from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    return LeRobotDataset
+
+
 def lerobot_dataset_class():
     """lerobot's ``LeRobotDataset``; LeRobotExportError with the install command when it cannot be
     imported (lerobot or one of its dataset module's dependencies missing or broken)."""
     try:
-        from lerobot.datasets.lerobot_dataset import LeRobotDataset
-    except (ImportError, RuntimeError) as err:  # a torchvision built for another torch raises RuntimeError
+        LeRobotDataset = _import_lerobot_dataset()
+    except (ImportError, RuntimeError) as err:
         raise LeRobotExportError(
             f"the LeRobot export needs the lerobot package, which cannot be imported ({err}); {INSTALL_HINT}"
         ) from err
