@@ -90,18 +90,6 @@ def solved_by_replay(env, episode: Episode) -> bool:
     return goal_satisfied(env.world, episode.params)
 
 
-def verify(env, episodes: list[Episode], progress: Callable[[Episode, bool], None] | None = None) -> list[str]:
-    """Replays every episode in ``env`` (``solved_by_replay``); returns the ids of those not solved."""
-    failed = []
-    for episode in episodes:
-        solved = solved_by_replay(env, episode)
-        if not solved:
-            failed.append(episode.id)
-        if progress is not None:
-            progress(episode, solved)
-    return failed
-
-
 def _verify_in_worker(episode: Episode) -> tuple[str, bool]:
     return episode.id, solved_by_replay(worker_env(), episode)
 

@@ -333,10 +333,10 @@ def test_listed_instructions_align_with_subgoals():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("split", ["train", "valid_seen", "valid_unseen", "tests_seen", "tests_unseen"])
-def test_expert_solves_every_listed_episode(world_env, split):
-    from vsgm_bench.tasks.verification import verify
+def test_expert_solves_every_listed_episode(split, tmp_path):
+    from vsgm_bench.tasks.verification import verify_split
 
-    assert verify(world_env, list(load_episodes(split))) == []
+    assert verify_split(split, tmp_path).failed == ()
 
 
 def test_every_split_lists_every_task_type():
