@@ -532,13 +532,19 @@ def _least_busy(chains: list[_Chain]) -> _Chain | None:
     return min(ready, key=lambda chain: len(chain.tries) - len(chain.outcomes), default=None)
 
 
+def reset_to(env, episode: Episode):
+    """Resets ``env`` to a listed episode's start (its seed, floor plan and required objects);
+    returns what ``reset`` returns."""
+    return env.reset(
+        seed=episode.seed, options={"floor_plan": episode.floor_plan, "required_objects": episode.required_objects}
+    )
+
+
 def replays_cleanly(env, episode: Episode) -> bool:
     """Whether every listed expert action still succeeds and the replay ends solved."""
     from vsgm_bench.tasks.definitions import goal_satisfied
 
-    env.reset(
-        seed=episode.seed, options={"floor_plan": episode.floor_plan, "required_objects": episode.required_objects}
-    )
+    reset_to(env, episode)
     for action, target, _ in episode.expert_actions:
         mask = None if target is None else expert_mask(env.sim, target)
         if not env.step({"action": action, "mask": mask})[-1]["last_action_success"]:
@@ -637,10 +643,7 @@ def annotate(
     try:
         for k, episode in enumerate(episodes):
             if len(episode.annotations) < count:
-                env.reset(
-                    seed=episode.seed,
-                    options={"floor_plan": episode.floor_plan, "required_objects": episode.required_objects},
-                )
+                reset_to(env, episode)
                 annotator = Annotator(env.world, episode.seed, split, count)
                 for action, target, _ in episode.expert_actions:
                     mask = None if target is None else expert_mask(env.sim, target)
@@ -670,9 +673,7 @@ def _replan(env, split: str, episode: Episode, slot: int) -> Episode | None:
 
 def replay(env, episode: Episode):
     """Replays an episode's expert actions (masks from the current segmentation); returns the last info."""
-    env.reset(
-        seed=episode.seed, options={"floor_plan": episode.floor_plan, "required_objects": episode.required_objects}
-    )
+    reset_to(env, episode)
     info = {}
     for action, target, _ in episode.expert_actions:
         mask = None if target is None else expert_mask(env.sim, target)

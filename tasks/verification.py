@@ -20,7 +20,7 @@ from pathlib import Path
 
 from vsgm_bench.envs.actions import Action
 from vsgm_bench.files import append_json_line, exclusive_lock, json_line, resume_json_lines, write_bytes, write_json
-from vsgm_bench.tasks.episodes import Episode, episodes_path, read_list, worker_env
+from vsgm_bench.tasks.episodes import Episode, episodes_path, read_list, reset_to, worker_env
 from vsgm_bench.tasks.expert import expert_mask
 
 RECORD_SUFFIX = ".jsonl"
@@ -76,9 +76,7 @@ def solved_by_replay(env, episode: Episode) -> bool:
     """
     from vsgm_bench.tasks.definitions import goal_satisfied
 
-    env.reset(
-        seed=episode.seed, options={"floor_plan": episode.floor_plan, "required_objects": episode.required_objects}
-    )
+    reset_to(env, episode)
     actions = episode.expert_actions
     for k, (action, target, _) in enumerate(actions):
         upcoming = actions[k + 1][0] if k + 1 < len(actions) else None
@@ -143,7 +141,7 @@ def verify_split(
     split: str,
     folder: Path,
     workers: int = 1,
-    progress: Callable[[int], None] | None = None,
+    progress: Callable[[int, int], None] | None = None,
     path: Path | None = None,
 ) -> Verification:
     """Verifies every listed episode of ``split`` that ``folder``'s record does not hold yet, appends
@@ -153,8 +151,8 @@ def verify_split(
         split: the split whose list is verified.
         folder: where the record (``<split>.jsonl``) and the summary (``<split>.json``) go; created.
         workers: replaying processes (spawned, one env each) when more than 1.
-        progress: called with the number of episodes done (1 at a time, and once with the count the
-            record already held).
+        progress: called with (episodes done, episodes listed): first with those the record
+            already held, then after each replay.
         path: the list file (default: the shipped one).
 
     Raises:
@@ -176,15 +174,15 @@ def verify_split(
     with exclusive_lock(folder, busy):
         outcomes = _recorded(record, digests)
         resumed = len(outcomes)
-        if progress is not None and resumed:
-            progress(resumed)
+        if progress is not None:
+            progress(resumed, len(episodes))
         todo = [episode for episode in episodes if episode.id not in outcomes]
         with open(record, "ab") as lines:
             for episode_id, solved in _outcomes(todo, workers):
                 append_json_line(lines, {"id": episode_id, "entry": digests[episode_id], "solved": solved})
                 outcomes[episode_id] = solved
                 if progress is not None:
-                    progress(1)
+                    progress(len(outcomes), len(episodes))
         per_type: dict[str, list[int]] = {}
         for episode in episodes:
             counts = per_type.setdefault(episode.params.task_type, [0, 0])

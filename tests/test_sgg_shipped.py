@@ -16,7 +16,7 @@ import vsgm_bench  # noqa: F401  (registers the envs)
 from vsgm_bench.agents.perception.classes import class_vocabulary
 from vsgm_bench.agents.sgg import default_sgg_path, load_sgg
 from vsgm_bench.envs.actions import Action
-from vsgm_bench.tasks.episodes import load_episodes, select_episodes
+from vsgm_bench.tasks.episodes import load_episodes, reset_to, select_episodes
 from vsgm_bench.tasks.expert import expert_mask
 
 PICKUP_VIEWS = 4
@@ -25,9 +25,7 @@ PICKUP_VIEWS = 4
 
 def _pickup_view(env, episode) -> tuple[np.ndarray, np.ndarray, int]:
     """(rgb, target mask, target class index) of the frame the expert's PickupObject acts on."""
-    obs, _ = env.reset(
-        seed=episode.seed, options={"floor_plan": episode.floor_plan, "required_objects": episode.required_objects}
-    )
+    obs, _ = reset_to(env, episode)
     for action, target, _ in episode.expert_actions:
         mask = None if target is None else expert_mask(env.sim, target)
         if action == Action.PickupObject:

@@ -74,8 +74,9 @@ def test_a_record_resumes_and_verifies_again_only_what_the_list_changed(tmp_path
     listed, folder = tmp_path / "list.json", tmp_path / "verify"
     _write_list(listed, episodes)
     seen = []
-    first = verify_split(SPLIT, folder, progress=seen.append, path=listed)
-    assert (first.listed, first.solved, first.failed, first.resumed, seen) == (3, 3, (), 0, [1, 1, 1])
+    first = verify_split(SPLIT, folder, progress=lambda done, total: seen.append((done, total)), path=listed)
+    assert (first.listed, first.solved, first.failed, first.resumed) == (3, 3, (), 0)
+    assert seen == [(0, 3), (1, 3), (2, 3), (3, 3)]
     lines, _ = json_lines(record_path(folder, SPLIT))
     assert lines == [{"id": e.id, "entry": entry_digest(e), "solved": True} for e in episodes]
     summary = json.loads((folder / f"{SPLIT}.json").read_text())
@@ -87,8 +88,8 @@ def test_a_record_resumes_and_verifies_again_only_what_the_list_changed(tmp_path
     with open(record_path(folder, SPLIT), "ab") as record:
         record.write(b'{"id":"torn')  # a run killed while appending
     seen.clear()
-    again = verify_split(SPLIT, folder, progress=seen.append, path=listed)
-    assert (again.solved, again.failed, again.resumed, seen) == (2, (broken.id,), 2, [2, 1])
+    again = verify_split(SPLIT, folder, progress=lambda done, total: seen.append((done, total)), path=listed)
+    assert (again.solved, again.failed, again.resumed, seen) == (2, (broken.id,), 2, [(2, 3), (3, 3)])
     lines, length = json_lines(record_path(folder, SPLIT))
     assert length == record_path(folder, SPLIT).stat().st_size  # the torn line is gone
     assert [(line["id"], line["solved"]) for line in lines] == [

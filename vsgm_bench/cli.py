@@ -1085,7 +1085,6 @@ def episodes_verify(
     from tqdm import tqdm
 
     from vsgm_bench.runtime import configure_threads
-    from vsgm_bench.tasks.episodes import episodes_path, listed_per_type
     from vsgm_bench.tasks.verification import verify_split
 
     for name in split:
@@ -1098,10 +1097,16 @@ def episodes_verify(
     configure_threads()
     unsolved = []
     for name in split:
-        path = list_file or episodes_path(name)
-        with tqdm(total=sum(listed_per_type(path).values()), desc=f"verify {name}", unit="episode") as bar:
+        with tqdm(desc=f"verify {name}", unit="episode") as bar:
+
+            def progress(done: int, total: int) -> None:
+                if bar.total is None:  # the clock (rate, ETA) starts after what the record already held
+                    bar.reset(total)
+                    bar.initial = done
+                bar.update(done - bar.n)
+
             try:
-                verification = verify_split(name, record, workers, progress=bar.update, path=path)
+                verification = verify_split(name, record, workers, progress=progress, path=list_file)
             except ValueError as err:
                 fail(str(err))
         typer.echo(

@@ -62,7 +62,7 @@ from vsgm_bench.sgg_frames import (
     finished_frames,
 )
 from vsgm_bench.tasks.demos import depth_to_stored
-from vsgm_bench.tasks.episodes import Episode, load_episodes
+from vsgm_bench.tasks.episodes import Episode, load_episodes, reset_to
 from vsgm_bench.tasks.expert import expert_mask
 
 FRAME_SIZE = 300
@@ -235,9 +235,7 @@ def _vary_states(env, rng: np.random.Generator) -> tuple[str, ...]:
 def _expert_frames(env, episode: Episode, rng: np.random.Generator, count: int) -> Iterator[dict[str, Any]]:
     """Observations of a replay of ``episode``'s expert actions at ``count`` random steps (in step
     order), then, when the trajectory has fewer, at random poses after its last step."""
-    obs, _ = env.reset(
-        seed=episode.seed, options={"floor_plan": episode.floor_plan, "required_objects": episode.required_objects}
-    )
+    obs, _ = reset_to(env, episode)
     steps = episode.expert_length + 1
     keep = set(rng.choice(steps, size=min(BLOCK_FRAMES, steps), replace=False).tolist())
     kept = 0
