@@ -12,7 +12,7 @@ from typer.testing import CliRunner
 
 from vsgm_bench.cli import app
 from vsgm_bench.metrics import Accounting, EpisodeResult, SubgoalResult
-from vsgm_bench.results import hierarchical_bootstrap, load_runs, results_markdown, summarise
+from vsgm_bench.results import hierarchical_bootstrap, load_runs, results_markdown, summarise, trajectory
 from vsgm_bench.runner import JobResult, write_results
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
@@ -89,6 +89,38 @@ def test_bootstrap_is_seeded_and_resamples_groups():
     first = hierarchical_bootstrap(groups, mean, resamples=300, seed=1)
     assert first == hierarchical_bootstrap(groups, mean, resamples=300, seed=1)
     assert first[0] == 0.5 and first[1] == 0.0 and first[2] == 1.0, "seed-level variation dominates"
+
+
+def test_an_episodes_evaluations_are_drawn_together():
+    """Three annotations of one episode are one episode's evidence: drawn as a cluster, two episodes
+    (one solved under every annotation, one under none) leave every rate from 0 to 1 possible;
+    drawn one by one, six evaluations would rule 0 out."""
+    evaluations = [replace(_episode(i, i == 0), repeat_idx=k) for i in range(2) for k in range(3)]
+    rate = lambda items: sum(e.success for e in items) / len(items)  # noqa: E731
+    clustered = hierarchical_bootstrap([evaluations], rate, resamples=1000, cluster=trajectory)
+    one_by_one = hierarchical_bootstrap([evaluations], rate, resamples=1000)
+    assert clustered == (0.5, 0.0, 1.0)
+    assert one_by_one[0] == 0.5 and one_by_one[1] > 0.0 and one_by_one[2] < 1.0
+
+
+def test_a_cluster_of_one_draws_as_the_item_itself():
+    groups = [[_episode(i, i % 3 == 0) for i in range(9)], [_episode(i, i % 2 == 0) for i in range(7)]]
+    rate = lambda items: sum(e.success for e in items) / len(items)  # noqa: E731
+    assert hierarchical_bootstrap(groups, rate, 500, seed=3, cluster=trajectory) == hierarchical_bootstrap(
+        groups, rate, 500, seed=3
+    )
+
+
+def test_annotations_count_as_evaluations_of_the_listed_episodes(tmp_path):
+    results = [
+        JobResult(replace(_episode(i, success), repeat_idx=k), [])
+        for i, outcomes in enumerate([(True, True, False), (False, False, False)])
+        for k, success in enumerate(outcomes)
+    ]
+    write_results(tmp_path / "moca-s1" / "valid_seen", {"agent": "moca", "split": "valid_seen"}, results)
+    seen = summarise(tmp_path, resamples=200)["moca"]["valid_seen"]
+    assert seen["episodes"] == 2 and seen["evaluations"] == 6 and seen["sr"][0] == pytest.approx(2 / 6)
+    assert "| MOCA | 1 | 2 (6 evaluations), 0 | 33.3 [" in results_markdown(summarise(tmp_path, resamples=200))
 
 
 def test_markdown_has_the_paper_columns_and_numbers(runs):

@@ -14,7 +14,16 @@ from typer.testing import CliRunner
 from vsgm_bench.agents.base import ActionLevel, agent_level
 from vsgm_bench.cli import app
 from vsgm_bench.replay import recording_error, replay_file_name
-from vsgm_bench.runner import JOBS_DIR, RESULTS_NAME, JobResult, RunSettings, run_jobs, select_jobs, skill_table
+from vsgm_bench.runner import (
+    JOBS_DIR,
+    RESULTS_NAME,
+    JobResult,
+    RunSettings,
+    run_jobs,
+    select_jobs,
+    skill_success_interval,
+    skill_table,
+)
 from vsgm_bench.tasks.skills.evaluation import SkillEpisodeResult, SkillStep
 
 cli = CliRunner()
@@ -120,7 +129,9 @@ def test_skill_replay_shows_skills_feedback_and_every_frame(skill_run):
 
 
 def test_skill_table_gives_success_with_an_interval():
-    rows = [{"task_type": "look_at_obj_in_light", "success": k < 3} for k in range(4)]
+    rows = [
+        {"episode_name": f"valid_seen/e/{k}", "task_type": "look_at_obj_in_light", "success": k < 3} for k in range(4)
+    ]
     report = {
         "config": {"split": "valid_seen", "subset": "base"},
         "aggregates": {
@@ -263,3 +274,12 @@ def test_report_merges_skill_runs_and_refuses_mixed_levels(skill_run, tmp_path):
     (tmp_path / "low.json").write_text(json.dumps(low))
     mixed = cli.invoke(app, ["report", str(out / "run"), str(tmp_path / "low.json"), "--out", str(tmp_path / "m")])
     assert mixed.exit_code == 2 and "mix the low level" in mixed.output
+
+
+def test_a_skill_runs_interval_draws_each_episode_with_all_its_rows():
+    """Two episodes, each evaluated under three annotations, one solved under every one: the
+    interval spans 0-100% (two draws), not the narrower one of six independent rows."""
+    rows = [
+        {"episode_name": f"valid_seen/e/{i}", "success": i == 0, "repeat_idx": k} for i in range(2) for k in range(3)
+    ]
+    assert skill_success_interval(rows, resamples=1000) == (0.5, 0.0, 1.0)

@@ -3,10 +3,12 @@ confidence intervals, beside the VSGM paper's numbers (``vsgm-bench results``).
 
 Layout read: ``RUNS/<row>-s<seed>/<split>/results.json`` — one training run per ``<row>-s<seed>``
 folder (``<row>`` is a training config name, e.g. ``moca`` or ``vsgm_prior``) and one
-``vsgm-bench run`` per split inside it. A row's score pools every (seed, episode) pair; its 95%
-interval is a hierarchical bootstrap that resamples seeds, then episodes within each drawn seed,
-and recomputes the metric exactly as ``metrics.aggregate`` does (SR, micro-averaged GC,
-path-length-weighted scores), so that seed-to-seed and episode-to-episode variation both count.
+``vsgm-bench run`` per split inside it. A row's score pools every (seed, evaluation) pair; its 95%
+interval is a hierarchical bootstrap that resamples seeds, then listed episodes within each drawn
+seed, each drawn with all of its evaluations (one per annotation, ALFRED's ``repeat_idx``; its
+subgoals), and recomputes the metric exactly as ``metrics.aggregate`` does (SR, micro-averaged GC,
+path-length-weighted scores), so that seed-to-seed and episode-to-episode variation both count and
+three annotations of one episode count as one episode's evidence, not three.
 Each row and split is of one track (``agents.base.Track``, results.json's ``config.track``): the
 tables name it, and a row whose runs mix tracks is refused.
 """
@@ -16,7 +18,7 @@ from __future__ import annotations
 import json
 import re
 from collections import defaultdict
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Hashable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TypeVar
@@ -105,22 +107,47 @@ def load_runs(root: Path) -> dict[str, dict[str, SplitRuns]]:
     return {row: dict(splits) for row, splits in rows.items()}
 
 
+def _clusters(items: Sequence[T], cluster: Callable[[T], Hashable] | None) -> list[list[T]]:
+    """``items`` gathered by their ``cluster`` key, in order of first appearance; each item alone
+    without one."""
+    if cluster is None:
+        return [[item] for item in items]
+    gathered: dict[Hashable, list[T]] = {}
+    for item in items:
+        gathered.setdefault(cluster(item), []).append(item)
+    return list(gathered.values())
+
+
 def hierarchical_bootstrap(
-    groups: Sequence[Sequence[T]], statistic: Callable[[list[T]], float], resamples: int = 2000, seed: int = 0
+    groups: Sequence[Sequence[T]],
+    statistic: Callable[[list[T]], float],
+    resamples: int = 2000,
+    seed: int = 0,
+    cluster: Callable[[T], Hashable] | None = None,
 ) -> tuple[float, float, float]:
-    """(point estimate on all items, 2.5th and 97.5th percentiles) resampling groups, then items
-    within each drawn group, with replacement."""
-    groups = [list(g) for g in groups if len(g)]
-    pooled = [item for g in groups for item in g]
+    """(point estimate on all items, 2.5th and 97.5th percentiles) resampling groups, then the
+    clusters within each drawn group, with replacement. A cluster is the items that share their
+    ``cluster`` key and are drawn together: a trajectory's evaluations under its annotations share
+    its scene, start and goal, so they are not independent draws, and resampling them one by one
+    would narrow the interval as if each annotation were another episode. Without ``cluster`` each
+    item is its own (and the draws are those of the items themselves)."""
+    clustered = [_clusters(g, cluster) for g in groups if len(g)]
+    pooled = [item for g in clustered for c in g for item in c]
     if not pooled:
         return float("nan"), float("nan"), float("nan")
     rng = np.random.default_rng(seed)
     values = []
     for _ in range(resamples):
-        drawn = [groups[i] for i in rng.integers(len(groups), size=len(groups))]
-        values.append(statistic([g[j] for g in drawn for j in rng.integers(len(g), size=len(g))]))
+        drawn = [clustered[i] for i in rng.integers(len(clustered), size=len(clustered))]
+        values.append(statistic([item for g in drawn for j in rng.integers(len(g), size=len(g)) for item in g[j]]))
     low, high = np.percentile(values, [2.5, 97.5])
     return statistic(pooled), float(low), float(high)
+
+
+def trajectory(result: EpisodeResult | SubgoalResult) -> str:
+    """The bootstrap's cluster of an evaluation: the listed episode it ran (``Episode.id``), whatever
+    its annotation (``repeat_idx``) or subgoal."""
+    return result.episode_name
 
 
 def summarise_split(runs: SplitRuns, resamples: int = 2000) -> dict:
@@ -134,18 +161,23 @@ def summarise_split(runs: SplitRuns, resamples: int = 2000) -> dict:
     summary = {
         "seeds": seeds,
         "track": tracks[0],
-        "episodes": sum(len(g) for g in groups) // max(len(seeds), 1),
+        "episodes": sum(len({trajectory(e) for e in g}) for g in groups) // max(len(seeds), 1),
         "evaluations": sum(len(g) for g in groups),
         "accounting": accounting_of([e for g in groups for e in g]).value,
         "dropped": sum(e.dropped for g in groups for e in g),
     }
     for metric in EPISODE_METRICS:
-        summary[metric] = hierarchical_bootstrap(groups, lambda items, m=metric: aggregate(items)[m], resamples)
+        summary[metric] = hierarchical_bootstrap(
+            groups, lambda items, m=metric: aggregate(items)[m], resamples, cluster=trajectory
+        )
     summary["task_types"] = sorted({e.task_type for g in groups for e in g})
     if len(summary["task_types"]) > 1:
         summary["per_task"] = {
             task: hierarchical_bootstrap(
-                [[e for e in g if e.task_type == task] for g in groups], lambda items: aggregate(items)["sr"], resamples
+                [[e for e in g if e.task_type == task] for g in groups],
+                lambda items: aggregate(items)["sr"],
+                resamples,
+                cluster=trajectory,
             )
             for task in summary["task_types"]
         }
@@ -155,7 +187,7 @@ def summarise_split(runs: SplitRuns, resamples: int = 2000) -> dict:
         chosen = [[r for r in g if r.kind == kind] for g in subgoal_groups]
         if any(chosen):
             summary["subgoals"][kind] = hierarchical_bootstrap(
-                chosen, lambda items, k=kind: aggregate_subgoals(items)[k]["sr"], resamples
+                chosen, lambda items, k=kind: aggregate_subgoals(items)[k]["sr"], resamples, cluster=trajectory
             )
             summary["subgoal_evaluations"][kind] = sum(len(g) for g in chosen)
     return summary
@@ -229,6 +261,15 @@ def _paper_task(row: str, split: str) -> float:
     return paper.get("table4_task", np.nan) if split == "valid_seen" else np.nan
 
 
+def _episode_count(split: dict | None) -> str:
+    """Listed episodes per seed, and the evaluations per seed where an episode was evaluated more
+    than once (once per annotation): "251 (753 evaluations)"."""
+    if split is None:
+        return "0"
+    per_seed = split["evaluations"] // len(split["seeds"])
+    return f"{split['episodes']}" if per_seed == split["episodes"] else f"{split['episodes']} ({per_seed} evaluations)"
+
+
 def _episode_table(summary: dict[str, dict[str, dict]], splits: tuple[str, str], paper_scope: bool) -> list[str]:
     """Table 2's layout for a seen/unseen pair of splits: Task and GC, PLW Task seen, and the
     paper's Task (GC) where the runs cover its task types."""
@@ -250,7 +291,7 @@ def _episode_table(summary: dict[str, dict[str, dict]], splits: tuple[str, str],
         if not (seen or unseen):
             continue
         seeds = len((seen or unseen)["seeds"])
-        counts = f"{seen['episodes'] if seen else 0}, {unseen['episodes'] if unseen else 0}"
+        counts = f"{_episode_count(seen)}, {_episode_count(unseen)}"
         cells = [
             _cell(s[m]) if s else "-"
             for s, m in ((seen, "sr"), (seen, "gc"), (unseen, "sr"), (unseen, "gc"), (seen, "plw_sr"))

@@ -755,11 +755,17 @@ def run_in_folder(
 
 
 def skill_success_interval(rows: list[dict[str, Any]], resamples: int = 2000) -> tuple[float, float, float]:
-    """Success rate of skill-level result rows with its 95% bootstrap interval (episodes resampled;
+    """Success rate of skill-level result rows with its 95% bootstrap interval (listed episodes
+    resampled, each with all of its rows: its annotations, a subset's instructions for it;
     ``results.hierarchical_bootstrap`` with one group)."""
     from vsgm_bench.results import hierarchical_bootstrap
 
-    return hierarchical_bootstrap([rows], lambda items: sum(r["success"] for r in items) / len(items), resamples)
+    return hierarchical_bootstrap(
+        [rows],
+        lambda items: sum(r["success"] for r in items) / len(items),
+        resamples,
+        cluster=lambda r: r["episode_name"],
+    )
 
 
 def skill_table(report: dict) -> str:
