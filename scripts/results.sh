@@ -14,7 +14,8 @@
 # TRAIN_DEMOS / VALID_DEMOS cap the train / valid_seen demos per task type (default: all listed),
 # so a round stays reproducible after the episode lists grow (new episodes are appended): each word
 # is a `generate --per-type`, N for every type or TYPE=N for one ("15 pick_and_place_simple=100").
-# SUBGOAL_SPLITS=none evaluates task metrics only.
+# SUBGOAL_SPLITS=none evaluates task metrics only; PAIRED=moca adds every other row's task-success
+# difference against that row, paired on the episodes both evaluated.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export OMP_NUM_THREADS=1
@@ -32,6 +33,7 @@ VALID_CAPS=(); for cap in ${VALID_DEMOS:-}; do VALID_CAPS+=(--per-type "$cap"); 
 TASKS=${TASKS:-pick_and_place_simple}
 SPLITS=${SPLITS:-"valid_seen valid_unseen"}
 OUT=${OUT:-docs/results}
+PAIRED=${PAIRED:+--paired $PAIRED}
 TASK_FLAGS=(); for task in $TASKS; do TASK_FLAGS+=(--tasks "$task"); done   # the CLI takes one per flag
 
 # Several copies of this script may run side by side (one per configuration, say): they take
@@ -76,4 +78,4 @@ for config in $CONFIGS; do
     done
 done
 
-$BIN results "$RUNS" --out "$OUT"
+$BIN results "$RUNS" --out "$OUT" $PAIRED

@@ -742,6 +742,9 @@ def results(
     runs: Path = typer.Argument(..., help="Folder of <config>-s<seed>/<split>/results.json runs."),
     out: Path = typer.Option(Path("docs/results"), help="Folder for results.md, results.json and results.png."),
     resamples: int = typer.Option(2000, min=100, help="Bootstrap resamples for the 95% intervals."),
+    paired: str | None = typer.Option(
+        None, help="A row (config) to compare every other row with, paired on the episodes both evaluated."
+    ),
 ) -> None:
     """The paper's tables from every configuration and seed: mean and 95% CI, beside the paper."""
     from vsgm_bench.files import write_json, write_text
@@ -750,7 +753,7 @@ def results(
     if not runs.is_dir():
         fail(f"{runs} is not a folder")
     try:
-        summary = summarise(runs, resamples)
+        summary = summarise(runs, resamples, paired)
     except ValueError as err:
         fail(f"{runs}: {err}")
     if not summary:

@@ -193,18 +193,61 @@ def summarise_split(runs: SplitRuns, resamples: int = 2000) -> dict:
     return summary
 
 
-def summarise(root: Path, resamples: int = 2000) -> dict[str, dict[str, dict]]:
-    """row -> split -> ``summarise_split``; rows in the paper's order, then any others. ValueError
-    when the runs mix accountings (``metrics.accounting_of``): one table counts t one way."""
+def paired_difference(
+    baseline: SplitRuns, other: SplitRuns, resamples: int = 2000, seed: int = 0
+) -> tuple[tuple[float, float, float], int]:
+    """Task success of ``other`` minus ``baseline`` on the episodes both evaluated, with its 95%
+    bootstrap interval, and the number of those episodes. Each episode's success rate pools its
+    evaluations (every seed and annotation) per row; the difference of the mean rates is resampled
+    over episodes. The rows ran the same episodes, so the difference is paired: an episode's
+    difficulty, which both rows share, drops out of it, and the interval is narrower than the two
+    rows' own intervals suggest (seeds are pooled, not resampled). ValueError when they share no
+    episode."""
+
+    def rates(runs: SplitRuns) -> dict[str, float]:
+        outcomes: dict[str, list[bool]] = defaultdict(list)
+        for results in runs.episodes.values():
+            for result in results:
+                outcomes[trajectory(result)].append(result.success)
+        return {name: float(np.mean(values)) for name, values in outcomes.items()}
+
+    base, new = rates(baseline), rates(other)
+    shared = sorted(set(base) & set(new))
+    if not shared:
+        raise ValueError("the two rows share no evaluated episode")
+    differences = np.array([new[name] - base[name] for name in shared])
+    rng = np.random.default_rng(seed)
+    means = differences[rng.integers(len(shared), size=(resamples, len(shared)))].mean(axis=1)
+    low, high = np.percentile(means, [2.5, 97.5])
+    return (float(differences.mean()), float(low), float(high)), len(shared)
+
+
+def summarise(root: Path, resamples: int = 2000, paired: str | None = None) -> dict[str, dict[str, dict]]:
+    """row -> split -> ``summarise_split``; rows in the paper's order, then any others. With
+    ``paired`` (a row), every other row's split that shares episodes with it also gets
+    ``"paired"``: ``paired_difference`` against it. ValueError when the runs mix accountings
+    (``metrics.accounting_of``: one table counts t one way), or when ``paired`` names no row."""
     runs = load_runs(root)
     accounting_of(
         [e for splits in runs.values() for split in splits.values() for g in split.episodes.values() for e in g]
     )
+    if paired is not None and paired not in runs:
+        raise ValueError(f"--paired {paired!r} is not a row of these runs ({', '.join(sorted(runs))})")
     order = [r for r in ROW_TITLES if r in runs] + sorted(set(runs) - set(ROW_TITLES))
-    return {
+    summary = {
         row: {split: summarise_split(runs[row][split], resamples) for split in SPLITS_SHOWN if split in runs[row]}
         for row in order
     }
+    for row in [r for r in order if paired is not None and r != paired]:
+        for split, stats in summary[row].items():
+            if split not in runs[paired]:
+                continue
+            try:
+                difference, episodes = paired_difference(runs[paired][split], runs[row][split], resamples)
+            except ValueError:
+                continue
+            stats["paired"] = {"against": paired, "sr": difference, "episodes": episodes}
+    return summary
 
 
 def row_title(row: str, by_split: dict[str, dict]) -> str:
@@ -386,7 +429,44 @@ def results_markdown(summary: dict[str, dict[str, dict]]) -> str:
         lines += ["", "Test splits (final models):", ""] + _episode_table(
             summary, ("tests_seen", "tests_unseen"), False
         )
+    lines += _paired_table(summary)
     return "\n".join(lines) + "\n"
+
+
+def _paired_table(summary: dict[str, dict[str, dict]]) -> list[str]:
+    """Each row's paired task-success difference against the ``--paired`` row, per split, with the
+    episodes both evaluated; nothing when the summary has none."""
+    cells = {
+        (row, split): stats["paired"]
+        for row, by_split in summary.items()
+        for split, stats in by_split.items()
+        if "paired" in stats
+    }
+    if not cells:
+        return []
+    against = next(iter(cells.values()))["against"]
+    splits = [s for s in SPLITS_SHOWN if any(split == s for _, split in cells)]
+    lines = [
+        "",
+        f"Task success minus {ROW_TITLES.get(against, against)}'s, paired on the episodes both evaluated "
+        "(episodes resampled, seeds and annotations pooled per episode):",
+        "",
+        "| model | " + " | ".join(splits) + " |",
+        "|---" * (len(splits) + 1) + "|",
+    ]
+    for row in summary:
+        if any((row, s) in cells for s in splits):
+            row_cells = [
+                f"{_difference_cell(cells[row, s]['sr'])} ({cells[row, s]['episodes']})" if (row, s) in cells else "-"
+                for s in splits
+            ]
+            lines.append(f"| {row_title(row, summary[row])} | " + " | ".join(row_cells) + " |")
+    return lines
+
+
+def _difference_cell(estimate: Sequence[float]) -> str:
+    point, low, high = (100 * v for v in estimate)
+    return f"{point:+.1f} [{low:+.1f}, {high:+.1f}]"
 
 
 def plot_results(summary: dict[str, dict[str, dict]], out: Path) -> Path:
