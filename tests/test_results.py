@@ -148,7 +148,8 @@ def test_the_paired_difference_is_worked_by_hand():
     on the episodes both rows evaluated (episode 2 is the other row's alone)."""
     baseline = _split_runs({1: {0: [True], 1: [False]}, 2: {0: [False], 1: [False]}})
     other = _split_runs({1: {0: [True, True], 1: [False, True], 2: [True, True]}})
-    assert paired_difference(baseline, other, resamples=200) == ((0.5, 0.5, 0.5), 2), "each shared episode gains 0.5: no spread"
+    each_gains_half = ((0.5, 0.5, 0.5), 2)
+    assert paired_difference(baseline, other, resamples=200) == each_gains_half, "no spread: no interval width"
     mixed = _split_runs({1: {0: [True, True], 1: [False, False]}})
     none = _split_runs({1: {0: [False], 1: [False]}})
     assert paired_difference(none, mixed, resamples=1000) == ((0.5, 0.0, 1.0), 2), "two episodes: +1 and 0"
