@@ -201,25 +201,19 @@ def paired_difference(
     evaluations (every seed and annotation) per row; the difference of the mean rates is resampled
     over episodes. The rows ran the same episodes, so the difference is paired: an episode's
     difficulty, which both rows share, drops out of it, and the interval is narrower than the two
-    rows' own intervals suggest (seeds are pooled, not resampled). ValueError when they share no
-    episode."""
+    rows' own intervals suggest (seeds are pooled, not resampled: ``hierarchical_bootstrap`` with
+    one group). ValueError when they share no episode."""
 
     def rates(runs: SplitRuns) -> dict[str, float]:
-        outcomes: dict[str, list[bool]] = defaultdict(list)
-        for results in runs.episodes.values():
-            for result in results:
-                outcomes[trajectory(result)].append(result.success)
-        return {name: float(np.mean(values)) for name, values in outcomes.items()}
+        pooled = [result for results in runs.episodes.values() for result in results]
+        return {trajectory(c[0]): float(np.mean([r.success for r in c])) for c in _clusters(pooled, trajectory)}
 
     base, new = rates(baseline), rates(other)
     shared = sorted(set(base) & set(new))
     if not shared:
         raise ValueError("the two rows share no evaluated episode")
-    differences = np.array([new[name] - base[name] for name in shared])
-    rng = np.random.default_rng(seed)
-    means = differences[rng.integers(len(shared), size=(resamples, len(shared)))].mean(axis=1)
-    low, high = np.percentile(means, [2.5, 97.5])
-    return (float(differences.mean()), float(low), float(high)), len(shared)
+    differences = [new[name] - base[name] for name in shared]
+    return hierarchical_bootstrap([differences], lambda d: float(np.mean(d)), resamples, seed), len(shared)
 
 
 def summarise(root: Path, resamples: int = 2000, paired: str | None = None) -> dict[str, dict[str, dict]]:
@@ -258,9 +252,11 @@ def row_title(row: str, by_split: dict[str, dict]) -> str:
     return f"{title} ({', '.join(tracks)} track)" if tracks else title
 
 
-def _cell(estimate: tuple[float, float, float]) -> str:
+def _cell(estimate: Sequence[float], signed: bool = False) -> str:
+    """``mean [low, high]`` in %, each with its sign when ``signed`` (a difference); "-" for none."""
     point, low, high = (100 * v for v in estimate)
-    return "-" if np.isnan(point) else f"{point:.1f} [{low:.1f}, {high:.1f}]"
+    form = "+.1f" if signed else ".1f"
+    return "-" if np.isnan(point) else f"{point:{form}} [{low:{form}}, {high:{form}}]"
 
 
 def task_scope(summary: dict[str, dict[str, dict]]) -> tuple[str, ...]:
@@ -457,16 +453,11 @@ def _paired_table(summary: dict[str, dict[str, dict]]) -> list[str]:
     for row in summary:
         if any((row, s) in cells for s in splits):
             row_cells = [
-                f"{_difference_cell(cells[row, s]['sr'])} ({cells[row, s]['episodes']})" if (row, s) in cells else "-"
+                f"{_cell(cells[row, s]['sr'], signed=True)} ({cells[row, s]['episodes']})" if (row, s) in cells else "-"
                 for s in splits
             ]
             lines.append(f"| {row_title(row, summary[row])} | " + " | ".join(row_cells) + " |")
     return lines
-
-
-def _difference_cell(estimate: Sequence[float]) -> str:
-    point, low, high = (100 * v for v in estimate)
-    return f"{point:+.1f} [{low:+.1f}, {high:+.1f}]"
 
 
 def plot_results(summary: dict[str, dict[str, dict]], out: Path) -> Path:
