@@ -21,7 +21,14 @@ import pytest
 from typer.testing import CliRunner
 
 from vsgm_bench.cli import app
-from vsgm_bench.runner import RayAddressError, check_ray_address, is_loopback, parse_ray_address, run_jobs, select_jobs
+from vsgm_bench.runner import (
+    RayAddressError,
+    RunSpec,
+    check_ray_address,
+    is_loopback,
+    parse_ray_address,
+    run_jobs,
+)
 
 RAY = Path(sys.executable).parent / "ray"
 
@@ -103,7 +110,9 @@ def ray_head(tmp_path, monkeypatch, request):
 @pytest.mark.slow
 def test_ray_tasks_on_a_loopback_head_match_the_serial_run(ray_head):
     port, head = ray_head
-    jobs = select_jobs(["pick_and_place_simple"], "valid_seen", 2, "expert", None, False, annotations=1)
+    jobs = RunSpec(
+        agent="expert", split="valid_seen", tasks=("pick_and_place_simple",), episodes_per_type=2, annotations=1
+    ).jobs()
     on_ray = [r for r, _ in run_jobs(jobs, ray_address=f"127.0.0.1:{port}")]
     listening = _listening({p.pid for p in _tree(psutil.Process(head.pid))} | {os.getpid()})
     serial = [r for r, _ in run_jobs(jobs, workers=1)]

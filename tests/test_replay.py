@@ -18,7 +18,7 @@ from vsgm_bench.cli import app
 from vsgm_bench.envs.scene_builder import instance_class_names
 from vsgm_bench.evaluation import evaluate_episode
 from vsgm_bench.replay import EpisodeRecorder, replay_file_name
-from vsgm_bench.runner import run_jobs, select_jobs
+from vsgm_bench.runner import RunSpec, run_jobs
 from vsgm_bench.tasks.episodes import load_episodes
 
 runner = CliRunner()
@@ -235,16 +235,14 @@ def test_replay_file_names_are_filesystem_safe():
 
 @pytest.mark.slow
 def test_workers_record_replays(tmp_path):
-    jobs = select_jobs(
-        ["pick_and_place_simple", "look_at_obj_in_light"],
-        "valid_seen",
-        1,
-        "expert",
-        None,
-        False,
-        replay_dir=str(tmp_path),
+    jobs = RunSpec(
+        agent="expert",
+        split="valid_seen",
+        tasks=("pick_and_place_simple", "look_at_obj_in_light"),
+        episodes_per_type=1,
+        replay=str(tmp_path),
         annotations=1,
-    )
+    ).jobs()
     results = run_jobs(jobs, workers=2)
     for result, _ in results:
         replay = tmp_path / replay_file_name(result.episode_name, result.repeat_idx)

@@ -31,6 +31,7 @@ from vsgm_bench.runner import (
     JobResult,
     RunFolderError,
     RunSettings,
+    RunSpec,
     _JobRunner,
     record_path,
     start_run,
@@ -62,15 +63,15 @@ class FakeEvaluation:
         if self.stop_after is not None and len(self.calls) == self.stop_after:
             raise Interrupted(f"stopped after {self.stop_after} jobs")
         self.calls.append(job.episode_index)
-        if job.replay_dir is not None:
-            (Path(job.replay_dir) / job.replay_name).write_bytes(b"")
-        episode = load_episodes(job.split)[job.episode_index]
+        if job.spec.replay is not None:
+            (Path(job.spec.replay) / job.replay_name).write_bytes(b"")
+        episode = load_episodes(job.spec.split)[job.episode_index]
         index = job.episode_index
         result = EpisodeResult(
             job.episode_name, episode.params.task_type, index % 2 == 0, index % 3, 3, episode.expert_length, index + 1
         )
         subgoals = [SubgoalResult(job.episode_name, 0, "GotoLocation", index % 3 == 0, 4, index % 5 + 1)]
-        return JobResult(result, subgoals if job.subgoals else [])
+        return JobResult(result, subgoals if job.spec.subgoals else [])
 
 
 @pytest.fixture
@@ -214,7 +215,7 @@ def _settings(**changes) -> RunSettings:
         accounting=Accounting.BENCHMARK,
         annotations=1,
     )
-    return RunSettings.create(**values | changes)
+    return RunSettings.create(RunSpec(**values | changes))
 
 
 def test_settings_round_trip_and_name_their_differences():

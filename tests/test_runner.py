@@ -15,7 +15,7 @@ import pytest
 from typer.testing import CliRunner
 
 from vsgm_bench.cli import app
-from vsgm_bench.runner import run_jobs, select_jobs
+from vsgm_bench.runner import RunSpec, run_jobs
 from vsgm_bench.tasks.episodes import load_episodes, select_episodes
 from vsgm_bench.workers import map_in_processes
 
@@ -81,12 +81,12 @@ def test_run_rejects_bad_arguments_in_one_line(args, message):
 
 def test_jobs_carry_the_split_list_index_and_the_listed_name():
     types = ["look_at_obj_in_light", "pick_and_place_simple"]
-    jobs = select_jobs(types, "valid_unseen", 2, "expert", None, False, annotations=1)
+    jobs = RunSpec(agent="expert", split="valid_unseen", tasks=types, episodes_per_type=2, annotations=1).jobs()
     listed = load_episodes("valid_unseen")
     assert [j.episode_index for j in jobs] == select_episodes("valid_unseen", types, 2)
     assert [listed[j.episode_index].params.task_type for j in jobs] == [types[0]] * 2 + [types[1]] * 2
     assert [j.episode_name for j in jobs] == [listed[j.episode_index].id for j in jobs]
-    every = select_jobs(types, "valid_unseen", None, "expert", None, False)
+    every = RunSpec(agent="expert", split="valid_unseen", tasks=types).jobs()
     assert len(every) == sum(len(e.annotations) for e in listed if e.params.task_type in types)
     assert [j.repeat_idx for j in every[:3]] == [0, 1, 2] and len({j.episode_index for j in every[:3]}) == 1
 
@@ -125,9 +125,13 @@ def test_pool_workers_exit_when_their_parent_dies():
 
 
 def test_two_workers_match_the_serial_run():
-    jobs = select_jobs(
-        ["pick_and_place_simple", "look_at_obj_in_light"], "valid_seen", 1, "random", None, False, annotations=1
-    )
+    jobs = RunSpec(
+        agent="random",
+        split="valid_seen",
+        tasks=("pick_and_place_simple", "look_at_obj_in_light"),
+        episodes_per_type=1,
+        annotations=1,
+    ).jobs()
     serial = [r for r, _ in run_jobs(jobs, workers=1)]
     parallel = [r for r, _ in run_jobs(jobs, workers=2)]
     assert serial == parallel

@@ -19,8 +19,8 @@ from vsgm_bench.runner import (
     RESULTS_NAME,
     JobResult,
     RunSettings,
+    RunSpec,
     run_jobs,
-    select_jobs,
     skill_success_interval,
     skill_table,
 )
@@ -150,17 +150,19 @@ def test_skill_table_gives_success_with_an_interval():
 
 def test_settings_of_a_skill_run_round_trip():
     settings = RunSettings.create(
-        "skill-random", None, "valid_seen", ["pick_and_place_simple"], 2, False, None, "benchmark",
-        ActionLevel.SKILL, None, 96, {"seed": 3}, 1,
+        RunSpec(
+            agent="skill-random", split="valid_seen", tasks=("pick_and_place_simple",), episodes_per_type=2,
+            level=ActionLevel.SKILL, resolution=96, agent_options={"seed": 3}, annotations=1,
+        )
     )  # fmt: skip
     assert RunSettings.from_dict(json.loads(json.dumps(settings.to_dict()))) == settings
-    jobs = settings.jobs()
-    assert [job.level for job in jobs] == [ActionLevel.SKILL] * 2
-    assert jobs[0].agent_options == (("seed", 3),) and jobs[0].resolution == 96
+    jobs = settings.spec.jobs()
+    assert [job.spec.level for job in jobs] == [ActionLevel.SKILL] * 2
+    assert jobs[0].spec.agent_options == {"seed": 3} and jobs[0].spec.resolution == 96
     old = settings.to_dict()
     for key in ("level", "subset", "resolution", "agent_options", "annotations"):
         del old[key]
-    assert RunSettings.from_dict(old).level == ActionLevel.LOW
+    assert RunSettings.from_dict(old).spec.level == ActionLevel.LOW
 
 
 @pytest.mark.parametrize(
@@ -184,10 +186,10 @@ def test_options_of_the_wrong_level_are_one_line_errors(tmp_path, arguments, mes
 
 @pytest.mark.slow
 def test_skill_jobs_in_two_workers_equal_the_serial_run():
-    jobs = select_jobs(
-        ["look_at_obj_in_light", "pick_clean_then_place_in_recep"], "valid_unseen", 1, "skill-random", None, False,
-        level=ActionLevel.SKILL, resolution=RESOLUTION, agent_options={"seed": 5},
-    )  # fmt: skip
+    jobs = RunSpec(
+        agent="skill-random", split="valid_unseen", tasks=("look_at_obj_in_light", "pick_clean_then_place_in_recep"),
+        episodes_per_type=1, level=ActionLevel.SKILL, resolution=RESOLUTION, agent_options={"seed": 5},
+    ).jobs()  # fmt: skip
     serial = run_jobs(jobs)
     parallel = run_jobs(jobs, workers=2)
     assert [r.to_dict() for r in serial] == [r.to_dict() for r in parallel]
@@ -198,7 +200,14 @@ def test_subset_jobs_carry_the_subset_instructions():
     from vsgm_bench.tasks.skills.subsets import load_subset
 
     types = ["pick_two_obj_and_place", "pick_and_place_simple"]
-    jobs = select_jobs(types, "valid_unseen", 2, "skill-random", None, False, level=ActionLevel.SKILL, subset="spatial")
+    jobs = RunSpec(
+        agent="skill-random",
+        split="valid_unseen",
+        tasks=types,
+        episodes_per_type=2,
+        level=ActionLevel.SKILL,
+        subset="spatial",
+    ).jobs()
     entries = load_subset("valid_unseen", "spatial")
     listed = load_episodes("valid_unseen")
     for task_type, pair in ((types[0], jobs[:2]), (types[1], jobs[2:])):

@@ -43,7 +43,7 @@ from vsgm_bench.envs.household import MIN_VISIBLE_PIXELS, PRIVILEGED_CHANNELS
 from vsgm_bench.evaluation import evaluate_episode
 from vsgm_bench.replay import EpisodeRecorder
 from vsgm_bench.results import results_markdown, summarise
-from vsgm_bench.runner import run_jobs, run_label, select_jobs
+from vsgm_bench.runner import RunSpec, run_jobs, run_label
 
 runner = CliRunner()
 
@@ -107,7 +107,14 @@ def test_the_expert_is_refused_outside_the_oracle_track(tmp_path):
     result = runner.invoke(app, _run_args(tmp_path, "--agent", "expert", "--track", "rgbd"))
     assert result.exit_code == 2 and "privileged" in result.output and "oracle track only" in result.output
     assert "Traceback" not in result.output and not (tmp_path / "run" / "run.json").exists(), "before any episode"
-    jobs = select_jobs(["pick_and_place_simple"], "valid_seen", 1, "expert", None, False, annotations=1, track="rgbd")
+    jobs = RunSpec(
+        agent="expert",
+        split="valid_seen",
+        tasks=("pick_and_place_simple",),
+        episodes_per_type=1,
+        annotations=1,
+        track="rgbd",
+    ).jobs()
     with pytest.raises(ValueError, match="privileged"):
         run_jobs(jobs)  # the runner refuses it too, before its env is built
 

@@ -245,12 +245,20 @@ def bench_agent(
     from vsgm_bench.agents import make_agent
     from vsgm_bench.agents.perception import SGGPerception
     from vsgm_bench.evaluation import evaluate_episode
-    from vsgm_bench.runner import select_jobs
+    from vsgm_bench.runner import RunSpec
     from vsgm_bench.tasks.episodes import MIXED_ENV_ID
 
     kwargs = ({"checkpoint": checkpoint} if checkpoint else {}) | ({"perception": perception} if perception else {})
-    jobs = select_jobs(["pick_and_place_simple"], "valid_seen", episodes, agent, checkpoint, False, annotations=1)
-    env = gym.make(MIXED_ENV_ID, split=jobs[0].split, width=width, height=height, obs_mode=track.obs_mode).unwrapped
+    spec = RunSpec(
+        agent=agent,
+        checkpoint=checkpoint,
+        split="valid_seen",
+        tasks=("pick_and_place_simple",),
+        episodes_per_type=episodes,
+        annotations=1,
+    )
+    jobs = spec.jobs()
+    env = gym.make(MIXED_ENV_ID, split=spec.split, width=width, height=height, obs_mode=track.obs_mode).unwrapped
     samples: list[float] = []
     frames = [] if perception == SGGPerception.name else None
     results = []
@@ -357,11 +365,23 @@ def bench_throughput(sizes: ThroughputSizes = ThroughputSizes(), progress=None) 
     episode generation (``tasks.episodes.generate_split`` into a temporary list); and each work's
     2-worker speed-up, measured in the same run."""
     from vsgm_bench.datasets import demo_throughput
-    from vsgm_bench.runner import RAY_LOCAL, select_jobs
+    from vsgm_bench.runner import RAY_LOCAL, RunSpec
     from vsgm_bench.tasks.definitions import TASK_TYPES
 
-    expert = select_jobs(list(TASK_TYPES), "valid_seen", sizes.expert_per_type, "expert", None, False, annotations=1)
-    vsgm = select_jobs(["pick_and_place_simple"], "valid_seen", sizes.vsgm_episodes, "vsgm", None, False, annotations=1)
+    expert = RunSpec(
+        agent="expert",
+        split="valid_seen",
+        tasks=tuple(TASK_TYPES),
+        episodes_per_type=sizes.expert_per_type,
+        annotations=1,
+    ).jobs()
+    vsgm = RunSpec(
+        agent="vsgm",
+        split="valid_seen",
+        tasks=("pick_and_place_simple",),
+        episodes_per_type=sizes.vsgm_episodes,
+        annotations=1,
+    ).jobs()
     runs: list[ThroughputRun] = []
 
     def timed(run: ThroughputRun) -> None:

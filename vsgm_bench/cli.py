@@ -612,7 +612,14 @@ def run(
     """Evaluates an agent on a split's fixed episodes; writes results.json and episodes.csv. Resumes
     the interrupted run of the same command in --out, skipping the episodes already done."""
     from vsgm_bench.agents.base import ActionLevel, Track
-    from vsgm_bench.runner import RayAddressError, RunFolderError, RunSettings, check_ray_address, run_folder_lock
+    from vsgm_bench.runner import (
+        RayAddressError,
+        RunFolderError,
+        RunSettings,
+        RunSpec,
+        check_ray_address,
+        run_folder_lock,
+    )
     from vsgm_bench.runtime import configure_threads
 
     _check_split(split)
@@ -632,22 +639,23 @@ def run(
     if replay is not None:
         _writable_dir(replay)
     configure_threads()
-    settings = RunSettings.create(
-        agent,
-        str(checkpoint) if checkpoint else None,
-        split,
-        chosen,
-        episodes,
-        subgoals,
-        str(replay) if replay is not None else None,
-        chosen_accounting,
-        chosen_level,
-        subset,
-        resolution,
-        agent_options,
-        annotations,
-        chosen_track,
+    spec = RunSpec(
+        agent=agent,
+        checkpoint=str(checkpoint) if checkpoint else None,
+        split=split,
+        tasks=tuple(chosen),
+        episodes_per_type=episodes,
+        annotations=annotations,
+        subgoals=subgoals,
+        replay=str(replay) if replay is not None else None,
+        accounting=chosen_accounting,
+        level=chosen_level,
+        subset=subset,
+        resolution=resolution,
+        agent_options=agent_options,
+        track=chosen_track,
     )
+    settings = RunSettings.create(spec)
     out.mkdir(parents=True, exist_ok=True)
     try:
         with run_folder_lock(out):
@@ -669,10 +677,12 @@ def _evaluate_in(out: Path, settings: RunSettings, overwrite: bool, workers: int
     if finished:
         typer.echo(f"resuming the run in {out}: {len(finished)} of {len(jobs)} episodes already done")
     done = [result.episode for result in finished.values()]
-    with tqdm(total=len(jobs), initial=len(done), desc=f"{settings.agent} on {settings.split}", unit="episode") as bar:
+    with tqdm(
+        total=len(jobs), initial=len(done), desc=f"{settings.spec.agent} on {settings.spec.split}", unit="episode"
+    ) as bar:
 
         def show_scores():
-            if settings.level != ActionLevel.LOW:
+            if settings.spec.level != ActionLevel.LOW:
                 so_far = aggregate_skill_results(done)["all"]
                 bar.set_postfix(SR=f"{so_far['success']:.2f}", progress=f"{so_far['progress']:.2f}")
                 return
@@ -690,8 +700,8 @@ def _evaluate_in(out: Path, settings: RunSettings, overwrite: bool, workers: int
     report = write_results(out, settings.config(workers, ray), results)
     typer.echo(table(report))
     typer.echo(f"wrote {out / RESULTS_NAME} and {out / EPISODES_NAME}")
-    if settings.replay is not None:
-        typer.echo(f"wrote {len(jobs)} replays to {settings.replay} (open one with `vsgm-bench replay FILE.rrd`)")
+    if settings.spec.replay is not None:
+        typer.echo(f"wrote {len(jobs)} replays to {settings.spec.replay} (open one with `vsgm-bench replay FILE.rrd`)")
 
 
 @app.command("report")

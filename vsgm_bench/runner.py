@@ -75,35 +75,82 @@ SUBGOAL_COLUMNS = (
 """The paper's subgoal columns, in its order."""
 
 
-@dataclass(frozen=True)
-class Job:
-    """One episode to evaluate, and how."""
+@dataclass(frozen=True, kw_only=True)
+class RunSpec:
+    """Everything that defines a run: which agent, on which episodes, through which interface, and
+    what is measured. Built once by the CLI (or by a caller of the Python API); a ``Job`` is a spec
+    and one of its evaluations, ``RunSettings`` (a folder's ``run.json``) a spec and the digests and
+    versions it ran with. ``--workers`` and ``--ray`` are not part of it: the results do not depend
+    on them. Adding a setting is a field here and an option of ``vsgm-bench run``."""
 
+    agent: str
+    """The registered agent's name."""
     split: str
+    tasks: tuple[str, ...]
+    """ALFRED task-type names, in order."""
+    checkpoint: str | None = None
+    """The agent's checkpoint file; None: the shipped one of a learned agent."""
+    episodes_per_type: int | None = None
+    """The first N listed episodes (or subset entries) of each type; None: all."""
+    annotations: int | None = None
+    """Annotations evaluated per episode (the first N); None: every listed one."""
+    subgoals: bool = False
+    """Also run ALFRED's subgoal evaluation of every episode (``evaluate_subgoal``)."""
+    replay: str | None = None
+    """Write each evaluation's Rerun replay (``Job.replay_name``) into this folder."""
+    accounting: Accounting = Accounting.BENCHMARK
+    """How an episode's t is counted (``evaluate_episode``'s ``accounting``)."""
+    level: ActionLevel = ActionLevel.LOW
+    """The interface the agent acts through: a task env, or the skill or text env over it."""
+    subset: str | None = None
+    """The skill level's capability subset (``tasks.skills.subsets``); None: the listed episodes."""
+    resolution: int | None = None
+    """At the skill level, the head camera's size in pixels (square); None: the level env's default."""
+    agent_options: dict[str, Any] = field(default_factory=dict)
+    """Keyword arguments of the agent's constructor besides the checkpoint (the ``llm`` agent's
+    server, a learned agent's perception); never a key or other secret: run.json keeps them."""
+    track: Track = Track.ORACLE
+    """At the low level, what the agent may see (the env's ``obs_mode``)."""
+
+    def __post_init__(self):
+        for name, kind in (("tasks", tuple), ("accounting", Accounting), ("level", ActionLevel), ("track", Track)):
+            object.__setattr__(self, name, kind(getattr(self, name)))
+        object.__setattr__(self, "agent_options", dict(self.agent_options))
+
+    def to_dict(self) -> dict[str, Any]:
+        """The spec as JSON values (``run.json`` and results.json's ``config`` hold it)."""
+        return asdict(self) | {
+            "tasks": list(self.tasks),
+            "accounting": self.accounting.value,
+            "level": self.level.value,
+            "track": self.track.value,
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> RunSpec:
+        """Reads ``to_dict``'s values back; a spec of before the levels is a low-level run, one of
+        before the tracks an oracle run (their defaults). TypeError or ValueError when it is not one."""
+        return cls(**data)
+
+    def jobs(self) -> list[Job]:
+        """The run's evaluations (``select_jobs``)."""
+        return select_jobs(self)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Job:
+    """One evaluation of a run: a listed episode under one of its annotations."""
+
+    spec: RunSpec
     episode_index: int
     """The episode's index in the split's list (``VSGM-Mixed-v0``'s ``options={"episode": ...}``, the
     demo files' ``episode_id``)."""
     episode_name: str
     """The episode's listed name (``Episode.id``), as results and replay files name it."""
-    agent: str
-    checkpoint: str | None
-    subgoals: bool
-    replay_dir: str | None = None
-    """Write the episode's Rerun replay (``replay_name``) into this folder."""
-    accounting: Accounting = Accounting.BENCHMARK
-    """How the episode's t is counted (``evaluate_episode``'s ``accounting``)."""
-    level: ActionLevel = ActionLevel.LOW
-    """The interface the agent acts through: a task env, or the skill env over it."""
-    instruction: str | None = None
-    """At the skill level, a capability subset's instruction, observed in place of the listed goal."""
-    resolution: int | None = None
-    """At the skill level, the head camera's size in pixels (square); None: the skill env's default."""
-    agent_options: tuple[tuple[str, Any], ...] = ()
-    """Keyword arguments of the agent's constructor besides the checkpoint (the ``llm`` agent's server)."""
     repeat_idx: int = 0
     """The episode's annotation the agent is given (ALFRED's ``repeat_idx``)."""
-    track: Track = Track.ORACLE
-    """At the low level, what the agent may see (the env's ``obs_mode``)."""
+    instruction: str | None = None
+    """At the skill level, a capability subset's instruction, observed in place of the listed goal."""
 
     @property
     def replay_name(self) -> str:
@@ -139,63 +186,31 @@ EPISODE_RESULTS: dict[ActionLevel, type[EpisodeResult] | type[SkillEpisodeResult
 """The episode result of each level."""
 
 
-def select_jobs(
-    task_types: list[str],
-    split: str,
-    per_type: int | None,
-    agent: str,
-    checkpoint: str | None,
-    subgoals: bool,
-    replay_dir: str | None = None,
-    accounting: Accounting = Accounting.BENCHMARK,
-    level: ActionLevel = ActionLevel.LOW,
-    subset: str | None = None,
-    resolution: int | None = None,
-    agent_options: dict[str, Any] | None = None,
-    annotations: int | None = None,
-    track: Track = Track.ORACLE,
-) -> list[Job]:
-    """The first ``per_type`` listed episodes of each task type (all when None), type after type,
-    each once per annotation (its first ``annotations``; all when None), ALFRED's evaluations;
-    with a ``subset`` (skill level), the first ``per_type`` of each type among the subset's
+def select_jobs(spec: RunSpec) -> list[Job]:
+    """The first ``episodes_per_type`` listed episodes of each task type (all when None), type after
+    type, each once per annotation (its first ``annotations``; all when None), ALFRED's evaluations;
+    with a ``subset`` (skill level), the first ``episodes_per_type`` of each type among the subset's
     entries, in the subset's order, each once, with its instruction."""
     from vsgm_bench.tasks.episodes import load_episodes, select_episodes
 
-    episodes = load_episodes(split)
-    if subset is None:
-        entries = [
-            (index, None, repeat_idx)
-            for index in select_episodes(split, task_types, per_type)
-            for repeat_idx in range(len(episodes[index].annotations[:annotations]))
+    episodes = load_episodes(spec.split)
+    if spec.subset is None:
+        return [
+            Job(spec=spec, episode_index=index, episode_name=episodes[index].id, repeat_idx=repeat_idx)
+            for index in select_episodes(spec.split, list(spec.tasks), spec.episodes_per_type)
+            for repeat_idx in range(len(episodes[index].annotations[: spec.annotations]))
         ]
-    else:
-        from vsgm_bench.tasks.skills.subsets import load_subset
+    from vsgm_bench.tasks.skills.subsets import load_subset
 
-        listed = load_subset(split, subset)
-        entries = []
-        for task_type in dict.fromkeys(task_types):
-            of_type = [e for e in listed if episodes[e.index].params.task_type == task_type]
-            entries += [(e.index, e.instruction, 0) for e in of_type[:per_type]]
-    options = tuple(sorted((agent_options or {}).items()))
-    return [
-        Job(
-            split,
-            index,
-            episodes[index].id,
-            agent,
-            checkpoint,
-            subgoals,
-            replay_dir,
-            Accounting(accounting),
-            ActionLevel(level),
-            instruction,
-            resolution,
-            options,
-            repeat_idx,
-            Track(track),
-        )
-        for index, instruction, repeat_idx in entries
-    ]
+    listed = load_subset(spec.split, spec.subset)
+    jobs = []
+    for task_type in dict.fromkeys(spec.tasks):
+        of_type = [e for e in listed if episodes[e.index].params.task_type == task_type]
+        jobs += [
+            Job(spec=spec, episode_index=e.index, episode_name=episodes[e.index].id, instruction=e.instruction)
+            for e in of_type[: spec.episodes_per_type]
+        ]
+    return jobs
 
 
 def checkpoint_sha256(agent: str, checkpoint: str | None) -> str | None:
@@ -216,116 +231,32 @@ def checkpoint_sha256(agent: str, checkpoint: str | None) -> str | None:
     return digest.hexdigest()
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class RunSettings:
-    """What defines a run's jobs and results, kept in its folder's ``run.json``: a rerun into the
-    folder must have the same. ``--workers`` and ``--ray`` are not among them (the results do not
-    depend on them); the checkpoint's content and the package versions are."""
+    """A run folder's ``run.json``: the run's ``RunSpec`` and what its results also depend on, the
+    checkpoint's content and the package versions. A rerun into the folder must have the same."""
 
-    agent: str
-    checkpoint: str | None
-    split: str
-    tasks: tuple[str, ...]
-    """ALFRED task-type names, in order."""
-    episodes_per_type: int | None
-    subgoals: bool
-    replay: str | None
-    """The replay folder (``Job.replay_dir``)."""
-    accounting: Accounting
+    spec: RunSpec
     checkpoint_sha256: str | None
     """``checkpoint_sha256(agent, checkpoint)``: a checkpoint rewritten at its path is another one."""
     versions: dict[str, str]
     """``versions()``."""
-    level: ActionLevel = ActionLevel.LOW
-    subset: str | None = None
-    """The skill level's capability subset (``tasks.skills.subsets``); None: the listed episodes."""
-    resolution: int | None = None
-    """The skill level's head-camera size; None: EB-ALFRED's."""
-    agent_options: dict[str, Any] = field(default_factory=dict)
-    """``Job.agent_options`` (never a key or other secret: run.json keeps them)."""
-    annotations: int | None = None
-    """Annotations evaluated per episode (the first N); None: every listed one."""
-    track: Track = Track.ORACLE
-    """What the agent may see (``Track``); a run.json of before the tracks is an oracle run."""
 
     @classmethod
-    def create(
-        cls,
-        agent: str,
-        checkpoint: str | None,
-        split: str,
-        tasks: list[str],
-        episodes_per_type: int | None,
-        subgoals: bool,
-        replay: str | None,
-        accounting: Accounting,
-        level: ActionLevel = ActionLevel.LOW,
-        subset: str | None = None,
-        resolution: int | None = None,
-        agent_options: dict[str, Any] | None = None,
-        annotations: int | None = None,
-        track: Track = Track.ORACLE,
-    ) -> RunSettings:
-        """The settings of a run started now: with its checkpoint's digest and this environment's versions."""
-        return cls(
-            agent,
-            checkpoint,
-            split,
-            tuple(tasks),
-            episodes_per_type,
-            subgoals,
-            replay,
-            Accounting(accounting),
-            checkpoint_sha256(agent, checkpoint),
-            versions(),
-            ActionLevel(level),
-            subset,
-            resolution,
-            dict(agent_options or {}),
-            annotations,
-            Track(track),
-        )
-
-    def jobs(self) -> list[Job]:
-        return select_jobs(
-            list(self.tasks),
-            self.split,
-            self.episodes_per_type,
-            self.agent,
-            self.checkpoint,
-            self.subgoals,
-            self.replay,
-            self.accounting,
-            self.level,
-            self.subset,
-            self.resolution,
-            self.agent_options,
-            self.annotations,
-            self.track,
-        )
+    def create(cls, spec: RunSpec) -> RunSettings:
+        """The settings of ``spec`` run now: with its checkpoint's digest and this environment's versions."""
+        return cls(spec=spec, checkpoint_sha256=checkpoint_sha256(spec.agent, spec.checkpoint), versions=versions())
 
     def to_dict(self) -> dict[str, Any]:
-        """``run.json``'s content."""
-        return asdict(self) | {
-            "tasks": list(self.tasks),
-            "accounting": self.accounting.value,
-            "level": self.level.value,
-            "track": self.track.value,
-        }
+        """``run.json``'s content: the spec's values beside the digest and the versions."""
+        return self.spec.to_dict() | {"checkpoint_sha256": self.checkpoint_sha256, "versions": dict(self.versions)}
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> RunSettings:
-        """Reads ``to_dict``'s content back (a run.json of before the levels is a low-level run, one
-        of before the tracks an oracle run); TypeError or ValueError when it is not that."""
-        return cls(
-            **data
-            | {
-                "tasks": tuple(data["tasks"]),
-                "accounting": Accounting(data["accounting"]),
-                "level": ActionLevel(data.get("level", ActionLevel.LOW)),
-                "track": Track(data.get("track", Track.ORACLE)),
-            }
-        )
+        """Reads ``to_dict``'s content back (``RunSpec.from_dict`` for the spec); TypeError, KeyError or
+        ValueError when it is not that."""
+        spec = {name: value for name, value in data.items() if name not in ("checkpoint_sha256", "versions")}
+        return cls(spec=RunSpec.from_dict(spec), checkpoint_sha256=data["checkpoint_sha256"], versions=data["versions"])
 
     def config(self, workers: int, ray: str | None) -> dict[str, Any]:
         """results.json's ``config``: the settings without the versions (results.json has its
@@ -362,14 +293,16 @@ class _JobRunner:
         import vsgm_bench  # noqa: F401
         from vsgm_bench.tasks.episodes import MIXED_ENV_ID
 
-        key = (job.split, job.level, job.resolution, job.track)
+        key = (job.spec.split, job.spec.level, job.spec.resolution, job.spec.track)
         if key not in self.envs:
-            if job.level == ActionLevel.LOW:
-                self.envs[key] = gym.make(MIXED_ENV_ID, split=job.split, obs_mode=job.track.obs_mode).unwrapped
+            if job.spec.level == ActionLevel.LOW:
+                self.envs[key] = gym.make(
+                    MIXED_ENV_ID, split=job.spec.split, obs_mode=job.spec.track.obs_mode
+                ).unwrapped
             else:
                 from vsgm_bench.tasks.skills.evaluation import make_level_env
 
-                self.envs[key] = make_level_env(job.level, job.split, job.resolution)
+                self.envs[key] = make_level_env(job.spec.level, job.spec.split, job.spec.resolution)
         return self.envs[key]
 
     def __call__(self, job: Job) -> JobResult:
@@ -377,37 +310,37 @@ class _JobRunner:
         from vsgm_bench.agents.base import check_track
         from vsgm_bench.evaluation import evaluate_episode, evaluate_subgoal
 
-        kwargs = dict(job.agent_options) | ({"checkpoint": job.checkpoint} if job.checkpoint else {})
-        agent = make_agent(job.agent, **kwargs)
-        if job.level != ActionLevel.LOW:
+        kwargs = dict(job.spec.agent_options) | ({"checkpoint": job.spec.checkpoint} if job.spec.checkpoint else {})
+        agent = make_agent(job.spec.agent, **kwargs)
+        if job.spec.level != ActionLevel.LOW:
             return JobResult(self._skill_episode(self._env(job), agent, job), [])
-        check_track(job.agent, agent.requirements, job.track)
+        check_track(job.spec.agent, agent.requirements, job.spec.track)
         env = self._env(job)
-        if job.replay_dir is None:
+        if job.spec.replay is None:
             result = evaluate_episode(
-                env, agent, job.episode_index, accounting=job.accounting, repeat_idx=job.repeat_idx
+                env, agent, job.episode_index, accounting=job.spec.accounting, repeat_idx=job.repeat_idx
             )
         else:
             from vsgm_bench.replay import EpisodeRecorder
 
-            path = Path(job.replay_dir) / job.replay_name
-            with EpisodeRecorder(path, job.episode_name, track=job.track.value) as recorder:
+            path = Path(job.spec.replay) / job.replay_name
+            with EpisodeRecorder(path, job.episode_name, track=job.spec.track.value) as recorder:
                 result = evaluate_episode(
                     env,
                     agent,
                     job.episode_index,
                     recorder=recorder,
-                    accounting=job.accounting,
+                    accounting=job.spec.accounting,
                     repeat_idx=job.repeat_idx,
                 )
         subgoal_results = (
             [
                 evaluate_subgoal(
-                    env, make_agent(job.agent, **kwargs), job.episode_index, index, repeat_idx=job.repeat_idx
+                    env, make_agent(job.spec.agent, **kwargs), job.episode_index, index, repeat_idx=job.repeat_idx
                 )
                 for index in range(len(env.episode.subgoals))
             ]
-            if job.subgoals
+            if job.spec.subgoals
             else []
         )
         return JobResult(result, subgoal_results)
@@ -416,12 +349,12 @@ class _JobRunner:
     def _skill_episode(env, agent, job: Job) -> SkillEpisodeResult:
         from vsgm_bench.tasks.skills.evaluation import evaluate_skill_episode
 
-        options = {"instruction": job.instruction, "level": job.level, "repeat_idx": job.repeat_idx}
-        if job.replay_dir is None:
+        options = {"instruction": job.instruction, "level": job.spec.level, "repeat_idx": job.repeat_idx}
+        if job.spec.replay is None:
             return evaluate_skill_episode(env, agent, job.episode_index, **options)
         from vsgm_bench.replay import SkillEpisodeRecorder
 
-        with SkillEpisodeRecorder(Path(job.replay_dir) / job.replay_name, job.episode_name) as recorder:
+        with SkillEpisodeRecorder(Path(job.spec.replay) / job.replay_name, job.episode_name) as recorder:
             return evaluate_skill_episode(env, agent, job.episode_index, recorder=recorder, **options)
 
     def close(self) -> None:
@@ -657,10 +590,10 @@ def _load_record(path: Path, level: ActionLevel) -> JobResult:
 def read_record(out: Path, job: Job) -> JobResult:
     """``job``'s recorded result; RunFolderError when the record is not one of this job."""
     path = record_path(out, job)
-    result = _load_record(path, job.level)
+    result = _load_record(path, job.spec.level)
     if (result.episode.episode_name, result.episode.repeat_idx) != (job.episode_name, job.repeat_idx):
         raise RunFolderError(
-            f"{path} records {result.episode.episode_name}, but episode {job.episode_index} of {job.split} is "
+            f"{path} records {result.episode.episode_name}, but episode {job.episode_index} of {job.spec.split} is "
             f"{job.episode_name} now (its list changed); use --overwrite, or another --out"
         )
     return result
@@ -671,13 +604,15 @@ def _clear_run(out: Path, previous: RunSettings | None) -> None:
     from vsgm_bench.replay import replay_file_name
 
     records = sorted((out / JOBS_DIR).glob("*.json"))
-    if previous is not None and previous.replay is not None:
+    if previous is not None and previous.spec.replay is not None:
         for path in records:
             try:
-                episode = _load_record(path, previous.level).episode
+                episode = _load_record(path, previous.spec.level).episode
             except RunFolderError:
                 continue
-            (Path(previous.replay) / replay_file_name(episode.episode_name, episode.repeat_idx)).unlink(missing_ok=True)
+            (Path(previous.spec.replay) / replay_file_name(episode.episode_name, episode.repeat_idx)).unlink(
+                missing_ok=True
+            )
     for path in [*records, out / RESULTS_NAME, out / EPISODES_NAME, out / RUN_NAME]:
         path.unlink(missing_ok=True)
 
@@ -686,7 +621,7 @@ def _remove_stale_temp_files(out: Path, jobs: list[Job]) -> None:
     """What writers killed mid-write left: temp files of the folder's files and of the jobs' replays."""
     patterns = [(out, temp_pattern(name)) for name in (RESULTS_NAME, EPISODES_NAME, RUN_NAME)]
     patterns.append((out / JOBS_DIR, temp_pattern("*.json")))
-    patterns += [(Path(job.replay_dir), temp_pattern(job.replay_name)) for job in jobs if job.replay_dir]
+    patterns += [(Path(job.spec.replay), temp_pattern(job.replay_name)) for job in jobs if job.spec.replay]
     for folder, pattern in patterns:
         for path in folder.glob(pattern):
             path.unlink(missing_ok=True)
@@ -725,7 +660,7 @@ def start_run(out: Path, settings: RunSettings, overwrite: bool = False) -> tupl
         )
     for name in (RESULTS_NAME, EPISODES_NAME):
         (out / name).unlink(missing_ok=True)
-    jobs = settings.jobs()
+    jobs = settings.spec.jobs()
     (out / JOBS_DIR).mkdir(exist_ok=True)
     _remove_stale_temp_files(out, jobs)
     write_json(out / RUN_NAME, settings.to_dict())
