@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from vsgm_bench.cli import stale_asset_files
+from vsgm_bench.cli.assets import stale_asset_files
 from vsgm_bench.envs.geometry import Part, part_collision, part_mesh
 from vsgm_bench.envs.objects import load_manifest, meshes_dir
 

@@ -1,0 +1,233 @@
+"""What the command groups share: the one-line error, the checks of common option values, and the
+option types that several commands declare alike (typer's ``Annotated`` options).
+
+Errors a user can cause (a bad path, a missing file, an unknown name) print one ``error: ...``
+line and exit 2 (``fail``); they never end in a traceback.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated
+
+import typer
+
+if TYPE_CHECKING:
+    from vsgm_bench.agents.base import ActionLevel, Track
+    from vsgm_bench.metrics import Accounting
+
+Tasks = Annotated[list[str], typer.Option("--tasks", help="Task types (ALFRED names or env ids), or all.")]
+"""``--tasks``: read with ``task_names``."""
+Workers = Annotated[int, typer.Option(min=1, help="Processes; the outputs do not depend on it.")]
+Width = Annotated[int, typer.Option(min=16, help="Head-camera width in pixels.")]
+Height = Annotated[int, typer.Option(min=16, help="Head-camera height in pixels.")]
+Checkpoint = Annotated[
+    Path | None, typer.Option(help="The agent's checkpoint (learned agents; default: the shipped one).")
+]
+TrackName = Annotated[
+    str,
+    typer.Option(
+        "--track",
+        metavar="oracle|rgbd|rgb",
+        help="Low level: what the agent may see; the env is made without what the track forbids "
+        "(oracle: every channel, the simulator's segmentation included; rgbd: RGB-D, camera, poses; rgb: RGB only).",
+    ),
+]
+"""``--track``: read with ``track_and_perception``."""
+PerceptionName = Annotated[
+    str | None,
+    typer.Option(
+        "--perception",
+        help="Learned agents (seq2seq, moca, vsgm): the perception source (oracle, sgg); default the "
+        "checkpoint's, sgg in the rgbd track.",
+    ),
+]
+Splits = Annotated[list[str], typer.Option("--split", help="Splits (repeat).")]
+"""A repeatable ``--split``: each checked with ``check_split``."""
+
+
+def fail(message: str) -> None:
+    """Prints a one-line error and exits with status 2."""
+    typer.echo(f"error: {message}", err=True)
+    raise typer.Exit(code=2)
+
+
+def task_names(tasks: list[str]) -> list[str]:
+    """ALFRED task-type names for the ``--tasks`` values (ALFRED names, env ids or ``all``), in
+    order, without repeats."""
+    from vsgm_bench.tasks.definitions import TASK_TYPES
+
+    by_id = {t.env_id: name for name, t in TASK_TYPES.items()}
+    chosen = []
+    for name in tasks:
+        if name == "all":
+            chosen.extend(TASK_TYPES)
+        elif name in TASK_TYPES or name in by_id:
+            chosen.append(by_id.get(name, name))
+        else:
+            fail(f"unknown task {name!r}; choose ALFRED names or env ids: {', '.join(by_id)}")
+    return list(dict.fromkeys(chosen))
+
+
+def per_type_caps(values: list[str], chosen: list[str]) -> dict[str, int] | None:
+    """``--per-type``'s caps for the chosen task types: ``N`` (or ``all=N``) caps every type, ``TYPE=N``
+    (an ALFRED name or env id) one type, over the plain ``N``; None when none is given (all listed)."""
+    caps: dict[str, int] = {}
+    default = None
+    for value in values:
+        name, _, count = value.rpartition("=")
+        if not count.isdecimal() or int(count) < 1:
+            fail(f"--per-type {value!r}: give N or TYPE=N with a whole number N >= 1")
+        if name in ("", "all"):
+            default = int(count)
+            continue
+        (task,) = task_names([name])
+        if task not in chosen:
+            fail(f"--per-type {value!r}: {task} is not one of the --tasks ({', '.join(chosen)})")
+        caps[task] = int(count)
+    chosen_caps = {task: caps.get(task, default) for task in chosen}
+    return {task: cap for task, cap in chosen_caps.items() if cap is not None} or None
+
+
+def check_agent(agent: str, checkpoint: Path | None, track: str | None = None, perception: str | None = None) -> None:
+    """A registered agent and, for a learned one, a readable checkpoint of its own kind (given, or
+    shipped) and a perception source that loads; with a ``track``, a low-level agent that reads
+    only what the track gives (``agents.base.check_track``): checked before any episode starts, so
+    that a bad one is a one-line error."""
+    from vsgm_bench.agents import AGENTS
+    from vsgm_bench.agents.base import LEARNED_AGENTS, ActionLevel, AgentRequirements, Track, check_track
+    from vsgm_bench.agents.skill_bc import AGENT_NAME as SKILL_BC
+
+    if agent not in AGENTS:
+        fail(f"unknown agent {agent!r}; registered agents: {', '.join(sorted(AGENTS))}")
+    if checkpoint is not None and not checkpoint.exists():
+        fail(f"checkpoint {checkpoint} does not exist")
+    requirements: AgentRequirements | None = getattr(AGENTS[agent], "requirements", None)
+    hint = ""
+    if agent in LEARNED_AGENTS:
+        from vsgm_bench.agents.learned import learned_requirements
+
+        try:
+            requirements = learned_requirements(agent, checkpoint, perception)
+            if perception == "sgg":  # the SGG model loads here: a missing or mismatched one fails now
+                from vsgm_bench.agents.perception.sgg import load_shipped_predictor
+
+                load_shipped_predictor()
+        except ValueError as err:
+            fail(str(err))
+        from vsgm_bench.agents.perception import SGGPerception
+
+        if track is not None and perception != SGGPerception.name and SGGPerception.channels <= Track(track).channels:
+            hint = f"run it with --perception {SGGPerception.name} (the learned SGG on RGB-D)"
+    elif agent == SKILL_BC:
+        from vsgm_bench.agents.skill_bc import load_skill_bc
+
+        try:
+            load_skill_bc(checkpoint)
+        except ValueError as err:
+            fail(str(err))
+    if track is not None and requirements is not None and requirements.level == ActionLevel.LOW:
+        try:
+            check_track(agent, requirements, Track(track), hint)
+        except ValueError as err:
+            fail(str(err))
+
+
+def track_and_perception(
+    agent: str, checkpoint: Path | None, track: str, perception: str | None
+) -> tuple[Track, str | None]:
+    """The ``--track`` and the learned agents' ``--perception`` (``sgg`` by default in the rgbd
+    track), with ``_check_agent`` passed: a one-line error before any episode otherwise."""
+    from vsgm_bench.agents.base import LEARNED_AGENTS, Track
+    from vsgm_bench.agents.perception import SGGPerception
+
+    try:
+        chosen = Track(track.lower())
+    except ValueError:
+        fail(f"unknown track {track!r}; choose from {', '.join(Track)}")
+    if perception is not None and agent not in LEARNED_AGENTS:
+        fail(f"--perception is an option of the learned agents ({', '.join(LEARNED_AGENTS)})")
+    if agent in LEARNED_AGENTS and perception is None and chosen == Track.RGBD:
+        perception = SGGPerception.name
+    check_agent(agent, checkpoint, chosen, perception)
+    return chosen, perception
+
+
+def writable_dir(path: Path) -> Path:
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / ".vsgm-write-test"
+        probe.touch()
+        probe.unlink()
+    except OSError as err:
+        fail(f"cannot write to {path}: {err.strerror}")
+    return path
+
+
+def parse_accounting(name: str) -> Accounting:
+    """The ``metrics.Accounting`` named ``name`` (``--accounting``)."""
+    from vsgm_bench.metrics import Accounting
+
+    try:
+        return Accounting(name.lower())
+    except ValueError:
+        fail(f"unknown accounting {name!r}; choose from {', '.join(Accounting)}")
+
+
+def parse_level(
+    name: str,
+    agent: str,
+    split: str,
+    subset: str | None,
+    subgoals: bool,
+    accounting: Accounting,
+    resolution: int | None,
+) -> ActionLevel:
+    """The ``--level`` named ``name``, checked against the agent's own level and the options that
+    belong to one level only."""
+    from vsgm_bench.agents.base import ActionLevel, agent_level
+    from vsgm_bench.metrics import Accounting
+
+    try:
+        level = ActionLevel(name.lower())
+    except ValueError:
+        fail(f"unknown level {name!r}; choose from {', '.join(ActionLevel)}")
+    own = agent_level(agent)
+    if own != level:
+        fail(f"agent {agent} acts through the {own} level; run it with --level {own}")
+    if level != ActionLevel.LOW:
+        if subgoals:
+            fail(f"--subgoals is ALFRED's subgoal evaluation of the low level; the {level} level has none")
+        if accounting != Accounting.BENCHMARK:
+            fail(f"--accounting counts low-level steps; the {level} level counts its own steps")
+        if subset is not None:
+            from vsgm_bench.tasks.skills.subsets import load_subset
+
+            try:
+                load_subset(split, subset)
+            except ValueError as err:
+                fail(str(err))
+    else:
+        for option, value in (("--subset", subset), ("--resolution", resolution)):
+            if value is not None:
+                fail(f"{option} is an option of the skill and text levels (--level skill or text)")
+    return level
+
+
+def llm_options(agent: str, base_url: str | None, model: str | None) -> dict[str, str]:
+    """The ``llm`` agent's server options (required for it, refused for any other agent)."""
+    given = {key: value for key, value in (("base_url", base_url), ("model", model)) if value is not None}
+    if agent == "llm":
+        missing = [f"--llm-{key.replace('_', '-')}" for key in ("base_url", "model") if key not in given]
+        if missing:
+            fail(f"the llm agent needs {' and '.join(missing)}")
+    elif given:
+        fail("--llm-base-url and --llm-model are options of the llm agent")
+    return given
+
+
+def check_split(split: str) -> None:
+    from vsgm_bench.envs.floor_plans import SPLITS
+
+    if split not in SPLITS:
+        fail(f"unknown split {split!r}; choose from {', '.join(SPLITS)}")

@@ -1,0 +1,303 @@
+"""``vsgm-bench run``, ``report``, ``results`` and ``replay``: agents evaluated on the fixed episodes,
+their tables and plots, and the Rerun viewer on an episode."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import typer
+
+from vsgm_bench.cli.common import (
+    Checkpoint,
+    PerceptionName,
+    Tasks,
+    TrackName,
+    Workers,
+    check_split,
+    fail,
+    llm_options,
+    parse_accounting,
+    parse_level,
+    task_names,
+    track_and_perception,
+    writable_dir,
+)
+
+if TYPE_CHECKING:
+    from vsgm_bench.runner import RunSettings
+
+app = typer.Typer()
+
+
+@app.command("run")
+def run(
+    agent: str = typer.Option("expert", help="Registered agent name."),
+    checkpoint: Checkpoint = None,
+    tasks: Tasks = ("all",),
+    split: str = typer.Option("valid_seen"),
+    episodes: int | None = typer.Option(None, min=1, help="Episodes per task type (default: all listed)."),
+    annotations: int | None = typer.Option(
+        None,
+        "--annotations",
+        min=1,
+        help="Evaluate each episode once per annotation, its first N (default: all listed, 3: ALFRED's repeat_idx).",
+    ),
+    workers: Workers = 1,
+    out: Path = typer.Option(Path("runs/latest")),
+    subgoals: bool = typer.Option(False, "--subgoals", help="Also run ALFRED's subgoal evaluation."),
+    replay: Path | None = typer.Option(None, "--replay", help="Write one Rerun replay (.rrd) per episode here."),
+    ray: str | None = typer.Option(
+        None,
+        "--ray",
+        metavar="ADDRESS",
+        help="Run the episodes as Ray tasks on the head at HOST:PORT, or on a one-machine Ray: local.",
+    ),
+    accounting: str = typer.Option(
+        "benchmark",
+        "--accounting",
+        metavar="benchmark|alfred",
+        help="How t is counted: benchmark (every executed action; t = 0 scored as t = 1) or alfred "
+        "(eval_task.py exactly: the 10th failed action is not in t, an episode whose first action is Stop "
+        "is dropped). docs/TASKS.md, 'The evaluator'.",
+    ),
+    overwrite: bool = typer.Option(
+        False,
+        "--overwrite",
+        help="Replace the run in --out (its records, results and replays) instead of resuming it or "
+        "refusing a command with other settings.",
+    ),
+    level: str = typer.Option(
+        "low",
+        "--level",
+        metavar="low|skill|text",
+        help="The interface the agent acts through: ALFRED's 13 actions (low), EB-ALFRED's skills (skill) or "
+        "ALFWorld's text commands (text); docs/SKILLS.md.",
+    ),
+    subset: str | None = typer.Option(
+        None, "--subset", help="Skill/text level: a capability subset's entries (docs/SKILLS.md) instead of the list."
+    ),
+    resolution: int | None = typer.Option(
+        None,
+        "--resolution",
+        min=32,
+        help="Skill/text level: head-camera size in pixels (square; default EB-ALFRED's 500, ALFWorld's 300).",
+    ),
+    llm_base_url: str | None = typer.Option(
+        None, "--llm-base-url", help="The llm agent: an OpenAI-compatible server, e.g. http://127.0.0.1:8000/v1."
+    ),
+    llm_model: str | None = typer.Option(None, "--llm-model", help="The llm agent: the model name the server serves."),
+    track: TrackName = "oracle",
+    perception: PerceptionName = None,
+) -> None:
+    """Evaluates an agent on a split's fixed episodes; writes results.json and episodes.csv. Resumes
+    the interrupted run of the same command in --out, skipping the episodes already done."""
+    from vsgm_bench.agents.base import ActionLevel, Track
+    from vsgm_bench.runner import (
+        RayAddressError,
+        RunFolderError,
+        RunSettings,
+        RunSpec,
+        check_ray_address,
+        run_folder_lock,
+    )
+    from vsgm_bench.runtime import configure_threads
+
+    check_split(split)
+    chosen_track, perception = track_and_perception(agent, checkpoint, track, perception)
+    chosen_accounting = parse_accounting(accounting)
+    chosen_level = parse_level(level, agent, split, subset, subgoals, chosen_accounting, resolution)
+    if chosen_level != ActionLevel.LOW and chosen_track != Track.ORACLE:
+        fail(f"--track is the low level's; the {chosen_level} level has its own observation")
+    agent_options = llm_options(agent, llm_base_url, llm_model) | ({"perception": perception} if perception else {})
+    if ray is not None:
+        try:
+            check_ray_address(ray)
+        except RayAddressError as err:
+            fail(str(err))
+    chosen = task_names(tasks)
+    writable_dir(out)
+    if replay is not None:
+        writable_dir(replay)
+    configure_threads()
+    spec = RunSpec(
+        agent=agent,
+        checkpoint=str(checkpoint) if checkpoint else None,
+        split=split,
+        tasks=tuple(chosen),
+        episodes_per_type=episodes,
+        annotations=annotations,
+        subgoals=subgoals,
+        replay=str(replay) if replay is not None else None,
+        accounting=chosen_accounting,
+        level=chosen_level,
+        subset=subset,
+        resolution=resolution,
+        agent_options=agent_options,
+        track=chosen_track,
+    )
+    settings = RunSettings.create(spec)
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        with run_folder_lock(out):
+            _evaluate_in(out, settings, overwrite, workers, ray)
+    except (RunFolderError, RayAddressError) as err:
+        fail(str(err))
+
+
+def _evaluate_in(out: Path, settings: RunSettings, overwrite: bool, workers: int, ray: str | None) -> None:
+    """``run``'s work under the folder's lock: resume or start, evaluate, write the results."""
+    from tqdm import tqdm
+
+    from vsgm_bench.agents.base import ActionLevel
+    from vsgm_bench.metrics import aggregate
+    from vsgm_bench.runner import EPISODES_NAME, RESULTS_NAME, run_in_folder, start_run, table, write_results
+    from vsgm_bench.tasks.skills.evaluation import aggregate_skill_results
+
+    jobs, finished = start_run(out, settings, overwrite)
+    if finished:
+        typer.echo(f"resuming the run in {out}: {len(finished)} of {len(jobs)} episodes already done")
+    done = [result.episode for result in finished.values()]
+    with tqdm(
+        total=len(jobs), initial=len(done), desc=f"{settings.spec.agent} on {settings.spec.split}", unit="episode"
+    ) as bar:
+
+        def show_scores():
+            if settings.spec.level != ActionLevel.LOW:
+                so_far = aggregate_skill_results(done)["all"]
+                bar.set_postfix(SR=f"{so_far['success']:.2f}", progress=f"{so_far['progress']:.2f}")
+                return
+            so_far = aggregate(done)
+            bar.set_postfix(SR=f"{so_far['sr']:.2f}", GC=f"{so_far['gc']:.2f}")
+
+        def progress(result):
+            done.append(result)
+            bar.update()
+            show_scores()
+
+        if done:
+            show_scores()
+        results = run_in_folder(out, jobs, finished, workers, progress, ray_address=ray)
+    report = write_results(out, settings.config(workers, ray), results)
+    typer.echo(table(report))
+    typer.echo(f"wrote {out / RESULTS_NAME} and {out / EPISODES_NAME}")
+    if settings.spec.replay is not None:
+        typer.echo(f"wrote {len(jobs)} replays to {settings.spec.replay} (open one with `vsgm-bench replay FILE.rrd`)")
+
+
+@app.command("report")
+def report(
+    results: list[Path] = typer.Argument(..., help="results.json files (or run folders) to merge."),
+    out: Path = typer.Option(Path("docs/report"), help="Folder for report.md and report.png."),
+) -> None:
+    """Merges several runs into one markdown table and a PNG bar plot."""
+    import json
+
+    from vsgm_bench.files import write_text
+    from vsgm_bench.runner import (
+        RESULTS_NAME,
+        is_skill_report,
+        merge_reports,
+        merge_skill_reports,
+        plot_reports,
+        plot_skill_reports,
+        run_label,
+    )
+
+    reports, labels = [], []
+    for path in results:
+        file = path / RESULTS_NAME if path.is_dir() else path
+        if not file.exists():
+            fail(f"{file} does not exist")
+        try:
+            data = json.loads(file.read_text())
+            data["aggregates"]["all"]
+        except (json.JSONDecodeError, KeyError):
+            fail(f"{file} is not a vsgm-bench results.json")
+        reports.append(data)
+        labels.append(run_label(data["config"]))
+    skill = {is_skill_report(r) for r in reports}
+    if len(skill) > 1:
+        fail("these runs mix the low level with the skill or text level; report each level on its own")
+    writable_dir(out)
+    merge, plot = (merge_skill_reports, plot_skill_reports) if skill == {True} else (merge_reports, plot_reports)
+    table_text = merge(reports, labels)
+    write_text(out / "report.md", table_text)
+    plot(reports, labels, out / "report.png")
+    typer.echo(table_text)
+    typer.echo(f"wrote {out / 'report.md'} and {out / 'report.png'}")
+
+
+@app.command("results")
+def results(
+    runs: Path = typer.Argument(..., help="Folder of <config>-s<seed>/<split>/results.json runs."),
+    out: Path = typer.Option(Path("docs/results"), help="Folder for results.md, results.json and results.png."),
+    resamples: int = typer.Option(2000, min=100, help="Bootstrap resamples for the 95% intervals."),
+    paired: str | None = typer.Option(
+        None, help="A row (config) to compare every other row with, paired on the episodes both evaluated."
+    ),
+) -> None:
+    """The paper's tables from every configuration and seed: mean and 95% CI, beside the paper."""
+    from vsgm_bench.files import write_json, write_text
+    from vsgm_bench.results import plot_results, results_markdown, summarise
+
+    if not runs.is_dir():
+        fail(f"{runs} is not a folder")
+    try:
+        summary = summarise(runs, resamples, paired)
+    except ValueError as err:
+        fail(f"{runs}: {err}")
+    if not summary:
+        fail(f"{runs} holds no <config>-s<seed>/<split>/results.json runs")
+    writable_dir(out)
+    text = results_markdown(summary)
+    write_text(out / "results.md", text)
+    write_json(out / "results.json", summary)
+    plot_results(summary, out / "results.png")
+    typer.echo(text)
+    typer.echo(f"wrote {out / 'results.md'}, {out / 'results.json'} and {out / 'results.png'}")
+
+
+@app.command("replay")
+def replay(
+    recording: Path = typer.Argument(..., help="An episode's .rrd (written by `run --replay`)."),
+    screenshot: Path | None = typer.Option(None, help="Render the viewer headless into this PNG and exit."),
+    step: int | None = typer.Option(None, min=0, help="With --screenshot: show this step (default: the last)."),
+    window_size: str = typer.Option("1600x900", help="With --screenshot: the PNG's size, WIDTHxHEIGHT."),
+    web: bool = typer.Option(False, "--web", help="Serve the web viewer instead of opening a window."),
+    bind: str = typer.Option("127.0.0.1", help="Address the viewer's servers listen on."),
+) -> None:
+    """Opens the Rerun viewer on an episode's replay, or renders a screenshot of it headless."""
+    import os
+    import subprocess
+
+    from vsgm_bench.replay import recording_error, viewer_command
+    from vsgm_bench.replay import screenshot as render_screenshot
+
+    error = recording_error(recording)
+    if error:
+        fail(error)
+    if screenshot is None:
+        if not (web or os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+            fail("no display to open the viewer on; use --web (the web viewer on --bind) or --screenshot PNG")
+        try:
+            code = subprocess.run(viewer_command(recording, bind, web)).returncode
+        except KeyboardInterrupt:
+            code = 0
+        if code != 0:
+            fail(f"the Rerun viewer exited with status {code}")
+        return
+    if screenshot.suffix.lower() != ".png":
+        fail(f"{screenshot} must end in .png")
+    try:
+        size = tuple(int(v) for v in window_size.lower().split("x"))
+    except ValueError:
+        size = ()
+    if len(size) != 2 or min(size) < 200:
+        fail(f"--window-size {window_size!r} must be WIDTHxHEIGHT, each at least 200, e.g. 1600x900")
+    writable_dir(screenshot.parent)
+    try:
+        render_screenshot(recording, screenshot, size, step, bind)
+    except RuntimeError as err:
+        fail(str(err))
+    typer.echo(f"wrote {screenshot}")

@@ -1,0 +1,148 @@
+"""``vsgm-bench generate``, ``export-demos``, ``train`` and ``export``: expert demonstrations, and the
+learned agents trained on them."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from vsgm_bench.cli.common import (
+    Height,
+    Tasks,
+    Width,
+    Workers,
+    check_split,
+    fail,
+    per_type_caps,
+    task_names,
+    writable_dir,
+)
+
+app = typer.Typer()
+
+
+@app.command("generate")
+def generate(
+    split: str = typer.Option(..., help="train, valid_seen, valid_unseen, tests_seen or tests_unseen."),
+    out: Path = typer.Option(..., help="Demo folder: trajectories.json and one traj_{id}.h5 per episode."),
+    tasks: Tasks = ("all",),
+    per_type: list[str] = typer.Option(
+        [],
+        "--per-type",
+        help="Episodes per task type: N for every type, TYPE=N for one (repeatable; default: all listed).",
+    ),
+    workers: Workers = 1,
+    width: Width = 300,
+    height: Height = 300,
+    compression: str = typer.Option("gzip", help="HDF5 filter: gzip or lzf."),
+) -> None:
+    """Records the expert demonstrations of a split's listed episodes (ManiSkill trajectory layout);
+    resumes an interrupted run, skipping the trajectories already written."""
+    from vsgm_bench.datasets import COMPRESSIONS, DemoFolderError, generate_demos
+    from vsgm_bench.runtime import configure_threads
+
+    check_split(split)
+    if compression not in COMPRESSIONS:
+        fail(f"unknown compression {compression!r}; choose from {', '.join(COMPRESSIONS)}")
+    chosen = task_names(tasks)
+    caps = per_type_caps(per_type, chosen)
+    writable_dir(out)
+    configure_threads()
+    try:
+        summary = generate_demos(split, out, chosen, caps, workers, width=width, height=height, compression=compression)
+    except (DemoFolderError, FileNotFoundError) as err:
+        fail(str(err))
+    typer.echo(summary.describe())
+    if summary.unsolved:
+        typer.echo(
+            f"warning: the expert replay did not solve {len(summary.unsolved)} episodes: {', '.join(summary.unsolved)}",
+            err=True,
+        )
+
+
+@app.command("export-demos")
+def export_demos(
+    demos: Path = typer.Option(..., help="A `vsgm-bench generate` folder."),
+    out: Path = typer.Option(..., help="Dataset folder to write (absent or empty, unless --overwrite)."),
+    fmt: str = typer.Option("lerobot", "--format", help="lerobot: a LeRobotDataset (v3.0) on local disk."),
+    repo_id: str | None = typer.Option(None, help="LeRobot repo id to record (default: local/<out's name>)."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace an earlier export in OUT."),
+) -> None:
+    """Exports expert demos to a format other tools load: a LeRobot dataset, one episode per
+    trajectory (needs the optional lerobot extra: docs/TASKS.md)."""
+    from vsgm_bench.lerobot_export import FORMATS, LeRobotExportError, export_lerobot
+
+    if fmt not in FORMATS:
+        fail(f"unknown format {fmt!r}; choose from {', '.join(FORMATS)}")
+    try:
+        summary = export_lerobot(demos, out, repo_id, overwrite)
+    except LeRobotExportError as err:
+        fail(str(err))
+    typer.echo(summary.describe())
+
+
+@app.command("train")
+def train(
+    agent: str = typer.Option(..., help="seq2seq, moca or vsgm."),
+    data: Path = typer.Option(..., help="Training demos (a `vsgm-bench generate` folder)."),
+    out: Path = typer.Option(..., help="Run folder: checkpoints last.pt/best.pt and history.json."),
+    valid: Path | None = typer.Option(None, help="Validation demos (valid_seen), for the loss each epoch."),
+    config: str | None = typer.Option(
+        None, help="Shipped config name (agents/configs) or YAML path; default: the agent's own."
+    ),
+    epochs: int | None = typer.Option(None, min=1, help="Override the config's epochs."),
+    seed: int | None = typer.Option(None, help="Override the config's seed."),
+    cache: Path | None = typer.Option(None, help="Feature cache folder (default: DATA/features)."),
+) -> None:
+    """Behaviour cloning on expert demos (resumes from OUT/last.pt)."""
+    from vsgm_bench.agents.base import LEARNED_AGENTS
+
+    if agent not in LEARNED_AGENTS:
+        fail(f"unknown learned agent {agent!r}; choose from {', '.join(LEARNED_AGENTS)}")
+    for folder in (data, valid):
+        if folder is not None and not (folder / "trajectories.json").is_file():
+            fail(f"{folder} is not a demo folder (no trajectories.json; make one with `vsgm-bench generate`)")
+    from vsgm_bench.agents.training import TrainConfig, train_from_demos
+
+    try:
+        run_config = TrainConfig.load(config or agent, epochs=epochs, seed=seed)
+    except ValueError as err:
+        fail(str(err))
+    if run_config.agent != agent:
+        fail(f"config {config!r} trains agent {run_config.agent!r}, not {agent!r}")
+    writable_dir(out)
+    try:
+        state = train_from_demos(run_config, data, valid, out, cache)
+    except ValueError as err:
+        fail(str(err))
+    last = state["history"][-1] if state["history"] else {}
+    typer.echo(
+        f"trained {agent} for {state['epoch']} epochs in {state['seconds']:.0f} s; "
+        f"last train loss {last.get('train_loss', float('nan')):.3f}"
+        + (f", valid loss {last['valid_loss']:.3f}" if "valid_loss" in last else "")
+        + f"; checkpoints in {out}"
+    )
+
+
+@app.command("export")
+def export(
+    checkpoint: Path = typer.Argument(..., help="A training checkpoint (RUN/best.pt)."),
+    agent: str = typer.Option(..., help="seq2seq, moca or vsgm."),
+    out: Path | None = typer.Option(
+        None, help="Output file (default: the package's assets/checkpoints/AGENT.pt, the agent's default checkpoint)."
+    ),
+) -> None:
+    """Slims a training checkpoint for shipping: float16 weights, no optimizer state."""
+    from vsgm_bench.agents.base import LEARNED_AGENTS
+    from vsgm_bench.agents.learned import export_checkpoint, shipped_checkpoint_path
+
+    if agent not in LEARNED_AGENTS:
+        fail(f"unknown learned agent {agent!r}; choose from {', '.join(LEARNED_AGENTS)}")
+    target = out or shipped_checkpoint_path(agent)
+    writable_dir(target.parent)
+    try:
+        export_checkpoint(checkpoint, target, agent)
+    except ValueError as err:
+        fail(str(err))
+    typer.echo(f"wrote {target} ({target.stat().st_size / 1e6:.1f} MB)")
