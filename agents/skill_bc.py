@@ -16,11 +16,12 @@ skill of the episode's list (``obs["skills"]``) from
   saw are scored as well as the training ones.
 
 Training (``train_skill_bc``) is cross-entropy over the episode's list at every expert step
-(ALFRED's Seq2Seq loss on the action head, the list as the classes), seeded, with a tqdm bar, a
-validation loss on a held-out share of the train episodes, an atomic ``last.pt``
-(``agents/training.py``'s ``LAST_CHECKPOINT``) per epoch that a rerun resumes from, the final
-checkpoint (the epoch of the lowest validation loss, as MOCA picks its checkpoint; no optimizer
-state; vocabulary and model config inside) and a JSON training log.
+(ALFRED's Seq2Seq loss on the action head, the list as the classes), with a validation loss on a
+held-out share of the train episodes, in the loop every training shares (``agents/trainer.py``:
+seeded, a tqdm bar, an atomic ``last.pt`` per epoch that a rerun resumes from, ``best.pt`` and
+``history.json``); at the end it writes the final checkpoint (``best.pt``'s: the epoch of the lowest
+validation loss, as MOCA picks its checkpoint; no optimizer state; vocabulary and model config
+inside) and a JSON training log.
 The expert's demos never fail a skill, so the history's failure flag would be untrained: at a
 fraction ``failure_rate`` of the steps, training inserts a failed random skill of the list into the
 history, and the target stays the expert's next skill (recover by carrying on with the plan).
@@ -38,7 +39,7 @@ from __future__ import annotations
 
 import random
 import re
-import time
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -48,17 +49,25 @@ from torch import nn
 
 from vsgm_bench.agents.base import ActionLevel, AgentDebug, AgentRequirements, AgentTask, register_agent
 from vsgm_bench.agents.learned import load_checkpoint, shipped_checkpoint_path
+from vsgm_bench.agents.trainer import (
+    BEST_CHECKPOINT,
+    EpochResult,
+    LoopSettings,
+    RunFiles,
+    StepLoss,
+    TrainerState,
+    TrainMean,
+    fit,
+    resume_point,
+)
 from vsgm_bench.agents.vocabulary import Vocabulary, tokenize
-from vsgm_bench.files import atomic_path, write_bytes, write_json
+from vsgm_bench.files import write_bytes, write_json
 from vsgm_bench.tasks.skills.executor import SUCCESS_FEEDBACK
 from vsgm_bench.tasks.skills.names import INSTANCE_SEPARATOR, Skill, Verb
 
 AGENT_NAME = "skill-bc"
 FINAL_CHECKPOINT = "skill_bc.pt"
 """The name of the final checkpoint ``train_skill_bc`` writes (and of the shipped one)."""
-BEST_CHECKPOINT = "best.pt"
-"""The run's checkpoint of its lowest validation loss (train loss without a validation set), as
-``agents/training.py`` keeps MOCA's; the final checkpoint is a copy of it."""
 TRAINING_LOG = "training_log.json"
 """The JSON log ``train_skill_bc`` writes next to its checkpoints."""
 VERBS = tuple(Verb)
@@ -327,10 +336,23 @@ def _history(example: _Example, failure_rate: float, rng: random.Random | None) 
     return history[:-1], targets
 
 
-def _loss(model: SkillBCModel, example: _Example, failure_rate: float, rng: random.Random | None) -> torch.Tensor:
-    history, targets = _history(example, failure_rate, rng)
-    logits = model(example.goal, example.skills, history)
-    return nn.functional.cross_entropy(logits, torch.tensor(targets), reduction="sum")
+@dataclass(frozen=True)
+class _Drawn:
+    """An example with the history drawn for it (``_history``)."""
+
+    example: _Example
+    history: list[tuple[int, int]]
+    targets: list[int]
+
+
+def _drawn(example: _Example, failure_rate: float, rng: random.Random | None) -> _Drawn:
+    return _Drawn(example, *_history(example, failure_rate, rng))
+
+
+def _loss(model: SkillBCModel, drawn: _Drawn) -> torch.Tensor:
+    """The summed cross-entropy of an example's steps."""
+    logits = model(drawn.example.goal, drawn.example.skills, drawn.history)
+    return nn.functional.cross_entropy(logits, torch.tensor(drawn.targets), reduction="sum")
 
 
 def _split(demos: list, fraction: float, seed: int) -> tuple[list, list]:
@@ -344,20 +366,85 @@ def _split(demos: list, fraction: float, seed: int) -> tuple[list, list]:
     return [demos[i] for i in sorted(order[held:])], [demos[i] for i in valid]
 
 
-@torch.no_grad()
-def _valid_loss(model: SkillBCModel, examples: list[_Example]) -> float | None:
-    """The mean cross-entropy per expert step on ``examples`` (no inserted failures, dropout off)."""
-    if not examples:
-        return None
-    model.eval()
-    total = sum(_loss(model, example, 0.0, None).item() for example in examples)
-    model.train()
-    return total / sum(len(example.steps) for example in examples)
+class _SkillTraining:
+    """``skill-bc``'s behaviour cloning as ``trainer.fit``'s ``Training``: batches of ``batch_size``
+    episodes (shuffled each epoch, their failures drawn with the epoch's ``random.Random``), the
+    cross-entropy per expert step, a constant learning rate."""
 
+    def __init__(self, config: SkillBCTrainConfig, train_demos: list, valid_demos: list, saved: dict[str, Any] | None):
+        self.config = config
+        self.vocab = vocab = (
+            Vocabulary(tuple(saved["vocab"]))
+            if saved is not None
+            else Vocabulary.build(
+                [demo.goal for demo in train_demos]
+                + [
+                    " ".join(type_words(split_target(parse_skill(s).target)[0]))
+                    for demo in train_demos
+                    for s in demo.skills
+                ]
+            )
+        )
+        self.model_config = SkillBCConfig(len(vocab), config.word_dim, config.hidden)
+        self.model = SkillBCModel(self.model_config)
+        self.optimizer = torch.optim.Adam(self.model.parameters(), lr=config.lr)
+        self.train_set = _examples(train_demos, vocab, self.model_config.max_instance)
+        self.valid_set = _examples(valid_demos, vocab, self.model_config.max_instance)
+        self.steps_per_epoch = -(-len(self.train_set) // config.batch_size)
 
-def _save(payload: dict[str, Any], path: Path) -> None:
-    with atomic_path(path) as tmp:
-        torch.save(payload, tmp)
+    def batches(self, epoch: int, rng: random.Random | None) -> Iterator[list[_Drawn]]:
+        order = list(range(len(self.train_set)))
+        rng.shuffle(order)
+        for start in range(0, len(order), self.config.batch_size):
+            yield [
+                _drawn(self.train_set[i], self.config.failure_rate, rng)
+                for i in order[start : start + self.config.batch_size]
+            ]
+
+    def loss(self, batch: list[_Drawn]) -> StepLoss:
+        count = sum(len(drawn.example.steps) for drawn in batch)
+        loss = torch.stack([_loss(self.model, drawn) for drawn in batch]).sum() / count
+        return StepLoss(loss, {"loss": loss.item()}, count)
+
+    def learning_rate(self, epoch: int) -> float:
+        return self.config.lr
+
+    @torch.no_grad()
+    def validate(self) -> dict[str, float]:
+        """The mean cross-entropy per expert step on the held-out episodes (no inserted failures,
+        dropout off)."""
+        if not self.valid_set:
+            return {}
+        self.model.eval()
+        total = sum(_loss(self.model, _drawn(example, 0.0, None)).item() for example in self.valid_set)
+        self.model.train()
+        return {"loss": total / sum(len(example.steps) for example in self.valid_set)}
+
+    def record(self, result: EpochResult) -> dict[str, Any]:
+        return {
+            "epoch": result.epoch,
+            "train_loss": result.train_loss,
+            "valid_loss": result.valid.get("loss"),
+            "seconds": result.seconds,
+        }
+
+    def restore(self, saved: dict[str, Any]) -> TrainerState:
+        state = saved["state"]
+        return TrainerState(state["epoch"], state["history"], state["best_loss"], state["best_epoch"])
+
+    def payload(self, state: TrainerState) -> dict[str, Any]:
+        return {
+            "agent": AGENT_NAME,
+            "policy_config": asdict(self.model_config),
+            "train_config": asdict(self.config),
+            "vocab": list(self.vocab.words),
+            "state": {
+                "epoch": state.epoch,
+                "history": state.history,
+                "best_epoch": state.best_epoch,
+                "best_loss": state.best_loss,
+            },
+        }
 
 
 def train_skill_bc(
@@ -373,8 +460,9 @@ def train_skill_bc(
     progress: bool = True,
 ) -> dict[str, Any]:
     """Trains ``skill-bc`` on the skill demos in ``demo_dir`` (``tasks.skills.demos``), or resumes
-    the run in ``out_dir`` from its ``last.pt``; writes ``out_dir/last.pt`` every epoch and
-    ``out_dir/best.pt`` at each new lowest validation loss, and at the end ``out_dir/skill_bc.pt``
+    the run in ``out_dir`` from its ``last.pt`` (the loop is ``trainer.fit``); writes ``out_dir/last.pt``
+    and ``out_dir/history.json`` every epoch and ``out_dir/best.pt`` at each new lowest validation loss
+    (without optimizer state), and at the end ``out_dir/skill_bc.pt``
     (the best epoch's, without optimizer state: what ships) and ``out_dir/training_log.json``.
     Returns the log: the config, the episode counts, and per epoch the train and validation loss
     (mean cross-entropy per expert step) and seconds.
@@ -383,9 +471,7 @@ def train_skill_bc(
         ValueError: no usable demos, bad arguments, or a ``last.pt`` that is not a checkpoint of
             this run's configuration (delete it or choose another ``out_dir``).
     """
-    from tqdm import tqdm
-
-    from vsgm_bench.agents.training import LAST_CHECKPOINT  # imports torch_geometric: only when training
+    from vsgm_bench.agents.training import CLIP_NORM  # imports torch_geometric: only when training
     from vsgm_bench.tasks.skills.demos import load_skill_demos
 
     if epochs < 1 or batch_size < 1 or not 0 <= valid_fraction < 1 or not 0 <= failure_rate < 1:
@@ -407,93 +493,37 @@ def train_skill_bc(
     if not used:
         raise ValueError(f"{demo_dir} holds no demo the expert solved ({len(demos)} demos)")
     train_demos, valid_demos = _split(used, config.valid_fraction, config.seed)
-    vocab = Vocabulary.build(
-        [demo.goal for demo in train_demos]
-        + [" ".join(type_words(split_target(parse_skill(s).target)[0])) for demo in train_demos for s in demo.skills]
-    )
-    torch.set_num_threads(config.threads)
-    torch.manual_seed(config.seed)
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    last = out / LAST_CHECKPOINT
-    state: dict[str, Any] = {"epoch": 0, "history": [], "best_epoch": 0, "best_loss": float("inf")}
-    saved = None
-    if last.exists():
-        saved = load_checkpoint(last, AGENT_NAME)
-        if "optimizer" not in saved:
-            raise ValueError(f"cannot resume from {last}: it holds no optimizer state; delete it to train from scratch")
-        previous = {k: v for k, v in saved["train_config"].items() if k != "epochs"}
-        if previous != {k: v for k, v in asdict(config).items() if k != "epochs"}:
-            raise ValueError(f"{last} was trained with another configuration; delete it or choose another out_dir")
-        vocab = Vocabulary(tuple(saved["vocab"]))
-    model_config = SkillBCConfig(len(vocab), config.word_dim, config.hidden)
-    model = SkillBCModel(model_config)
-    optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
-    if saved is not None:
-        model.load_state_dict(saved["state_dict"])
-        optimizer.load_state_dict(saved["optimizer"])
-        state = saved["state"]
-    train_set = _examples(train_demos, vocab, model_config.max_instance)
-    valid_set = _examples(valid_demos, vocab, model_config.max_instance)
-
-    def payload(with_optimizer: bool) -> dict[str, Any]:
-        return {
-            "agent": AGENT_NAME,
-            "policy_config": asdict(model_config),
-            "train_config": asdict(config),
-            "vocab": list(vocab.words),
-            "state_dict": model.state_dict(),
-            "state": state,
-            **({"optimizer": optimizer.state_dict()} if with_optimizer else {}),
-        }
-
-    model.train()
-    for epoch in range(state["epoch"], config.epochs):
-        started = time.perf_counter()
-        rng = random.Random(config.seed * 1000 + epoch)
-        torch.manual_seed(config.seed * 1000 + epoch)
-        order = list(range(len(train_set)))
-        rng.shuffle(order)
-        total, steps = 0.0, 0
-        batches = [order[i : i + config.batch_size] for i in range(0, len(order), config.batch_size)]
-        bar = tqdm(batches, desc=f"skill-bc epoch {epoch + 1}/{config.epochs}", disable=not progress, leave=False)
-        for batch in bar:
-            losses = [_loss(model, train_set[i], config.failure_rate, rng) for i in batch]
-            count = sum(len(train_set[i].steps) for i in batch)
-            loss = torch.stack(losses).sum() / count
-            optimizer.zero_grad()
-            loss.backward()
-            nn.utils.clip_grad_norm_(model.parameters(), 5.0)
-            optimizer.step()
-            total += loss.item() * count
-            steps += count
-            bar.set_postfix(loss=f"{total / steps:.3f}")
-        record = {
-            "epoch": epoch + 1,
-            "train_loss": total / steps,
-            "valid_loss": _valid_loss(model, valid_set),
-            "seconds": time.perf_counter() - started,
-        }
-        state["history"].append(record)
-        state["epoch"] = epoch + 1
-        score = record["train_loss"] if record["valid_loss"] is None else record["valid_loss"]
-        if score < state["best_loss"]:
-            state["best_epoch"], state["best_loss"] = epoch + 1, score
-            _save(payload(with_optimizer=False), out / BEST_CHECKPOINT)
-        _save(payload(with_optimizer=True), last)
-        if progress:
-            valid = "" if record["valid_loss"] is None else f", valid loss {record['valid_loss']:.3f}"
-            tqdm.write(f"skill-bc epoch {epoch + 1}: train loss {record['train_loss']:.3f}{valid}")
+    files = RunFiles.folder(out)
+    saved = resume_point(
+        files.last,
+        lambda path: load_checkpoint(path, AGENT_NAME),
+        {k: v for k, v in asdict(config).items() if k != "epochs"},
+        lambda saved: {k: v for k, v in saved["train_config"].items() if k != "epochs"},
+    )
+    settings = LoopSettings(
+        name=AGENT_NAME,
+        seed=config.seed,
+        epochs=config.epochs,
+        clip_norm=CLIP_NORM,
+        train_mean=TrainMean.ITEM,
+        best_keeps_optimizer=False,
+        threads=config.threads,
+    )
+    result = fit(
+        lambda saved: _SkillTraining(config, train_demos, valid_demos, saved), settings, files, saved, progress=progress
+    )
+    training, state = result.training, result.state
     write_bytes(out / FINAL_CHECKPOINT, (out / BEST_CHECKPOINT).read_bytes())
     log = {
         "config": asdict(config),
         "demos": len(demos),
-        "train_episodes": len(train_set),
-        "valid_episodes": len(valid_set),
-        "vocab_size": len(vocab),
-        "parameters": sum(p.numel() for p in model.parameters()),
-        "best_epoch": state["best_epoch"],
-        "history": state["history"],
+        "train_episodes": len(training.train_set),
+        "valid_episodes": len(training.valid_set),
+        "vocab_size": len(training.vocab),
+        "parameters": sum(p.numel() for p in training.model.parameters()),
+        "best_epoch": state.best_epoch,
+        "history": state.history,
     }
     write_json(out / TRAINING_LOG, log)
     return log

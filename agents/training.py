@@ -7,22 +7,20 @@ optionally MOCA's auxiliary progress terms (MSE, weight ``aux_weight``).
 
 The frozen parts — backbone frame features and every graph the memory builds along a
 demonstration — are computed once per dataset into a feature cache (``agents/features.py``);
-training reads only the cache. Training is seeded, shows a progress bar with the loss, measures
-the validation loss each epoch, checkpoints every epoch atomically (``last.pt``, and
-``best.pt`` by validation loss, as MOCA picks its checkpoints) and resumes from ``last.pt``.
+training reads only the cache. The loop is ``agents/trainer.py``'s, shared with ``skill-bc`` and the
+SGG: seeded, a progress bar with the loss, the validation loss each epoch, ``last.pt`` every epoch
+and ``best.pt`` by validation loss (as MOCA picks its checkpoints), written atomically with
+``history.json``, and resuming from ``last.pt``.
 """
 
 from __future__ import annotations
 
-import json
 import random
-import time
 from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
 import yaml
 from torch_geometric.data import Data
@@ -30,13 +28,22 @@ from torch_geometric.data import Data
 from vsgm_bench.agents.features import IGNORE, FeatureSettings, TrajectoryFeatures, empty_graph, graph_batch
 from vsgm_bench.agents.learned import load_checkpoint
 from vsgm_bench.agents.policy import PolicyBatch, PolicyConfig, PolicyOutput, build_policy
+from vsgm_bench.agents.trainer import (
+    LAST_CHECKPOINT,
+    EpochResult,
+    LoopSettings,
+    RunFiles,
+    StepLoss,
+    TrainerState,
+    fit,
+    resume_point,
+)
 from vsgm_bench.agents.vocabulary import Vocabulary
-from vsgm_bench.files import atomic_path
 
 CONFIG_DIR = Path(__file__).parent / "configs"
 """The shipped training configurations: one per agent and per ablation row of Table 4."""
-LAST_CHECKPOINT = "last.pt"
-"""A run folder's checkpoint of its last epoch, which training resumes from."""
+CLIP_NORM = 5.0
+"""The norm behaviour cloning clips each step's gradient to."""
 
 
 @dataclass
@@ -162,25 +169,96 @@ def _without_epochs(values: dict[str, Any]) -> dict[str, Any]:
 def resume_checkpoint(out: Path, config: TrainConfig) -> dict[str, Any] | None:
     """The checkpoint ``out/last.pt`` that ``config`` resumes from, None where there is none;
     ValueError naming the file when it is not a readable training checkpoint of ``config``'s agent
-    (truncated, corrupt, exported) or was trained with another configuration."""
-    last = out / LAST_CHECKPOINT
-    if not last.exists():
-        return None
-    fix = "delete it to train from scratch"
-    try:
-        saved = load_checkpoint(last, config.agent)
-    except ValueError as err:
-        raise ValueError(f"cannot resume: {err}; {fix}") from err
-    if "optimizer" not in saved:
-        raise ValueError(f"cannot resume: {last} holds no optimizer state (an exported checkpoint?); {fix}")
-    if _without_epochs(asdict(TrainConfig(**saved["train_config"]))) != _without_epochs(asdict(config)):
-        raise ValueError(f"{last} was trained with another configuration; use a new --out or delete it")
-    return saved
+    (truncated, corrupt, exported) or was trained with another configuration (``trainer.resume_point``)."""
+    return resume_point(
+        out / LAST_CHECKPOINT,
+        lambda path: load_checkpoint(path, config.agent),
+        _without_epochs(asdict(config)),
+        lambda saved: _without_epochs(asdict(TrainConfig(**saved["train_config"]))),
+    )
 
 
-def _save_atomic(payload: dict[str, Any], path: Path) -> None:
-    with atomic_path(path) as tmp:
-        torch.save(payload, tmp)
+class _PolicyTraining:
+    """Behaviour cloning of a policy as ``trainer.fit``'s ``Training``: batches of ``batch_size``
+    trajectories (shuffled each epoch), Eq. 3's loss, MOCA's step decay of the learning rate."""
+
+    def __init__(
+        self,
+        config: TrainConfig,
+        train_set: list[TrajectoryFeatures],
+        valid_set: list[TrajectoryFeatures],
+        prior: Data | None,
+        node_dims: dict[str, int],
+        feature_settings: dict[str, Any],
+        saved: dict[str, Any] | None,
+    ):
+        self.config, self.train_set, self.valid_set, self.prior = config, train_set, valid_set, prior
+        self.feature_settings = feature_settings
+        self.vocab = (
+            Vocabulary(tuple(saved["vocab"]))
+            if saved is not None
+            else Vocabulary.build([t.goal for t in train_set] + [s for t in train_set for s in t.instructions])
+        )
+        frame_shape = tuple(train_set[0].frames.shape[1:])
+        self.policy_config = PolicyConfig(
+            **{
+                **config.policy,
+                "vocab_size": len(self.vocab),
+                "frame_channels": frame_shape[0],
+                "frame_hw": frame_shape[1:],
+                "node_dims": {g: node_dims[g] for g in config.policy.get("graphs", ())},
+            }
+        )
+        self.model = build_policy(self.policy_config)
+        self.optimizer = torch.optim.Adam(self.model.parameters(), lr=config.lr)
+        self.steps_per_epoch = -(-len(train_set) // config.batch_size)
+
+    def batches(self, epoch: int, rng: random.Random | None) -> list[list[TrajectoryFeatures]]:
+        return list(_batches(self.train_set, self.config.batch_size, rng))
+
+    def loss(self, batch: list[TrajectoryFeatures]) -> StepLoss:
+        inputs, targets = collate(batch, self.vocab, self.policy_config, self.prior)
+        loss, parts = behaviour_cloning_loss(self.model(inputs), targets, self.config.aux_weight)
+        return StepLoss(loss, parts, sum(len(t.actions) for t in batch))
+
+    def learning_rate(self, epoch: int) -> float:
+        return self.config.lr * 0.1 ** (epoch // self.config.lr_decay_epoch)
+
+    def validate(self) -> dict[str, float]:
+        if not self.valid_set:
+            return {}
+        return evaluate_loss(self.model, self.valid_set, self.vocab, self.policy_config, self.prior, self.config)
+
+    def record(self, result: EpochResult) -> dict[str, Any]:
+        return {
+            "epoch": result.epoch,
+            "train_loss": result.train_loss,
+            "seconds": result.seconds,
+            "seconds_per_1k_frames": 1000 * result.seconds / max(result.items, 1),
+            **{f"valid_{k}": v for k, v in result.valid.items()},
+        }
+
+    def restore(self, saved: dict[str, Any]) -> TrainerState:
+        state = saved["state"]
+        scores = [h.get("valid_loss", h["train_loss"]) for h in state["history"]]
+        best_epoch = next((i + 1 for i, s in enumerate(scores) if s == state["best_valid"]), 0)
+        return TrainerState(state["epoch"], state["history"], state["best_valid"], best_epoch, state["seconds"])
+
+    def payload(self, state: TrainerState) -> dict[str, Any]:
+        return {
+            "agent": self.config.agent,
+            "policy_config": self.policy_config.to_dict(),
+            "train_config": self.config.__dict__,
+            "vocab": list(self.vocab.words),
+            "features": self.feature_settings,
+            "state": _policy_state(state),
+            "versions": _versions(),
+        }
+
+
+def _policy_state(state: TrainerState) -> dict[str, Any]:
+    """A policy checkpoint's ``state`` entry (and what ``train`` returns)."""
+    return {"epoch": state.epoch, "history": state.history, "best_valid": state.best_loss, "seconds": state.seconds}
 
 
 def train(
@@ -193,93 +271,20 @@ def train(
     feature_settings: dict[str, Any],
     progress: bool = True,
 ) -> dict[str, Any]:
-    """Trains (or resumes from ``out/last.pt``) and returns the history; writes ``last.pt``,
-    ``best.pt`` and ``history.json`` in ``out``."""
-    from tqdm import tqdm
-
-    torch.set_num_threads(config.threads)
-    torch.manual_seed(config.seed)
-    vocab = Vocabulary.build([t.goal for t in train_set] + [s for t in train_set for s in t.instructions])
-    frame_shape = tuple(train_set[0].frames.shape[1:])
-    policy_config = PolicyConfig(
-        **{
-            **config.policy,
-            "vocab_size": len(vocab),
-            "frame_channels": frame_shape[0],
-            "frame_hw": frame_shape[1:],
-            "node_dims": {g: node_dims[g] for g in config.policy.get("graphs", ())},
-        }
+    """Trains (or resumes from ``out/last.pt``) with ``trainer.fit`` and returns the state (``epoch``,
+    ``history``, ``best_valid``, ``seconds``); writes ``last.pt``, ``best.pt`` and ``history.json`` in ``out``."""
+    settings = LoopSettings(
+        name=config.agent, seed=config.seed, epochs=config.epochs, clip_norm=CLIP_NORM, threads=config.threads
     )
-    policy = build_policy(policy_config)
-    optimizer = torch.optim.Adam(policy.parameters(), lr=config.lr)
-    state = {"epoch": 0, "history": [], "best_valid": float("inf"), "seconds": 0.0}
-    out.mkdir(parents=True, exist_ok=True)
-    last = out / LAST_CHECKPOINT
     saved = resume_checkpoint(out, config)
-    if saved is not None:
-        policy.load_state_dict(saved["state_dict"])
-        optimizer.load_state_dict(saved["optimizer"])
-        state = saved["state"]
-        vocab = Vocabulary(tuple(saved["vocab"]))
-    for epoch in range(state["epoch"], config.epochs):
-        started = time.perf_counter()
-        for group in optimizer.param_groups:
-            group["lr"] = config.lr * 0.1 ** (epoch // config.lr_decay_epoch)
-        policy.train()
-        torch.manual_seed(config.seed * 1000 + epoch)
-        rng = random.Random(config.seed * 1000 + epoch)
-        total, frames = [], 0
-        bar = tqdm(
-            list(_batches(train_set, config.batch_size, rng)),
-            desc=f"epoch {epoch + 1}/{config.epochs}",
-            disable=not progress,
-            leave=False,
-        )
-        for chunk in bar:
-            inputs, targets = collate(chunk, vocab, policy_config, prior)
-            loss, parts = behaviour_cloning_loss(policy(inputs), targets, config.aux_weight)
-            optimizer.zero_grad()
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(policy.parameters(), 5.0)
-            optimizer.step()
-            total.append(parts["loss"])
-            frames += sum(len(t.actions) for t in chunk)
-            bar.set_postfix(loss=f"{np.mean(total):.3f}")
-        seconds = time.perf_counter() - started
-        valid = evaluate_loss(policy, valid_set, vocab, policy_config, prior, config) if valid_set else {}
-        record = {
-            "epoch": epoch + 1,
-            "train_loss": float(np.mean(total)),
-            "seconds": seconds,
-            "seconds_per_1k_frames": 1000 * seconds / max(frames, 1),
-            **{f"valid_{k}": v for k, v in valid.items()},
-        }
-        state["history"].append(record)
-        state["epoch"], state["seconds"] = epoch + 1, state["seconds"] + seconds
-        payload = {
-            "agent": config.agent,
-            "policy_config": policy_config.to_dict(),
-            "train_config": config.__dict__,
-            "vocab": list(vocab.words),
-            "features": feature_settings,
-            "state_dict": policy.state_dict(),
-            "optimizer": optimizer.state_dict(),
-            "state": state,
-            "versions": _versions(),
-        }
-        score = valid.get("loss", record["train_loss"])
-        if score < state["best_valid"]:
-            state["best_valid"] = score
-            _save_atomic(payload, out / "best.pt")
-        _save_atomic(payload, last)
-        (out / "history.json").write_text(json.dumps(state["history"], indent=1) + "\n")
-        if progress:
-            tqdm.write(
-                f"epoch {epoch + 1}: train loss {record['train_loss']:.3f}"
-                + (f", valid loss {valid['loss']:.3f}" if valid else "")
-                + f" ({seconds:.1f} s)"
-            )
-    return state
+    result = fit(
+        lambda saved: _PolicyTraining(config, train_set, valid_set, prior, node_dims, feature_settings, saved),
+        settings,
+        RunFiles.folder(out),
+        saved,
+        progress=progress,
+    )
+    return _policy_state(result.state)
 
 
 @torch.no_grad()

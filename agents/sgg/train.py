@@ -18,7 +18,7 @@ per step.
 from __future__ import annotations
 
 import math
-import time
+import random
 from dataclasses import dataclass
 from importlib.metadata import version
 from pathlib import Path
@@ -39,8 +39,17 @@ from vsgm_bench.agents.sgg.model import (
     read_checkpoint,
 )
 from vsgm_bench.agents.sgg.pyramid import Pyramid, normalise, padded_side
+from vsgm_bench.agents.trainer import (
+    Budget,
+    EpochResult,
+    LoopSettings,
+    RunFiles,
+    StepLoss,
+    TrainerState,
+    fit,
+    resume_point,
+)
 from vsgm_bench.envs.catalog import STATE_FLAGS
-from vsgm_bench.files import atomic_path
 from vsgm_bench.sgg_frames import FrameSet
 
 MEMORY_CACHE_FRAMES = 4000
@@ -198,37 +207,101 @@ class TrainResult:
         return self.step >= self.steps
 
 
-def _payload(decoder, optimizer, config, seed, step, frame_rng, generator, losses, seconds, frames_dir) -> dict:
-    return {
-        "format": SGG_CHECKPOINT_FORMAT,
-        "config": config.to_dict(),
-        "seed": seed,
-        "classes": list(class_vocabulary()),
-        "state_flags": list(STATE_FLAGS),
-        "state_dict": decoder.state_dict(),
-        "optimizer": optimizer.state_dict(),
-        "step": step,
-        "rng": {"frames": frame_rng.bit_generator.state, "points": generator.get_state()},
-        "losses": list(losses),
-        "seconds": seconds,
-        "frames": str(frames_dir),
-        "versions": {name: version(name) for name in ("vsgm-bench", "torch", "onnxruntime")},
-    }
+@dataclass(frozen=True)
+class _FrameBatch:
+    """A step's frames."""
+
+    image: torch.Tensor
+    """(B, 3, side, side) normalised (``pyramid.normalise``)."""
+    levels: tuple[torch.Tensor, ...]
+    """The frozen pyramid's features of ``image``."""
+    targets: list[FrameTargets]
 
 
-def _resume(out: Path, config: SGGConfig, seed: int) -> dict[str, Any] | None:
-    """The checkpoint at ``out`` to continue, None where there is none; ValueError when it is
-    not a training checkpoint of this configuration and seed (its ``steps`` may differ)."""
-    if not out.exists():
-        return None
-    saved = read_checkpoint(out)
-    if "optimizer" not in saved:
-        raise ValueError(f"cannot resume: {out} holds no optimizer state; use a new --out or delete it")
-    mine = {k: v for k, v in config.to_dict().items() if k != "steps"}
-    theirs = {k: v for k, v in saved["config"].items() if k != "steps"}
-    if mine != theirs or saved["seed"] != seed:
-        raise ValueError(f"{out} was trained with another configuration or seed; use a new --out or delete it")
-    return saved
+class _SGGTraining:
+    """The SGG decoder's training as ``trainer.fit``'s ``Training``: an epoch is one optimizer step on
+    ``config.batch`` frames drawn from the run's own random streams (frame choice, flips and jitter;
+    point sampling), which its checkpoint keeps, so a run resumes at any step."""
+
+    steps_per_epoch = 1
+
+    def __init__(self, frames: FrameSet, frames_dir: Path, config: SGGConfig, seed: int):
+        self.frames, self.frames_dir, self.config, self.seed = frames, frames_dir, config, seed
+        self.model = Decoder(config).train()
+        self.optimizer = torch.optim.AdamW(self.model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+        self.frame_rng = np.random.default_rng(seed)
+        self.generator = torch.Generator().manual_seed(seed)
+        self.side = padded_side(*self.frames.shape)
+        self.pyramid = Pyramid(self.side)
+        self.augment = config.flip or config.jitter > 0
+        self.in_memory = len(self.frames) <= MEMORY_CACHE_FRAMES
+        self.targets_cache: dict[int, FrameTargets] = {}
+        self.features_cache: dict[int, tuple[torch.Tensor, ...]] = {}
+
+    def batches(self, epoch: int, rng: random.Random | None) -> list[_FrameBatch]:
+        """The step's one batch."""
+        config, frames = self.config, self.frames
+        chosen = np.sort(self.frame_rng.choice(len(frames), min(config.batch, len(frames)), replace=False))
+        flips = self.frame_rng.random(len(chosen)) < 0.5 if config.flip else np.zeros(len(chosen), dtype=bool)
+        batch = []
+        for k, flip in zip(chosen, flips):
+            one = self.targets_cache.get(int(k)) or FrameTargets.of(frames, int(k))
+            if self.in_memory:
+                self.targets_cache[int(k)] = one
+            one = one.flipped() if flip else one
+            if config.jitter > 0:
+                one = FrameTargets(_jittered(one.rgb, config.jitter, self.frame_rng), one.labels, one.ids, one.states)
+            batch.append(one)
+        image = normalise(np.stack([t.rgb for t in batch]), self.side)
+        if self.augment or not self.in_memory:
+            levels = self.pyramid.features(image)
+        else:
+            for k, row in zip(chosen, image):
+                if int(k) not in self.features_cache:
+                    self.features_cache[int(k)] = tuple(f[0].half() for f in self.pyramid.features(row[None]))
+            levels = tuple(torch.stack([self.features_cache[int(k)][i] for k in chosen]).float() for i in range(3))
+        return [_FrameBatch(image, levels, batch)]
+
+    def loss(self, batch: _FrameBatch) -> StepLoss:
+        out = self.model(batch.image, *batch.levels)
+        loss, parts = point_loss(out, batch.targets, self.side, self.config, self.generator)
+        return StepLoss(loss, parts, len(batch.targets))
+
+    def learning_rate(self, epoch: int) -> float:
+        return learning_rate(self.config, epoch)
+
+    def validate(self) -> dict[str, float]:
+        return {}
+
+    def record(self, result: EpochResult) -> dict[str, Any]:
+        return {"step": result.epoch, "loss": result.train_loss, "seconds": result.seconds}
+
+    def restore(self, saved: dict[str, Any]) -> TrainerState:
+        self.frame_rng.bit_generator.state = saved["rng"]["frames"]
+        self.generator.set_state(saved["rng"]["points"])
+        history = [{"step": k + 1, "loss": loss} for k, loss in enumerate(saved["losses"])]
+        return TrainerState(saved["step"], history, seconds=saved["seconds"])
+
+    def payload(self, state: TrainerState) -> dict[str, Any]:
+        return {
+            "format": SGG_CHECKPOINT_FORMAT,
+            "config": self.config.to_dict(),
+            "seed": self.seed,
+            "classes": list(class_vocabulary()),
+            "state_flags": list(STATE_FLAGS),
+            "step": state.epoch,
+            "rng": {"frames": self.frame_rng.bit_generator.state, "points": self.generator.get_state()},
+            "losses": [entry["loss"] for entry in state.history],
+            "seconds": state.seconds,
+            "frames": str(self.frames_dir),
+            "versions": {name: version(name) for name in ("vsgm-bench", "torch", "onnxruntime")},
+        }
+
+
+def _settings(config: dict[str, Any], seed: int) -> dict[str, Any]:
+    """What a resumed run must share with its checkpoint: the config (``SGGConfig.to_dict``) but its
+    length, and the seed."""
+    return {**{k: v for k, v in config.items() if k != "steps"}, "seed": seed}
 
 
 def train_sgg(
@@ -240,7 +313,7 @@ def train_sgg(
     max_steps: int | None = None,
     progress: bool = True,
 ) -> TrainResult:
-    """Trains (or continues) an SGG on a frame set; writes the checkpoint ``out``.
+    """Trains (or continues) an SGG on a frame set with ``trainer.fit``; writes the checkpoint ``out``.
 
     Args:
         frames_dir: a frame set (``vsgm-bench sgg data``).
@@ -252,80 +325,34 @@ def train_sgg(
         max_steps: stop this call after this many steps (the next call continues).
         progress: show a tqdm bar with the loss.
     """
-    from tqdm import tqdm
-
     frames = FrameSet(frames_dir)
     out = Path(out)
-    saved = _resume(out, config, seed)
-    torch.manual_seed(seed)
-    decoder = Decoder(config).train()
-    optimizer = torch.optim.AdamW(decoder.parameters(), lr=config.lr, weight_decay=config.weight_decay)
-    frame_rng = np.random.default_rng(seed)
-    generator = torch.Generator().manual_seed(seed)
-    step, losses, seconds = 0, [], 0.0
-    if saved is not None:
-        decoder.load_state_dict(saved["state_dict"])
-        optimizer.load_state_dict(saved["optimizer"])
-        frame_rng.bit_generator.state = saved["rng"]["frames"]
-        generator.set_state(saved["rng"]["points"])
-        step, losses, seconds = saved["step"], list(saved["losses"]), saved["seconds"]
-    side = padded_side(*frames.shape)
-    pyramid = Pyramid(side)
-    augment = config.flip or config.jitter > 0
-    in_memory = len(frames) <= MEMORY_CACHE_FRAMES
-    targets_cache: dict[int, FrameTargets] = {}
-    features_cache: dict[int, tuple[torch.Tensor, ...]] = {}
-    out.parent.mkdir(parents=True, exist_ok=True)
-
-    def save() -> None:
-        payload = _payload(decoder, optimizer, config, seed, step, frame_rng, generator, losses, seconds, frames_dir)
-        with atomic_path(out) as tmp:
-            torch.save(payload, tmp)
-
-    started, times, last_saved = time.perf_counter(), [], step
-    budget = step + max_steps if max_steps is not None else config.steps
-    with tqdm(total=config.steps, initial=step, desc=f"sgg {config.candidate}", disable=not progress) as bar:
-        while step < min(config.steps, budget):
-            if minutes is not None and time.perf_counter() - started > 60 * minutes:
-                break
-            t0 = time.perf_counter()
-            chosen = np.sort(frame_rng.choice(len(frames), min(config.batch, len(frames)), replace=False))
-            flips = frame_rng.random(len(chosen)) < 0.5 if config.flip else np.zeros(len(chosen), dtype=bool)
-            batch = []
-            for k, flip in zip(chosen, flips):
-                one = targets_cache.get(int(k)) or FrameTargets.of(frames, int(k))
-                if in_memory:
-                    targets_cache[int(k)] = one
-                one = one.flipped() if flip else one
-                if config.jitter > 0:
-                    one = FrameTargets(_jittered(one.rgb, config.jitter, frame_rng), one.labels, one.ids, one.states)
-                batch.append(one)
-            image = normalise(np.stack([t.rgb for t in batch]), side)
-            if augment or not in_memory:
-                levels = pyramid.features(image)
-            else:
-                for k, row in zip(chosen, image):
-                    if int(k) not in features_cache:
-                        features_cache[int(k)] = tuple(f[0].half() for f in pyramid.features(row[None]))
-                levels = tuple(torch.stack([features_cache[int(k)][i] for k in chosen]).float() for i in range(3))
-            for group in optimizer.param_groups:
-                group["lr"] = learning_rate(config, step)
-            loss, parts = point_loss(decoder(image, *levels), batch, side, config, generator)
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            optimizer.step()
-            step += 1
-            losses.append(parts["loss"])
-            elapsed = time.perf_counter() - t0
-            times.append(elapsed)
-            seconds += elapsed
-            bar.update()
-            bar.set_postfix(loss=f"{np.mean(losses[-50:]):.3f}", ce=f"{parts['ce']:.3f}")
-            if step % config.checkpoint_every == 0:
-                save()
-                last_saved = step
-    if step != last_saved or saved is None:
-        save()
+    saved = resume_point(
+        out, read_checkpoint, _settings(config.to_dict(), seed), lambda saved: _settings(saved["config"], saved["seed"])
+    )
+    settings = LoopSettings(
+        name=f"sgg {config.candidate}",
+        seed=seed,
+        epochs=config.steps,
+        reseed_epochs=False,
+        save_every=config.checkpoint_every,
+        report_epochs=False,
+    )
+    result = fit(
+        lambda saved: _SGGTraining(frames, frames_dir, config, seed),
+        settings,
+        RunFiles(out),
+        saved,
+        Budget(max_steps, minutes),
+        progress,
+    )
+    state = result.state
+    times = [entry["seconds"] for entry in result.this_call]
     return TrainResult(
-        out, step, config.steps, tuple(losses), seconds, float(np.median(times)) if times else float("nan")
+        out,
+        state.epoch,
+        config.steps,
+        tuple(entry["loss"] for entry in state.history),
+        state.seconds,
+        float(np.median(times)) if times else float("nan"),
     )
