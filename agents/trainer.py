@@ -273,14 +273,14 @@ def optimizer_step(
     optimizer.step()
 
 
-def _epoch_loss(steps: list[StepLoss], mean: TrainMean) -> float:
+def _epoch_loss(losses: list[float], items: list[int], mean: TrainMean) -> float:
+    """An epoch's train loss from its steps' losses and items."""
     if mean is TrainMean.BATCH:
-        return float(np.mean([step.parts["loss"] for step in steps]))
-    total, items = 0.0, 0
-    for step in steps:
-        total += step.parts["loss"] * step.items
-        items += step.items
-    return total / items
+        return float(np.mean(losses))
+    total = 0.0
+    for loss, count in zip(losses, items):
+        total += loss * count
+    return total / sum(items)
 
 
 def fit(
@@ -339,19 +339,20 @@ def fit(
             for group in training.optimizer.param_groups:
                 group["lr"] = training.learning_rate(epoch)
             training.model.train()
-            steps = []
+            losses, items = [], []
             for batch in training.batches(epoch, rng):
                 step = training.loss(batch)
                 optimizer_step(training.model, training.optimizer, step.loss, settings.clip_norm)
-                steps.append(step)
+                losses.append(step.parts["loss"])
+                items.append(step.items)
                 recent.append(step.parts["loss"])
                 bar.update()
                 bar.set_postfix(loss=f"{np.mean(recent):.3f}")
             seconds = time.perf_counter() - epoch_started
             result = EpochResult(
                 epoch + 1,
-                _epoch_loss(steps, settings.train_mean),
-                sum(step.items for step in steps),
+                _epoch_loss(losses, items, settings.train_mean),
+                sum(items),
                 seconds,
                 training.validate(),
             )
