@@ -12,10 +12,11 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import StrEnum
-from typing import Any, Protocol
+from typing import Any, Protocol, TypedDict, TypeVar
 
 import numpy as np
 
+from vsgm_bench.core.registry import Registry
 from vsgm_bench.envs.actions import ACTIONS, Action
 
 
@@ -155,14 +156,29 @@ class AgentDebug:
     instances' pixels (``SceneGraph.class_map``), -1 elsewhere; None when it perceived none."""
 
 
-class Agent(Protocol):
+ObsType = TypeVar("ObsType", contravariant=True)
+ActType = TypeVar("ActType", covariant=True)
+
+
+class LowAction(TypedDict):
+    """A low-level action: one of ALFRED's 13 (``Action``) and, for an interaction, its mask."""
+
+    action: int
+    mask: np.ndarray | None
+    """(H, W) bool: the pixels of the object to interact with; None for a move or Stop."""
+
+
+class Agent(Protocol[ObsType, ActType]):
+    """An agent of one level, typed as gymnasium's ``Env[ObsType, ActType]`` is: it observes
+    ``ObsType`` and answers ``ActType`` (``LowLevelAgent``, ``SkillAgent``, ``TextAgent``)."""
+
     requirements: AgentRequirements
     """The observation channels the agent reads and whether it is privileged."""
 
     def reset(self, task: AgentTask) -> None:
         """Starts an episode."""
 
-    def act(self, obs: dict[str, Any]) -> dict[str, Any]:
+    def act(self, obs: ObsType) -> ActType:
         """The next action for an observation."""
 
     def debug_state(self) -> AgentDebug:
@@ -171,6 +187,14 @@ class Agent(Protocol):
     # Optional: ``follow(obs, action)``: ``action`` was taken on ``obs`` for the agent (the
     # expert's prefix of ALFRED's subgoal evaluation, teacher forcing); agents with memory or
     # recurrent state update them as if they had chosen it.
+
+
+LowLevelAgent = Agent[dict[str, Any], LowAction]
+"""ALFRED's level: an observation of the task env in, a ``LowAction`` out."""
+SkillAgent = Agent[dict[str, Any], "int | None"]
+"""EB-ALFRED's level: the skill env's observation in, a skill's id out (None: the agent gives up)."""
+TextAgent = Agent[dict[str, Any], "str | None"]
+"""ALFWorld's level: the text env's observation in, an admissible command out (None: it gives up)."""
 
 
 def check_track(agent: str, requirements: AgentRequirements, track: Track, hint: str = "") -> None:
@@ -187,34 +211,25 @@ def check_track(agent: str, requirements: AgentRequirements, track: Track, hint:
         )
 
 
-AGENTS: dict[str, Callable[..., Agent]] = {}
-"""Registered agent factories, by name."""
+AGENTS: Registry[Callable[..., Agent]] = Registry("agent")
+"""Registered agent factories, by name (``register_agent``; the learned agents by entry point)."""
 
 
 def register_agent(name: str):
     """Class decorator: makes an agent available as ``--agent name``."""
-
-    def decorate(cls):
-        if name in AGENTS:
-            raise ValueError(f"agent {name!r} is already registered")
-        AGENTS[name] = cls
-        return cls
-
-    return decorate
+    return AGENTS.register(name)
 
 
 def agent_level(name: str) -> ActionLevel:
     """The level the registered agent ``name`` acts through (its class's ``requirements``; the
-    learned agents, made by factories, act at the low level)."""
-    if name not in AGENTS:
-        raise ValueError(f"unknown agent {name!r}; registered agents: {', '.join(sorted(AGENTS))}")
+    learned agents, whose requirements depend on their checkpoint, act at the low level)."""
     requirements = getattr(AGENTS[name], "requirements", None)
     return ActionLevel.LOW if requirements is None else requirements.level
 
 
 def make_agent(name: str, **kwargs) -> Agent:
-    if name not in AGENTS:
-        raise ValueError(f"unknown agent {name!r}; registered agents: {', '.join(sorted(AGENTS))}")
+    """The registered agent ``name``, made with ``kwargs``; ValueError naming the registered ones
+    when there is none of that name."""
     return AGENTS[name](**kwargs)
 
 
@@ -273,23 +288,10 @@ class ExpertAgent:
         return AgentDebug(expert_step=self.step)
 
 
-LEARNED_AGENTS = ("seq2seq", "moca", "vsgm")
-"""The behaviour-cloned agents (``agents/learned.py``)."""
-
-
-def _learned_factory(name: str) -> Callable[..., Agent]:
-    def make(**kwargs) -> Agent:
-        from vsgm_bench.agents import learned
-
-        return {cls.name: cls for cls in (learned.Seq2SeqAgent, learned.MocaAgent, learned.VsgmAgent)}[name](**kwargs)
-
-    make.__doc__ = f"The {name!r} agent from a checkpoint (its networks load only when it is made)."
-    return make
-
-
-def register_learned_agents() -> None:
-    """Registers the learned agents by name without importing their networks (PyG, the backbone)
-    until one is made, so that listing agents stays fast."""
-    for name in LEARNED_AGENTS:
-        if name not in AGENTS:
-            AGENTS[name] = _learned_factory(name)
+LEARNED_AGENTS = {
+    "seq2seq": "vsgm_bench.agents.learned:Seq2SeqAgent",
+    "moca": "vsgm_bench.agents.learned:MocaAgent",
+    "vsgm": "vsgm_bench.agents.learned:VsgmAgent",
+}
+"""The behaviour-cloned agents (``agents/learned.py``) and their entry points: registered without
+importing their networks (PyG, the backbone) until one is made, so that listing agents stays fast."""

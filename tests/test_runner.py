@@ -97,6 +97,19 @@ def test_the_process_pool_keeps_the_items_order():
     assert list(map_in_processes(abs, [], workers=2)) == []
 
 
+def _pool_workers(pid: int) -> list[psutil.Process]:
+    """The worker processes among ``pid``'s children (not multiprocessing's resource tracker, nor a
+    child that has already exited and is a zombie until reaped)."""
+    workers = []
+    for child in psutil.Process(pid).children():
+        try:
+            if "resource_tracker" not in " ".join(child.cmdline()):
+                workers.append(child)
+        except (psutil.ZombieProcess, psutil.NoSuchProcess):
+            continue
+    return workers
+
+
 def test_pool_workers_exit_when_their_parent_dies():
     code = (
         "import time; from vsgm_bench.workers import map_in_processes; "
@@ -105,14 +118,7 @@ def test_pool_workers_exit_when_their_parent_dies():
     parent = subprocess.Popen([sys.executable, "-c", code], env={**os.environ, "OMP_NUM_THREADS": "1"})
     try:
         deadline = time.monotonic() + 120
-        while (
-            len(
-                workers := [
-                    c for c in psutil.Process(parent.pid).children() if "resource_tracker" not in " ".join(c.cmdline())
-                ]
-            )
-            < 2
-        ):
+        while len(workers := _pool_workers(parent.pid)) < 2:
             assert parent.poll() is None and time.monotonic() < deadline, "the pool did not start"
             time.sleep(0.1)
         os.kill(parent.pid, signal.SIGKILL)

@@ -14,6 +14,7 @@ from typer.testing import CliRunner
 from vsgm_bench.agents.base import ActionLevel, agent_level
 from vsgm_bench.cli import app
 from vsgm_bench.replay import recording_error, replay_file_name
+from vsgm_bench.results import skill_success_interval, skill_table
 from vsgm_bench.runner import (
     JOBS_DIR,
     RESULTS_NAME,
@@ -21,8 +22,6 @@ from vsgm_bench.runner import (
     RunSettings,
     RunSpec,
     run_jobs,
-    skill_success_interval,
-    skill_table,
 )
 from vsgm_bench.tasks.skills.evaluation import SkillEpisodeResult, SkillStep
 

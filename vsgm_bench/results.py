@@ -21,7 +21,7 @@ from collections import defaultdict
 from collections.abc import Callable, Hashable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TypeVar
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -34,7 +34,7 @@ from vsgm_bench.metrics import (
     aggregate,
     aggregate_subgoals,
 )
-from vsgm_bench.runner import RESULTS_NAME, SUBGOAL_COLUMNS
+from vsgm_bench.runner import RESULTS_NAME, SUBGOAL_COLUMNS, is_skill_level
 
 T = TypeVar("T")
 
@@ -516,3 +516,179 @@ def _bars(ax, x: np.ndarray, stats: list[tuple[float, float, float] | None], wid
     point = np.array([100 * s[0] for s in stats])
     error = np.array([[100 * (s[0] - s[1]) for s in stats], [100 * (s[2] - s[0]) for s in stats]])
     ax.bar(x, point, width, yerr=error, capsize=3, label=label)
+
+
+def skill_success_interval(rows: list[dict[str, Any]], resamples: int = 2000) -> tuple[float, float, float]:
+    """Success rate of skill-level result rows with its 95% bootstrap interval (listed episodes
+    resampled, each with all of its rows: its annotations, a subset's instructions for it;
+    ``results.hierarchical_bootstrap`` with one group)."""
+    return hierarchical_bootstrap(
+        [rows],
+        lambda items: sum(r["success"] for r in items) / len(items),
+        resamples,
+        cluster=lambda r: r["episode_name"],
+    )
+
+
+def skill_table(report: dict) -> str:
+    """EB-ALFRED's figures per task type: success (with its 95% interval), progress, invalid
+    actions and skills per episode."""
+    config = report["config"]
+    subset = config.get("subset") or "listed episodes"
+    lines = [
+        f"| task type ({config['split']}, {subset}) | episodes | success % [95% CI] | progress | "
+        "invalid actions / episode | skills / episode |",
+        "|---|---|---|---|---|---|",
+    ]
+    for kind, row in report["aggregates"].items():
+        rows = [r for r in report["episodes"] if kind == "all" or r["task_type"] == kind]
+        lines.append(f"| {kind} | {_skill_cells(row, rows)} |")
+    return "\n".join(lines)
+
+
+def table(report: dict) -> str:
+    """The paper's layout: Task SR (GC), PLW SR (PLW GC), and subgoal success per type; at the skill
+    and text levels, ``skill_table``."""
+    if is_skill_report(report):
+        return skill_table(report)
+    split, track = report["config"]["split"], report["config"].get("track", Track.ORACLE)
+    lines = [
+        f"| task type ({split}, {track} track) | episodes | Task SR (GC) | PLW SR (PLW GC) |",
+        "|---|---|---|---|",
+    ]
+    for kind, row in report["aggregates"].items():
+        lines.append(
+            f"| {kind} | {row['episodes']} | {100 * row['sr']:.1f} ({100 * row['gc']:.1f}) | "
+            f"{100 * row['plw_sr']:.1f} ({100 * row['plw_gc']:.1f}) |"
+        )
+    if report["config"].get("accounting") == Accounting.ALFRED:
+        dropped = report["aggregates"]["all"]["dropped"]
+        lines += ["", f"t counted as ALFRED's eval_task.py: {dropped} episode(s) dropped (first action Stop, t = 0)"]
+    if report["subgoals"]:
+        names = [c.replace("Object", "").replace("Location", "") for c in SUBGOAL_COLUMNS]
+        lines += ["", "| subgoal | " + " | ".join(names) + " | all |", "|---" * (len(names) + 2) + "|"]
+        cells = [
+            f"{100 * report['subgoals'][c]['sr']:.1f}" if c in report["subgoals"] else "-" for c in SUBGOAL_COLUMNS
+        ]
+        lines.append("| SR | " + " | ".join(cells) + f" | {100 * report['subgoals']['all']['sr']:.1f} |")
+        cells = [
+            f"{100 * report['subgoals'][c]['plw_sr']:.1f}" if c in report["subgoals"] else "-" for c in SUBGOAL_COLUMNS
+        ]
+        lines.append("| PLW | " + " | ".join(cells) + f" | {100 * report['subgoals']['all']['plw_sr']:.1f} |")
+        failed = report["subgoals"]["all"].get("prefix_failed", 0)
+        if failed:
+            lines += ["", f"{failed} subgoal evaluation(s) failed in the expert's prefix (counted as failures)"]
+    return "\n".join(lines)
+
+
+def is_skill_report(report: dict) -> bool:
+    """Whether a results.json report is of the skill or text level."""
+    return is_skill_level(report["config"])
+
+
+def _skill_cells(row: dict[str, float], episodes: list[dict[str, Any]]) -> str:
+    """EB-ALFRED's figures of an aggregate ``row`` as table cells: episodes, success with its 95%
+    interval over the ``episodes`` rows, progress, invalid actions and skills per episode."""
+    point, low, high = (100 * v for v in skill_success_interval(episodes))
+    return (
+        f"{row['episodes']} | {point:.1f} [{low:.1f}, {high:.1f}] | {row['progress']:.3f} | "
+        f"{row['invalid_actions']:.2f} | {row['steps']:.1f}"
+    )
+
+
+def merge_skill_reports(reports: list[dict], labels: list[str]) -> str:
+    """One markdown table of skill-level runs: a row per run, EB-ALFRED's figures over all its
+    episodes, success with its 95% bootstrap interval."""
+    lines = [
+        "| run | episodes | success % [95% CI] | progress | invalid actions / episode | skills / episode |",
+        "|---|---|---|---|---|---|",
+    ]
+    for label, report in zip(labels, reports):
+        lines.append(f"| {label} | {_skill_cells(report['aggregates']['all'], report['episodes'])} |")
+    return "\n".join(lines) + "\n"
+
+
+def plot_skill_reports(reports: list[dict], labels: list[str], out: Path) -> Path:
+    """Success per skill-level run with its 95% interval, and mean progress (PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    estimates = np.array([skill_success_interval(r["episodes"]) for r in reports]) * 100
+    progress = [100 * r["aggregates"]["all"]["progress"] for r in reports]
+    y = np.arange(len(reports))
+    fig, ax = plt.subplots(figsize=(8, 0.9 + 0.32 * len(reports)))
+    errors = [estimates[:, 0] - estimates[:, 1], estimates[:, 2] - estimates[:, 0]]
+    ax.barh(y - 0.2, estimates[:, 0], 0.4, xerr=errors, capsize=2, label="success (95% CI)")
+    ax.barh(y + 0.2, progress, 0.4, label="progress")
+    ax.set_yticks(y, labels, fontsize=7)
+    ax.invert_yaxis()
+    ax.set_xlim(0, 105)
+    ax.set_xlabel("%")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out
+
+
+def run_label(config: dict[str, Any]) -> str:
+    """A run's row name in merged reports (``vsgm-bench report``), from results.json's ``config``:
+    agent and split, then the level and subset (skill and text levels) or the track and a learned
+    agent's perception source when they are not the oracle's, and ALFRED's accounting."""
+    details = [config["split"]]
+    if is_skill_level(config):
+        details += [config["level"], config.get("subset") or "listed"]
+    else:
+        perception = config.get("agent_options", {}).get("perception")
+        if config.get("track", Track.ORACLE) != Track.ORACLE:
+            details.append(f"{config['track']} track")
+        if perception not in (None, "oracle"):
+            details.append(f"{perception} perception")
+    if config.get("accounting") == Accounting.ALFRED:
+        details.append("ALFRED accounting")
+    return f"{config['agent']} ({', '.join(details)})"
+
+
+def merge_reports(reports: list[dict], labels: list[str]) -> str:
+    """One markdown table of several runs: a row per run, SR (GC) and PLW per task type."""
+    kinds = sorted({k for r in reports for k in r["aggregates"] if k != "all"}) + ["all"]
+    header = "| run | " + " | ".join(kinds) + " |"
+    lines = [header, "|---" * (len(kinds) + 1) + "|"]
+    for label, report in zip(labels, reports):
+        cells = []
+        for kind in kinds:
+            row = report["aggregates"].get(kind)
+            cells.append(
+                "-" if row is None else f"{100 * row['sr']:.1f} ({100 * row['gc']:.1f}) / {100 * row['plw_sr']:.1f}"
+            )
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n\ncells: Task SR (GC) / PLW SR, in %\n"
+
+
+def plot_reports(reports: list[dict], labels: list[str], out: Path) -> Path:
+    """A grouped bar plot of SR and GC per run (PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    metrics = ("sr", "gc", "plw_sr", "plw_gc")
+    x = np.arange(len(metrics))
+    width = 0.8 / max(len(reports), 1)
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    for k, (label, report) in enumerate(zip(labels, reports)):
+        overall = report["aggregates"]["all"]
+        ax.bar(x + k * width, [100 * overall[m] for m in metrics], width, label=label)
+    ax.set_xticks(x + width * (len(reports) - 1) / 2, ["Task SR", "GC", "PLW SR", "PLW GC"])
+    ax.set_ylabel("%")
+    ax.set_ylim(0, 105)
+    ax.legend()
+    ax.set_title(f"{reports[0]['config']['split']}: all task types")
+    fig.tight_layout()
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out

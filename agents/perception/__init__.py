@@ -67,6 +67,7 @@ from vsgm_bench.agents.perception.scene_graph import (
     node_features,
 )
 from vsgm_bench.agents.perception.sgg import SGGPerception
+from vsgm_bench.core.registry import Registry
 from vsgm_bench.envs.camera import back_project
 from vsgm_bench.envs.catalog import ATTRIBUTE_DIM
 
@@ -90,27 +91,22 @@ class Perception(Protocol):
         """The frame's scene graph; ``frame_features`` when already computed for this frame."""
 
 
-PERCEPTION_SOURCES: dict[str, Callable[..., Perception]] = {"oracle": OraclePerception, "sgg": SGGPerception}
+PERCEPTION_SOURCES: Registry[Callable[..., Perception]] = Registry("perception source")
 """Registered perception sources by name; ``register_perception`` adds to it."""
 
 
 def register_perception(name: str):
     """Class decorator: makes a perception source available as ``FeatureSettings(perception=name)``."""
+    return PERCEPTION_SOURCES.register(name)
 
-    def decorate(cls):
-        if name in PERCEPTION_SOURCES:
-            raise ValueError(f"perception source {name!r} is already registered")
-        PERCEPTION_SOURCES[name] = cls
-        return cls
 
-    return decorate
+for _source in (OraclePerception, SGGPerception):
+    register_perception(_source.name)(_source)
 
 
 def perception_source(name: str) -> Callable[..., Perception]:
     """The registered source ``name`` (its class: ``channels`` is a class attribute); ValueError
-    naming it when none is registered under it."""
-    if name not in PERCEPTION_SOURCES:
-        raise ValueError(f"unknown perception source {name!r}; registered: {', '.join(sorted(PERCEPTION_SOURCES))}")
+    naming the registered ones when none is registered under it."""
     return PERCEPTION_SOURCES[name]
 
 

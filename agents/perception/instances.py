@@ -16,6 +16,10 @@ import numpy as np
 
 from vsgm_bench.envs.catalog import STATE_FLAGS
 
+SGG_TRAIN_COMMAND = "vsgm-bench sgg train"
+"""The command that trains (and so makes) the instance predictor the sgg perception loads by default
+(``vsgm_bench.agents.sgg``)."""
+
 
 @dataclass(frozen=True)
 class Instances:

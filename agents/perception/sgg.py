@@ -17,11 +17,8 @@ import numpy as np
 from vsgm_bench.agents.base import Track
 from vsgm_bench.agents.perception.backbone import Backbone
 from vsgm_bench.agents.perception.classes import check_class_names
-from vsgm_bench.agents.perception.instances import InstancePredictor, Instances
+from vsgm_bench.agents.perception.instances import SGG_TRAIN_COMMAND, InstancePredictor, Instances
 from vsgm_bench.agents.perception.scene_graph import InstancePerception
-
-SGG_TRAIN_COMMAND = "vsgm-bench sgg train"
-"""The command that trains (and so makes) the SGG model this source loads by default."""
 
 
 def check_predictor(predictor: InstancePredictor) -> InstancePredictor:

@@ -34,8 +34,7 @@ from torch import nn
 
 from vsgm_bench.agents.perception.backbone import onnx_session_of
 from vsgm_bench.agents.perception.classes import check_vocabulary, class_vocabulary
-from vsgm_bench.agents.perception.instances import Instances
-from vsgm_bench.agents.perception.sgg import SGG_TRAIN_COMMAND
+from vsgm_bench.agents.perception.instances import SGG_TRAIN_COMMAND, Instances
 from vsgm_bench.agents.sgg.pyramid import (
     PYRAMID_BLOCKS,
     PYRAMID_CHANNELS,

@@ -151,7 +151,8 @@ def _evaluate_in(out: Path, settings: RunSettings, overwrite: bool, workers: int
 
     from vsgm_bench.agents.base import ActionLevel
     from vsgm_bench.metrics import aggregate
-    from vsgm_bench.runner import EPISODES_NAME, RESULTS_NAME, run_in_folder, start_run, table, write_results
+    from vsgm_bench.results import table
+    from vsgm_bench.runner import EPISODES_NAME, RESULTS_NAME, run_in_folder, start_run, write_results
     from vsgm_bench.tasks.skills.evaluation import aggregate_skill_results
 
     jobs, finished = start_run(out, settings, overwrite)
@@ -194,8 +195,7 @@ def report(
     import json
 
     from vsgm_bench.files import write_text
-    from vsgm_bench.runner import (
-        RESULTS_NAME,
+    from vsgm_bench.results import (
         is_skill_report,
         merge_reports,
         merge_skill_reports,
@@ -203,6 +203,7 @@ def report(
         plot_skill_reports,
         run_label,
     )
+    from vsgm_bench.runner import RESULTS_NAME
 
     reports, labels = [], []
     for path in results:
