@@ -37,6 +37,7 @@ the observation's goal, skills and feedback only.
 
 from __future__ import annotations
 
+import math
 import random
 import re
 from collections.abc import Iterator
@@ -390,7 +391,7 @@ class _SkillTraining:
         self.optimizer = torch.optim.Adam(self.model.parameters(), lr=config.lr)
         self.train_set = _examples(train_demos, vocab, self.model_config.max_instance)
         self.valid_set = _examples(valid_demos, vocab, self.model_config.max_instance)
-        self.steps_per_epoch = -(-len(self.train_set) // config.batch_size)
+        self.steps_per_epoch = math.ceil(len(self.train_set) / config.batch_size)
 
     def batches(self, epoch: int, rng: random.Random | None) -> Iterator[list[_Drawn]]:
         order = list(range(len(self.train_set)))

@@ -250,7 +250,7 @@ def resume_point(
     if differing:
         shown = ", ".join(f"{k} {theirs.get(k)!r} there, {settings.get(k)!r} here" for k in differing)
         raise ValueError(
-            f"{path} was trained with another configuration or seed ({shown}); use a new output or delete it"
+            f"{path} was trained with another configuration or seed ({shown}); use another --out or delete it"
         )
     return saved
 

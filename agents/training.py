@@ -15,6 +15,7 @@ and ``best.pt`` by validation loss (as MOCA picks its checkpoints), written atom
 
 from __future__ import annotations
 
+import math
 import random
 from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field
@@ -211,7 +212,7 @@ class _PolicyTraining:
         )
         self.model = build_policy(self.policy_config)
         self.optimizer = torch.optim.Adam(self.model.parameters(), lr=config.lr)
-        self.steps_per_epoch = -(-len(train_set) // config.batch_size)
+        self.steps_per_epoch = math.ceil(len(train_set) / config.batch_size)
 
     def batches(self, epoch: int, rng: random.Random | None) -> list[list[TrajectoryFeatures]]:
         return list(_batches(self.train_set, self.config.batch_size, rng))
