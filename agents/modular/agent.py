@@ -1,0 +1,715 @@
+"""The modular map-and-program agent ``modular`` (issue 30): FILM's pipeline on the agent's own senses.
+
+FILM (Min et al., ICLR 2022, arXiv:2110.07342) in four parts, with Prompter's (arXiv:2211.03267)
+and CAPEAM's (ICCV 2023) deterministic-policy fixes (reference note ``modular-agents.md`` §4):
+
+1. the goal and step instructions become a subgoal program (``program``: a learned classifier and
+   FILM's template of the *predicted* type);
+2. every frame goes through the perception source (``oracle``: the simulator's segmentation, or
+   ``sgg``: the learned SGG on RGB-D) into the semantic map (``semantic_map``) and an object memory
+   (the perceived instances' world points, merged across frames);
+3. each subgoal's target class is looked up in the memory; when it is not there, the agent walks
+   to the frontier the prior graph ranks best (``search.rank_frontiers``) and looks around;
+4. it walks by A* on its own map to a pose from which the target is within reach and in view,
+   pitches the camera to frame it, and acts with the perceived instance's mask.
+
+Action outcomes are read from the observation only, as FILM's ``approx_last_action_success``: the
+agent pose (a MoveAhead that did not move was blocked: the cell ahead goes on the map), the held
+flag (Pickup, Put), and for Open / Close / Toggle / Slice the perceived state flags of the target
+where the source gives them (the oracle's), else a change of the frame. A failed interaction is
+retried through a recovery ladder (CAPEAM's and Prompter's): another view (the camera re-aimed), another
+instance of the class, another pose, then the subgoal is given up. A failed episode is classified
+by cause (``FailureCause``).
+
+The agent is not privileged: it is handed the goal, the instructions and the camera intrinsics, and
+reads only its perception source's channels (``requirements``), through the source.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import StrEnum
+from typing import Any
+
+import numpy as np
+import torch
+
+from vsgm_bench.agents.base import AgentDebug, AgentRequirements, AgentTask, register_agent
+from vsgm_bench.agents.memory.prior_graph import SemanticPriorGraph
+from vsgm_bench.agents.modular.program import ProgramModel, ProgramStep, load_program_model, program_of
+from vsgm_bench.agents.modular.search import (
+    Pose,
+    SearchSettings,
+    class_affinity,
+    framing_horizon,
+    interaction_poses,
+    plan_path,
+    rank_frontiers,
+)
+from vsgm_bench.agents.modular.semantic_map import MapSettings, SemanticMap
+from vsgm_bench.agents.perception import PerceivedObject, SceneGraph, make_perception, perception_source
+from vsgm_bench.agents.perception.classes import class_vocabulary
+from vsgm_bench.envs.actions import HEADINGS, HORIZON_STEP, INTERACTION_DISTANCE, Action
+from vsgm_bench.envs.catalog import load_catalog
+from vsgm_bench.envs.robot import EYE_HEIGHT, HORIZON_LIMITS
+
+
+class FailureCause(StrEnum):
+    """Why an episode the agent ended did not succeed (its last word: ``AgentDebug.plan.cause``)."""
+
+    WRONG_PROGRAM = "wrong_program"
+    """Set by evaluation only, where the true parameters are known: the predicted program differs."""
+    TARGET_NOT_FOUND = "target_not_found"
+    """A subgoal's target class was never mapped, and no frontier was left to explore."""
+    NAVIGATION_FAILED = "navigation_failed"
+    """The target was mapped but no pose within reach of it could be reached."""
+    INTERACTION_FAILED = "interaction_failed"
+    """An interaction kept failing through the whole recovery ladder."""
+    LIMIT = "limit"
+    """The agent's own step budget ran out (the episode's step or failure limit ends it first)."""
+
+
+class Recovery(StrEnum):
+    """The rungs of the recovery ladder after a failed interaction, in order."""
+
+    ANOTHER_VIEW = "another_view"
+    """Re-perceive from a re-aimed camera (one pitch step, Prompter's look up/down)."""
+    ANOTHER_INSTANCE = "another_instance"
+    """Exclude the instance and go to another of its class (CAPEAM's object re-selection)."""
+    ANOTHER_POSE = "another_pose"
+    """Walk to another pose within reach of the same instance (FILM's move-behind)."""
+
+
+RECOVERY_LADDER = tuple(Recovery)
+"""The order the rungs are tried in; one more failure gives the subgoal up."""
+
+OPENABLE = frozenset(n for n in class_vocabulary() if "openable" in load_catalog()[n].affordances)
+"""Classes a put into is wrapped in Open ... Close (FILM's ``add_target``)."""
+
+FAUCET = "Faucet"
+"""What CleanObject switches on and off (ALFRED's sink faucet)."""
+
+HELD_CLEARANCE = 0.8
+"""Points nearer the camera than this (metres) are the held object while the hand is full: they
+enter neither the map nor the memory (the object is carried 0.56 m from the camera)."""
+
+LOOK_AROUND = 4
+"""Turns of the look-around at the start and at each reached frontier (Prompter's)."""
+
+CHANGED_FRACTION = 0.002
+"""Share of pixels that must change for an Open/Close/Toggle/Slice without exact state flags to
+count as done (FILM's pixel-change rule, ``approx_last_action_success``)."""
+
+STATE_FLAG = {
+    Action.OpenObject: ("isOpen", True),
+    Action.CloseObject: ("isOpen", False),
+    Action.ToggleObjectOn: ("isToggled", True),
+    Action.ToggleObjectOff: ("isToggled", False),
+}
+"""The state flag an interaction sets, and its value after it."""
+
+EXACT_STATE_SOURCES = frozenset({"oracle"})
+"""Perception sources whose state flags are the simulator's (the others' are predictions)."""
+
+EXACT_MASK_SOURCES = frozenset({"oracle"})
+"""Perception sources whose masks are the simulator's: an instance's nearest point is its distance.
+A learned mask bleeds onto what lies around the object, so its distance is a percentile of its
+points' (``MASK_DISTANCE_PERCENTILE``)."""
+
+MASK_DISTANCE_PERCENTILE = 20.0
+"""The percentile of a learned mask's point distances taken as the object's distance."""
+
+REACH_SLACK = 0.05
+"""Metres kept inside ``INTERACTION_DISTANCE`` before acting on a visible instance."""
+
+
+def interactions_of(step: ProgramStep) -> list[tuple[Action, str | None]]:
+    """The low-level interactions of one program step, (action, class of the object acted on), as the
+    expert's subgoals expand (``tasks.expert``): a put into an openable class is wrapped in Open and
+    Close, heating is ALFRED's microwave cycle, cleaning puts into the basin and runs the faucet.
+    GotoLocation has none; the PutObject of the knife (receptacle None) puts onto any receptacle in reach."""
+    kind, target, receptacle = step.kind, step.target, step.receptacle
+    if kind == "GotoLocation":
+        return []
+    if kind == "PickupObject":
+        return [(Action.PickupObject, target)]
+    if kind == "SliceObject":
+        return [(Action.SliceObject, target)]
+    if kind == "ToggleObject":
+        return [(Action.ToggleObjectOn, target)]
+    if kind == "PutObject":
+        if receptacle in OPENABLE:
+            return [(Action.OpenObject, receptacle), (Action.PutObject, receptacle), (Action.CloseObject, receptacle)]
+        return [(Action.PutObject, receptacle)]
+    if kind == "HeatObject":
+        return [
+            (Action.OpenObject, receptacle),
+            (Action.PutObject, receptacle),
+            (Action.CloseObject, receptacle),
+            (Action.ToggleObjectOn, receptacle),
+            (Action.ToggleObjectOff, receptacle),
+            (Action.OpenObject, receptacle),
+            (Action.PickupObject, target),
+            (Action.CloseObject, receptacle),
+        ]
+    if kind == "CoolObject":
+        return [
+            (Action.OpenObject, receptacle),
+            (Action.PutObject, receptacle),
+            (Action.CloseObject, receptacle),
+            (Action.OpenObject, receptacle),
+            (Action.PickupObject, target),
+            (Action.CloseObject, receptacle),
+        ]
+    if kind == "CleanObject":
+        return [
+            (Action.PutObject, receptacle),
+            (Action.ToggleObjectOn, FAUCET),
+            (Action.ToggleObjectOff, FAUCET),
+            (Action.PickupObject, target),
+        ]
+    raise ValueError(f"unknown subgoal kind {kind!r}")
+
+
+@dataclass(frozen=True)
+class PlanTrace:
+    """The agent's state after a decision: its program, where it is in it, its target, its map of
+    where it may stand and its recovery."""
+
+    program: tuple[str, ...]
+    """The subgoal program, one subgoal each (``ProgramStep``'s text)."""
+    position: int
+    """Index of the current subgoal in ``program`` (its length once the program is done)."""
+    target: str | None
+    """The class the agent is going to or acting on."""
+    target_point: tuple[float, float, float] | None
+    """World point of the remembered target instance, when one is chosen."""
+    pose_grid: np.ndarray
+    """(n, n) int8 per cell of the agent's pose grid: 1 free, 0 unknown, -1 blocked
+    (``SemanticMap.pose_free``)."""
+    pose: tuple[int, int]
+    """The agent's cell in ``pose_grid``."""
+    frontier: tuple[int, int] | None
+    """The frontier cell it is exploring towards, if any."""
+    recovery: str | None
+    """The recovery rung it is on after a failed interaction (``Recovery``), if any."""
+    cause: str | None
+    """On the final Stop of a program given up: why (``FailureCause``)."""
+
+
+@dataclass
+class ModularDebug(AgentDebug):
+    """``AgentDebug`` with the modular agent's trace: replays read the base fields as for any agent
+    (the action, class, mask, the semantic map as ``spatial_map``, the perceived classes)."""
+
+    plan: PlanTrace | None = None
+
+
+# ---------------------------------------------------------------------------------------------- object memory
+
+
+@dataclass
+class Remembered:
+    """One object instance the agent has seen: its class and world points, merged across frames."""
+
+    class_index: int
+    points: np.ndarray
+    """(n, 3) world points (at most ``MEMORY_POINTS``)."""
+    last_seen: int
+    excluded: bool = False
+    """Left out of target choice: failed interactions, an unreachable pose, or already placed."""
+
+    @property
+    def centre(self) -> np.ndarray:
+        return self.points.mean(axis=0)
+
+    @property
+    def bounds(self) -> np.ndarray:
+        return np.stack([self.points.min(axis=0), self.points.max(axis=0)])
+
+
+MEMORY_POINTS = 800
+"""Points kept per remembered object (a regular subsample)."""
+
+MATCH_MARGIN = 0.05
+"""Metres by which two horizontal footprints of one class may miss each other and still be one object."""
+
+
+class ObjectMemory:
+    """The perceived instances of the episode, by class, merged by overlapping footprints."""
+
+    def __init__(self):
+        self.objects: list[Remembered] = []
+
+    def update(self, objects: list[PerceivedObject], step: int, camera: np.ndarray, holding: bool) -> None:
+        for seen in objects:
+            points = seen.points
+            if holding:
+                points = points[np.linalg.norm(points - camera, axis=1) > HELD_CLEARANCE]
+            if len(points) < 3:
+                continue
+            points = points[:: max(1, len(points) // MEMORY_POINTS)]
+            low, high = points.min(axis=0), points.max(axis=0)
+            match = next(
+                (
+                    o
+                    for o in self.objects
+                    if o.class_index == seen.class_index
+                    and np.all(low[:2] <= o.bounds[1, :2] + MATCH_MARGIN)
+                    and np.all(high[:2] >= o.bounds[0, :2] - MATCH_MARGIN)
+                ),
+                None,
+            )
+            if match is None:
+                self.objects.append(Remembered(seen.class_index, points, step))
+                continue
+            merged = np.concatenate([match.points, points])
+            match.points = merged[:: max(1, len(merged) // MEMORY_POINTS)]
+            match.last_seen = step
+
+    def of_class(self, class_index: int) -> list[Remembered]:
+        return [o for o in self.objects if o.class_index == class_index and not o.excluded]
+
+    def forget(self, obj: Remembered) -> None:
+        self.objects = [o for o in self.objects if o is not obj]
+
+
+# ---------------------------------------------------------------------------------------------- the agent
+
+
+@dataclass
+class _Pending:
+    """The last action sent, to read its outcome off the next observation."""
+
+    action: Action
+    pose: tuple[float, float, float, float]
+    held: int
+    rgb: np.ndarray | None = None
+    target: PerceivedObject | None = None
+    aim: np.ndarray | None = None
+    """World point under the mask's centroid (where a put lands)."""
+
+
+@dataclass
+class _Progress:
+    """Where the agent is in its program."""
+
+    step: int = 0
+    """Index of the current program step."""
+    interaction: int = 0
+    """Index of the next interaction of the current step."""
+    recovery: int = 0
+    """Failures of the current interaction (index into ``RECOVERY_LADDER`` + 1)."""
+    looks: int = LOOK_AROUND
+    """Look-around turns still to make."""
+    frontier: tuple[int, int] | None = None
+    tried_frontiers: set[tuple[int, int]] = field(default_factory=set)
+    avoid_poses: set[Pose] = field(default_factory=set)
+    placed: list[np.ndarray] = field(default_factory=list)
+    """Where the objects put so far went (a second pick takes another instance)."""
+    reaim: bool = False
+    """The next decision re-aims the camera (the ``ANOTHER_VIEW`` rung)."""
+    must_move: bool = False
+    """Act again only from a newly reached pose (the ``ANOTHER_INSTANCE`` and ``ANOTHER_POSE`` rungs)."""
+    cause: FailureCause | None = None
+    done: bool = False
+
+
+@register_agent("modular")
+class ModularAgent:
+    """FILM-style agent over a perception source (module docstring).
+
+    Args:
+        perception: the perception source's name (``oracle`` or ``sgg``).
+        use_prior: rank frontiers by the prior graph (False: nearest frontier, the ablation).
+        program_model: a trained ``ProgramModel`` (default: the shipped one).
+        max_steps: the agent's own step budget; it stops with ``FailureCause.LIMIT`` after it.
+        map_settings: the semantic map's size and thresholds.
+    """
+
+    def __init__(
+        self,
+        perception: str = "oracle",
+        use_prior: bool = True,
+        program_model: ProgramModel | None = None,
+        max_steps: int = 1000,
+        map_settings: MapSettings | None = None,
+    ):
+        source = perception_source(perception)
+        self.requirements = AgentRequirements(frozenset(source.channels))
+        self.perception_name = perception
+        self._perception = None
+        self._program_model = program_model
+        self.search = SearchSettings(use_prior=use_prior)
+        self.affinity = class_affinity(SemanticPriorGraph()) if use_prior else None
+        self.max_steps = int(max_steps)
+        self.map = SemanticMap(map_settings or MapSettings())
+        self.classes = class_vocabulary()
+        self.index = {name: k for k, name in enumerate(self.classes)}
+        self.catalog = load_catalog()
+        self.program: tuple[ProgramStep, ...] = ()
+        self._trace: PlanTrace | None = None
+        self._debug = AgentDebug()
+
+    @property
+    def perception(self):
+        if self._perception is None:
+            self._perception = make_perception(self.perception_name)
+        return self._perception
+
+    @property
+    def program_model(self) -> ProgramModel:
+        if self._program_model is None:
+            self._program_model = load_program_model()
+        return self._program_model
+
+    # ------------------------------------------------------------------ protocol
+    def reset(self, task: AgentTask) -> None:
+        self.params = self.program_model.predict(task.goal, task.instructions)
+        self.program = program_of(self.params)
+        self.memory = ObjectMemory()
+        self.progress = _Progress()
+        self.steps = 0
+        self.pending: _Pending | None = None
+        self.target: Remembered | None = None
+        self.target_class: str | None = None
+        self.path: list[Action] = []
+        self.map_reset = False
+        self._debug = AgentDebug()
+
+    def act(self, obs: dict[str, Any]) -> dict[str, Any]:
+        graph = self.perception.perceive(obs, frame_features=torch.zeros(1, 1, 1))
+        pose = tuple(float(v) for v in np.asarray(obs["agent_pose"])[:4])
+        held = int(obs["held"])
+        if not self.map_reset:
+            self.map.reset(pose[:2])
+            self.map_reset = True
+        self._observe(graph, held)
+        if self.pending is not None:
+            self._outcome(obs, graph, pose, held)
+        action, mask, recovery = self._decide(graph, pose, held)
+        self.steps += 1
+        if self.steps >= self.max_steps and action != Action.Stop:
+            self.progress.cause = self.progress.cause or FailureCause.LIMIT
+            action, mask = Action.Stop, None
+        if action == Action.Stop:
+            self.pending = None
+        else:
+            target = self._acted_on if action.interactive else None
+            aim = None
+            if target is not None:
+                row, col = (int(v) for v in target.pixel_centroid)
+                aim = graph.points[row, col].astype(np.float64) if graph.valid[row, col] else target.centroid
+            self.pending = _Pending(action, pose, held, np.asarray(obs["rgb"]), target, aim)
+        self._record(graph, action, mask, recovery)
+        return {"action": int(action), "mask": mask}
+
+    def debug_state(self) -> AgentDebug:
+        return self._debug
+
+    # ------------------------------------------------------------------ perception into memory
+    def _observe(self, graph: SceneGraph, held: int) -> None:
+        camera = np.asarray(graph.camera_pose, dtype=np.float64)[:3, 3]
+        if held:
+            near = np.linalg.norm(graph.points - camera, axis=-1) <= HELD_CLEARANCE
+            graph = SceneGraph(
+                graph.objects,
+                graph.relations,
+                graph.frame_features,
+                graph.points,
+                graph.valid & ~near,
+                np.where(near, -1, graph.class_map),
+                graph.camera_pose,
+                graph.agent_pose,
+            )
+        self.map.update(graph)
+        self.memory.update(graph.objects, self.steps, camera, bool(held))
+
+    # ------------------------------------------------------------------ outcomes
+    def _outcome(self, obs: dict[str, Any], graph: SceneGraph, pose, held: int) -> None:
+        last, self.pending = self.pending, None
+        if last.action == Action.MoveAhead and math.dist(last.pose[:2], pose[:2]) < 0.05:
+            self.map.mark_blocked_ahead(last.pose[0], last.pose[1], int(round(last.pose[2] / 90.0)) % len(HEADINGS))
+            self.path = []
+            return
+        if not last.action.interactive:
+            return
+        if self._succeeded(last, obs, graph, held):
+            self._interaction_done(last, pose)
+        else:
+            self._interaction_failed()
+
+    def _succeeded(self, last: _Pending, obs: dict[str, Any], graph: SceneGraph, held: int) -> bool:
+        if last.action == Action.PickupObject:
+            return held != 0 and held != last.held
+        if last.action == Action.PutObject:
+            return held == 0 and last.held != 0
+        flag = STATE_FLAG.get(last.action)
+        if flag is not None and self.perception_name in EXACT_STATE_SOURCES and last.target is not None:
+            state = self._state_of(graph, last.target, flag[0])
+            if state is not None:
+                return state == flag[1]
+        if last.rgb is None:
+            return True
+        changed = np.any(np.abs(np.asarray(obs["rgb"], dtype=np.int16) - last.rgb) > 8, axis=-1).mean()
+        return bool(changed >= CHANGED_FRACTION)
+
+    def _state_of(self, graph: SceneGraph, target: PerceivedObject, flag: str) -> bool | None:
+        """The perceived state flag of the object that ``target`` was (the same instance id, else the
+        most overlapping mask of its class)."""
+        position = self.catalog.attribute_order.index(flag)
+        same = [o for o in graph.objects if o.instance_id == target.instance_id and o.class_index == target.class_index]
+        if not same:
+            overlap = [(int((o.mask & target.mask).sum()), o) for o in graph.of_class(target.class_index)]
+            same = [o for n, o in sorted(overlap, key=lambda item: -item[0]) if n > 0][:1]
+        return bool(same[0].attributes[position] > 0.5) if same else None
+
+    def _interaction_done(self, last: _Pending, pose) -> None:
+        progress = self.progress
+        if last.action == Action.PickupObject and self.target is not None:
+            self.memory.forget(self.target)
+            self.target = None
+        if last.action == Action.PutObject and last.aim is not None:
+            progress.placed.append(last.aim)
+        progress.interaction += 1
+        progress.recovery = 0
+        progress.avoid_poses = set()
+        self._advance_if_done()
+
+    def _interaction_failed(self) -> None:
+        progress = self.progress
+        progress.recovery += 1
+        if progress.recovery > len(RECOVERY_LADDER):
+            progress.cause = FailureCause.INTERACTION_FAILED
+            progress.done = True
+            return
+        rung = RECOVERY_LADDER[progress.recovery - 1]
+        if rung == Recovery.ANOTHER_VIEW:
+            progress.reaim = True
+            return
+        progress.must_move = True
+        progress.avoid_poses.add(self._pose_now)
+        if rung == Recovery.ANOTHER_INSTANCE and self.target is not None:
+            self.target.excluded = True
+            self.target = None
+        self.path = []
+
+    def _advance_if_done(self) -> None:
+        progress = self.progress
+        while progress.step < len(self.program) and progress.interaction >= len(
+            interactions_of(self.program[progress.step])
+        ):
+            if interactions_of(self.program[progress.step]) or self._at_goal:
+                progress.step += 1
+                progress.interaction = 0
+                self._at_goal = False
+                self.target = None
+            else:
+                break
+        if progress.step >= len(self.program):
+            progress.done = True
+
+    # ------------------------------------------------------------------ decisions
+    _at_goal = False
+    _acted_on: PerceivedObject | None = None
+    _pose_now: Pose = Pose(0, 0, 0)
+
+    def _decide(self, graph: SceneGraph, pose, held: int) -> tuple[Action, np.ndarray | None, str | None]:
+        progress = self.progress
+        cell = self.map.pose_cell(pose[0], pose[1])
+        self._pose_now = Pose(cell[0], cell[1], int(round(pose[2] / 90.0)) % len(HEADINGS))
+        self._acted_on = None
+        recovery = (
+            RECOVERY_LADDER[min(progress.recovery, len(RECOVERY_LADDER)) - 1].value if progress.recovery else None
+        )
+        if progress.looks > 0:
+            progress.looks -= 1
+            return Action.RotateLeft, None, recovery
+        if progress.done:
+            return Action.Stop, None, recovery
+        step = self.program[progress.step]
+        interactions = interactions_of(step)
+        if progress.interaction < len(interactions):
+            action, cls = interactions[progress.interaction]
+        else:
+            action, cls = None, step.target
+        if cls is None:  # a put onto any receptacle in reach (the knife after slicing)
+            choice = self._any_receptacle(graph, pose)
+            if choice is None:
+                progress.cause, progress.done = FailureCause.INTERACTION_FAILED, True
+                return Action.Stop, None, recovery
+            self._acted_on = choice
+            return action, choice.mask, recovery
+        self.target_class = cls
+        if progress.reaim:
+            progress.reaim = False
+            return self._reaim(pose), None, recovery
+        another = self._another(step)
+        if action is not None and not progress.must_move:
+            visible = self._visible_instance(graph, cls, pose, another=another and action == Action.PickupObject)
+            if visible is not None:
+                self._acted_on = visible
+                return action, visible.mask, recovery
+        nav = self._navigate(cls, pose, another=another)
+        if nav is None and progress.must_move:
+            progress.must_move = False
+            return self._decide(graph, pose, held)
+        if nav is None:  # at a pose facing the target
+            if action is None:
+                self._at_goal = True
+                self._advance_if_done()
+                return self._decide(graph, pose, held)
+            nav = self._look_for(graph, cls, pose)
+        return nav, None, recovery
+
+    def _another(self, step: ProgramStep) -> bool:
+        """Whether the step's object must be another instance than those placed: its own flag, or,
+        for a GotoLocation, the flag of the pickup it leads to."""
+        following = self.progress.step + 1
+        if step.kind == "GotoLocation" and following < len(self.program):
+            return self.program[following].another
+        return step.another
+
+    def _reaim(self, pose) -> Action:
+        """Another view: one pitch step toward the middle of the camera's range."""
+        middle = sum(HORIZON_LIMITS) / 2
+        return Action.LookUp if pose[3] > middle else Action.LookDown
+
+    def _visible_instance(self, graph: SceneGraph, cls: str, pose, another: bool) -> PerceivedObject | None:
+        """The perceived instance of ``cls`` in the frame to act on: within reach of the camera
+        (its nearest point), not one already placed when ``another``, not excluded, the largest."""
+        index = self.index[cls]
+        camera = np.array([pose[0], pose[1], EYE_HEIGHT])
+        excluded = [o for o in self.memory.objects if o.class_index == index and o.excluded]
+        best = None
+        for obj in graph.of_class(index):
+            if self._distance(obj, camera) > INTERACTION_DISTANCE - REACH_SLACK:
+                continue
+            if another and any(np.linalg.norm(obj.centroid - p) < 0.3 for p in self.progress.placed):
+                continue
+            if any(_inside(obj.centroid, o.bounds) for o in excluded):
+                continue
+            if best is None or obj.pixels > best.pixels:
+                best = obj
+        return best
+
+    def _distance(self, obj: PerceivedObject, camera: np.ndarray) -> float:
+        """The object's distance from the camera: its nearest point's for exact masks, else a
+        percentile of its points' (``EXACT_MASK_SOURCES``)."""
+        distances = np.linalg.norm(obj.points - camera, axis=1)
+        exact = self.perception_name in EXACT_MASK_SOURCES
+        return float(distances.min() if exact else np.percentile(distances, MASK_DISTANCE_PERCENTILE))
+
+    def _any_receptacle(self, graph: SceneGraph, pose) -> PerceivedObject | None:
+        held_class = self.program[self.progress.step].target
+        camera = np.array([pose[0], pose[1], EYE_HEIGHT])
+        fits = [
+            o
+            for o in graph.objects
+            if self.catalog[o.class_name].can_hold(held_class)
+            and self._distance(o, camera) <= INTERACTION_DISTANCE - REACH_SLACK
+        ]
+        return max(fits, key=lambda o: o.pixels, default=None)
+
+    def _choose_target(self, cls: str, another: bool) -> Remembered | None:
+        candidates = self.memory.of_class(self.index[cls])
+        if another:
+            candidates = [
+                o for o in candidates if not any(np.linalg.norm(o.centre - p) < 0.3 for p in self.progress.placed)
+            ]
+        if not candidates:
+            return None
+        here = self.map.pose_point(self._pose_now.cell)
+        return min(candidates, key=lambda o: float(np.linalg.norm(o.centre[:2] - here)))
+
+    def _navigate(self, cls: str, pose, another: bool) -> Action | None:
+        """The next move toward a pose within reach of the target class (None: already at one,
+        facing it, the camera framing it); explores when the class is not mapped."""
+        progress = self.progress
+        free = self.map.pose_free()
+        if self.target is None or self.target.excluded or self.target.class_index != self.index[cls]:
+            self.target = self._choose_target(cls, another)
+        while self.target is not None:
+            goals = interaction_poses(self.map, self.target.points, free) - progress.avoid_poses
+            if self._pose_now in goals:
+                centre = self.target.centre
+                forward = float(np.linalg.norm(centre[:2] - np.asarray(pose[:2])))
+                wanted = framing_horizon(forward, float(centre[2]))
+                if abs(wanted - pose[3]) >= HORIZON_STEP / 2:
+                    return Action.LookDown if wanted > pose[3] else Action.LookUp
+                return None
+            path = plan_path(free, self._pose_now, goals)
+            if path:
+                return path[0]
+            self.target.excluded = True
+            self.target = self._choose_target(cls, another)
+            if self.target is None:
+                progress.cause = FailureCause.NAVIGATION_FAILED
+        return self._explore(free, cls)
+
+    def _explore(self, free: np.ndarray, cls: str) -> Action:
+        progress = self.progress
+        if progress.frontier is not None and (progress.frontier == self._pose_now.cell or free[progress.frontier] < 0):
+            progress.tried_frontiers.add(progress.frontier)
+            progress.frontier = None
+            if free[self._pose_now.cell] > 0:
+                progress.looks = LOOK_AROUND - 1
+                return Action.RotateLeft
+        for _ in range(8):
+            if progress.frontier is None:
+                ranked = rank_frontiers(
+                    self.map,
+                    free,
+                    self._pose_now,
+                    self.index[cls],
+                    self.affinity,
+                    self.search,
+                    frozenset(progress.tried_frontiers),
+                )
+                if not ranked:
+                    break
+                progress.frontier = ranked[0]
+            goals = {Pose(*progress.frontier, h) for h in range(len(HEADINGS))}
+            path = plan_path(free, self._pose_now, goals)
+            if path:
+                return path[0]
+            progress.tried_frontiers.add(progress.frontier)
+            progress.frontier = None
+        progress.cause = progress.cause or FailureCause.TARGET_NOT_FOUND
+        progress.done = True
+        return Action.Stop
+
+    def _look_for(self, graph: SceneGraph, cls: str, pose) -> Action:
+        """At an interaction pose but the instance is not in the frame within reach: another pose
+        next time (the current one is avoided), and the camera re-aimed now."""
+        self.progress.avoid_poses.add(self._pose_now)
+        return self._reaim(pose)
+
+    # ------------------------------------------------------------------ trace
+    def _record(self, graph: SceneGraph, action: Action, mask: np.ndarray | None, recovery: str | None) -> None:
+        progress = self.progress
+        free = self.map.pose_free()
+        target = self.target.centre if self.target is not None else None
+        self._debug = ModularDebug(
+            predicted_action=action.name,
+            predicted_class=self.target_class,
+            mask=mask,
+            spatial_map=self.map.dominant_classes(),
+            perceived=graph.class_map if graph.objects else None,
+            plan=PlanTrace(
+                program=tuple(str(s) for s in self.program),
+                position=progress.step,
+                target=self.target_class,
+                target_point=None if target is None else tuple(float(v) for v in target),
+                pose_grid=free.copy(),
+                pose=self._pose_now.cell,
+                frontier=progress.frontier,
+                recovery=recovery,
+                cause=progress.cause.value if progress.cause and action == Action.Stop else None,
+            ),
+        )
+
+
+def _inside(point: np.ndarray, bounds: np.ndarray, margin: float = 0.05) -> bool:
+    return bool(np.all(point >= bounds[0] - margin) and np.all(point <= bounds[1] + margin))
