@@ -174,6 +174,29 @@ class EncodedGraphs:
     shared: bool = False
     """One graph read by every step of every trajectory."""
 
+    def by_step(self, steps: int, batch: int) -> list[EncodedGraphs]:
+        """``at_step`` of each of ``steps`` steps, from one split of the node tensors: its backward is
+        one concatenation, where slicing them step by step would build a zero-filled gradient of
+        every node per step."""
+        if self.shared:
+            return [self] * steps
+        bounds = self.ptr[::batch]
+        if bounds.numel() != steps + 1:
+            raise ValueError(f"{self.ptr.numel() - 1} graphs are not {steps} steps of {batch} graphs")
+        sizes = bounds.diff().tolist()
+        parts = zip(*(t.split(sizes) for t in (self.keys, self.values, self.graph_of_node)))
+        return [
+            EncodedGraphs(keys, values, graph_of_node - t * batch, self.ptr[t * batch : (t + 1) * batch + 1] - start)
+            for t, ((keys, values, graph_of_node), start) in enumerate(zip(parts, bounds[:-1].tolist()))
+        ]
+
+    def renumbered(self, row_of: torch.Tensor) -> EncodedGraphs:
+        """One step's graphs with graph ``b`` renumbered ``row_of[b]`` (``at_step``'s ``row_of``); a
+        shared graph is every row's."""
+        if self.shared:
+            return self
+        return EncodedGraphs(self.keys, self.values, row_of[self.graph_of_node], self.ptr, self.shared)
+
     def at_step(self, step: int, batch: int, row_of: torch.Tensor | None = None) -> EncodedGraphs:
         """The ``batch`` graphs of time step ``step`` (graphs ``step * batch`` to ``(step + 1) *
         batch - 1``), indexed from 0; a shared graph is every step's. ``row_of`` (batch,) renumbers

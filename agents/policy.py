@@ -108,7 +108,8 @@ class PolicyBatch:
     instructions: torch.Tensor
     """(B, Li) step-by-step instruction token ids, 0-padded."""
     frames: torch.Tensor
-    """(T, B, C, h, w) backbone feature maps."""
+    """(T, B, C, h, w) backbone feature maps (float32, or the feature cache's float16: ``forward``
+    converts the real steps' only)."""
     prev_actions: torch.Tensor
     """(T, B) the action before each step; ``num_actions`` marks the first step."""
     graphs: dict[str, Batch] = field(default_factory=dict)
@@ -324,7 +325,8 @@ class _StepMix(torch.autograd.Function):
         weights, values = ctx.saved_tensors
         ctx.record.inputs.append(weights)
         ctx.record.grads.append(grad)
-        return (values @ grad.unsqueeze(-1)).squeeze(-1), grad.new_zeros(()), None, None
+        # (B, 1, D) x (B, D, L) reads ``values`` row-major: 9x faster than (B, L, D) x (B, D, 1)
+        return (grad.unsqueeze(1) @ values.transpose(1, 2)).squeeze(1), grad.new_zeros(()), None, None
 
 
 class RecurrentWeights:
@@ -433,9 +435,13 @@ class _PolicyBase(nn.Module):
         masks = self.dropout_masks(batch.frames)
         running = [(lengths > t).nonzero().squeeze(1) for t in range(steps)]
         slot = torch.cat([t * size + rows for t, rows in enumerate(running)])
-        frames = batch.frames if masks is None else batch.frames * masks.pop("frame")
-        visual = self.frame_features(frames.flatten(0, 1)[slot]).split([len(rows) for rows in running])
+        frames = batch.frames.flatten(0, 1).index_select(0, slot).float()
+        if masks is not None:
+            drawn = zip(masks.pop("frame"), running)
+            frames = frames * torch.cat([m if len(rows) == size else m[rows] for m, rows in drawn])
+        visual = self.frame_features(frames).split([len(rows) for rows in running])
         prev = self.action_embedding(batch.prev_actions.flatten()[slot]).split([len(rows) for rows in running])
+        by_step = {g: graphs.by_step(steps, size) for g, graphs in encoded.items()}
         features, attention = [], {}
         row_of = None
         for t, rows in enumerate(running):
@@ -444,8 +450,8 @@ class _PolicyBase(nn.Module):
                 state = state.select((held > t).nonzero().squeeze(1))
                 row_of = torch.full((size,), -1).index_put_((rows,), torch.arange(len(rows)))
             if masks is not None:
-                state.masks = {s: m[t] if state.rows is None else m[t, state.rows] for s, m in masks.items()}
-            graphs = {g: graphs.at_step(t, size, row_of) for g, graphs in encoded.items()}
+                state.masks = {s: m[t] if state.rows is None else m[t][state.rows] for s, m in masks.items()}
+            graphs = {g: step[t] if row_of is None else step[t].renumbered(row_of) for g, step in by_step.items()}
             out, attention = self.recurrent_step(state, visual[t], prev[t], graphs)
             features.append(out)
         heads = self.heads(tuple(torch.cat(part) for part in zip(*features)))
@@ -484,19 +490,18 @@ class _PolicyBase(nn.Module):
         """Teacher forcing with gradients: the per-step layers' weight gradients are summed once."""
         state.weights = RecurrentWeights()
 
-    def dropout_masks(self, frames: torch.Tensor) -> dict[str, torch.Tensor] | None:
-        """The dropout masks of every step of a batch, (T, B, ...) for ``frame`` and each stream's
-        state, drawn in the order the steps would draw them (the frame, then ``streams``), so that
-        they are the per-step ones; None without dropout."""
+    def dropout_masks(self, frames: torch.Tensor) -> dict[str, list[torch.Tensor]] | None:
+        """The dropout masks of every step of a batch: per step, (B, ...) for ``frame`` and each
+        stream's state, drawn in the order the steps would draw them (the frame, then ``streams``),
+        so that they are the per-step ones; None without dropout."""
         if not self.training or self.dropout.p == 0:
             return None
-        size = frames.shape[1]
+        size, keep = frames.shape[1], 1 - self.dropout.p
         drawn = [
-            [self.dropout(frames.new_ones(frames.shape[1:]))]
-            + [self.dropout(frames.new_ones(size, self.dec)) for _ in self.streams]
+            [_dropout_mask(frames.shape[1:], keep)] + [_dropout_mask((size, self.dec), keep) for _ in self.streams]
             for _ in range(frames.shape[0])
         ]
-        return {name: torch.stack([step[i] for step in drawn]) for i, name in enumerate(("frame", *self.streams))}
+        return {name: [step[i] for step in drawn] for i, name in enumerate(("frame", *self.streams))}
 
     def drop(self, x: torch.Tensor, state: DecoderState, stream: str) -> torch.Tensor:
         """Dropout on a stream's state, with the step's mask where ``state`` holds one."""
@@ -632,6 +637,12 @@ class Seq2SeqPolicy(_PolicyBase):
         state.lstm["lang"] = (self.drop(h, state, "lang"), c)
         context = torch.cat([h, visual, attended, prev], dim=-1)
         return (context, context), {}
+
+
+def _dropout_mask(shape: tuple[int, ...], keep: float) -> torch.Tensor:
+    """``nn.functional.dropout(torch.ones(shape), 1 - keep)`` with the same draw and values (its CPU
+    kernel draws ``bernoulli_(keep)`` and divides by ``keep``), without the ones and the product."""
+    return torch.empty(shape).bernoulli_(keep).div_(keep)
 
 
 def _unpack(values: torch.Tensor, slot: torch.Tensor, steps: int, batch: int) -> torch.Tensor:

@@ -12,7 +12,7 @@ from torch_geometric.data import Batch, Data
 
 from vsgm_bench.agents.features import IGNORE, empty_graph, graph_batch
 from vsgm_bench.agents.gnn import GraphEmbed
-from vsgm_bench.agents.policy import PolicyBatch, PolicyConfig, PolicyOutput, build_policy
+from vsgm_bench.agents.policy import PolicyBatch, PolicyConfig, PolicyOutput, _dropout_mask, build_policy
 from vsgm_bench.agents.training import behaviour_cloning_loss
 
 LENGTHS = (5, 2, 4)
@@ -142,3 +142,28 @@ def test_shared_readout_equals_the_readout_of_one_copy_per_row():
     copies, copies_alpha = embed.readout(keys.repeat(3, 1), values.repeat(3, 1), nodes_of, query)
     torch.testing.assert_close(pooled, copies, rtol=RTOL, atol=ATOL)
     torch.testing.assert_close(alpha, copies_alpha.view(3, 5), rtol=RTOL, atol=ATOL)
+
+
+def test_graphs_split_by_step_equal_each_step_sliced_alone():
+    torch.manual_seed(0)
+    config = _config("vsgm")
+    batch, _ = _batch(config)
+    steps, size = batch.prev_actions.shape
+    encoded = build_policy(config).encode_graphs(batch.graphs)
+    row_of = torch.tensor([0, -1, 1])
+    for name, graphs in encoded.items():
+        for t, split in enumerate(graphs.by_step(steps, size)):
+            pairs = ((split, graphs.at_step(t, size)), (split.renumbered(row_of), graphs.at_step(t, size, row_of)))
+            for mine, alone in pairs:
+                for key in ("keys", "values", "graph_of_node"):
+                    assert torch.equal(getattr(mine, key), getattr(alone, key)), (name, t, key)
+                assert mine.shared == alone.shared
+            assert graphs.shared or torch.equal(split.ptr, graphs.at_step(t, size).ptr), (name, t)
+
+
+def test_dropout_masks_are_the_masks_dropout_draws():
+    torch.manual_seed(5)
+    drawn = [torch.nn.functional.dropout(torch.ones(shape), 0.3) for shape in ((3, 8, 2, 2), (3, 16))]
+    torch.manual_seed(5)
+    for shape, expected in zip(((3, 8, 2, 2), (3, 16)), drawn):
+        assert torch.equal(_dropout_mask(shape, 0.7), expected)
