@@ -120,6 +120,10 @@ points' (``MASK_DISTANCE_PERCENTILE``)."""
 MASK_DISTANCE_PERCENTILE = 20.0
 """The percentile of a learned mask's point distances taken as the object's distance."""
 
+PLACED_RADIUS = 0.3
+"""Metres around where an object was put within which an instance counts as that placed one (a
+second pick of the two-object task takes another, CAPEAM's masking of the first)."""
+
 REACH_SLACK = 0.05
 """Metres kept inside ``INTERACTION_DISTANCE`` before acting on a visible instance."""
 
@@ -438,7 +442,7 @@ class ModularAgent:
         if self._succeeded(last, obs, graph, held):
             self._interaction_done(last, pose)
         else:
-            self._interaction_failed()
+            self._interaction_failed(last)
 
     def _succeeded(self, last: _Pending, obs: dict[str, Any], graph: SceneGraph, held: int) -> bool:
         if last.action == Action.PickupObject:
@@ -477,9 +481,12 @@ class ModularAgent:
         progress.avoid_poses = set()
         self._advance_if_done()
 
-    def _interaction_failed(self) -> None:
+    def _interaction_failed(self, last: _Pending) -> None:
+        """The next rung of the recovery ladder after ``last`` failed; past the last rung the
+        subgoal, and so the program, is given up (``FailureCause.INTERACTION_FAILED``)."""
         progress = self.progress
         progress.recovery += 1
+        self.path = []
         if progress.recovery > len(RECOVERY_LADDER):
             progress.cause = FailureCause.INTERACTION_FAILED
             progress.done = True
@@ -487,13 +494,21 @@ class ModularAgent:
         rung = RECOVERY_LADDER[progress.recovery - 1]
         if rung == Recovery.ANOTHER_VIEW:
             progress.reaim = True
-            return
-        progress.must_move = True
-        progress.avoid_poses.add(self._pose_now)
-        if rung == Recovery.ANOTHER_INSTANCE and self.target is not None:
-            self.target.excluded = True
+        elif rung == Recovery.ANOTHER_INSTANCE:
+            failed = self._remembered(last.target) if last.target is not None else self.target
+            for obj in {id(o): o for o in (failed, self.target) if o is not None}.values():
+                obj.excluded = True
             self.target = None
-        self.path = []
+        else:
+            progress.must_move = True
+            progress.avoid_poses.add(self._pose_now)
+
+    def _remembered(self, seen: PerceivedObject) -> Remembered | None:
+        """The remembered object a perceived one is (of its class, its centroid in the footprint)."""
+        return next(
+            (o for o in self.memory.objects if o.class_index == seen.class_index and _inside(seen.centroid, o.bounds)),
+            None,
+        )
 
     def _advance_if_done(self) -> None:
         progress = self.progress
@@ -578,21 +593,23 @@ class ModularAgent:
 
     def _visible_instance(self, graph: SceneGraph, cls: str, pose, another: bool) -> PerceivedObject | None:
         """The perceived instance of ``cls`` in the frame to act on: within reach of the camera
-        (its nearest point), not one already placed when ``another``, not excluded, the largest."""
+        (``_distance``), not one already placed when ``another``, not excluded; the one nearest the
+        chosen target, else the largest."""
         index = self.index[cls]
         camera = np.array([pose[0], pose[1], EYE_HEIGHT])
         excluded = [o for o in self.memory.objects if o.class_index == index and o.excluded]
-        best = None
-        for obj in graph.of_class(index):
-            if self._distance(obj, camera) > INTERACTION_DISTANCE - REACH_SLACK:
-                continue
-            if another and any(np.linalg.norm(obj.centroid - p) < 0.3 for p in self.progress.placed):
-                continue
-            if any(_inside(obj.centroid, o.bounds) for o in excluded):
-                continue
-            if best is None or obj.pixels > best.pixels:
-                best = obj
-        return best
+        candidates = [
+            obj
+            for obj in graph.of_class(index)
+            if self._distance(obj, camera) <= INTERACTION_DISTANCE - REACH_SLACK
+            and not (another and any(np.linalg.norm(obj.centroid - p) < PLACED_RADIUS for p in self.progress.placed))
+            and not any(_inside(obj.centroid, o.bounds) for o in excluded)
+        ]
+        if not candidates:
+            return None
+        if self.target is not None and self.target.class_index == index:
+            return min(candidates, key=lambda o: float(np.linalg.norm(o.centroid - self.target.centre)))
+        return max(candidates, key=lambda o: o.pixels)
 
     def _distance(self, obj: PerceivedObject, camera: np.ndarray) -> float:
         """The object's distance from the camera: its nearest point's for exact masks, else a
@@ -616,7 +633,9 @@ class ModularAgent:
         candidates = self.memory.of_class(self.index[cls])
         if another:
             candidates = [
-                o for o in candidates if not any(np.linalg.norm(o.centre - p) < 0.3 for p in self.progress.placed)
+                o
+                for o in candidates
+                if not any(np.linalg.norm(o.centre - p) < PLACED_RADIUS for p in self.progress.placed)
             ]
         if not candidates:
             return None
