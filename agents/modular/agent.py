@@ -53,6 +53,7 @@ from vsgm_bench.agents.perception.classes import class_vocabulary
 from vsgm_bench.envs.actions import HEADINGS, HORIZON_STEP, INTERACTION_DISTANCE, Action
 from vsgm_bench.envs.catalog import load_catalog
 from vsgm_bench.envs.robot import EYE_HEIGHT, HORIZON_LIMITS
+from vsgm_bench.tasks.definitions import TaskParams
 
 
 class FailureCause(StrEnum):
@@ -67,7 +68,25 @@ class FailureCause(StrEnum):
     INTERACTION_FAILED = "interaction_failed"
     """An interaction kept failing through the whole recovery ladder."""
     LIMIT = "limit"
-    """The agent's own step budget ran out (the episode's step or failure limit ends it first)."""
+    """The episode's step or failure limit ended it (or the agent's own step budget ran out)."""
+
+
+def classify_failure(
+    success: bool, predicted: TaskParams, truth: TaskParams, agent_cause: FailureCause | None, stopped: bool
+) -> FailureCause | None:
+    """The cause of an evaluated episode's failure (None when it succeeded), for analysis where the
+    episode's true parameters are known (never by the agent): a predicted program other than the
+    true parameters' is ``WRONG_PROGRAM`` whatever happened next (FILM's open loop: nothing repairs
+    it); else the agent's own last word (``PlanTrace.cause``); without one, an episode the agent
+    ``stopped`` had its program run to the end with the goal unmet, an interaction that seemed to
+    work but did not (``INTERACTION_FAILED``), and one the env ended hit its step or failure limit."""
+    if success:
+        return None
+    if program_of(predicted) != program_of(truth):
+        return FailureCause.WRONG_PROGRAM
+    if agent_cause is not None:
+        return agent_cause
+    return FailureCause.INTERACTION_FAILED if stopped else FailureCause.LIMIT
 
 
 class Recovery(StrEnum):
