@@ -8,7 +8,8 @@ compare like with like on a shared, noisy machine. ``--agent`` adds an agent's `
 real episode observations in a track (``--track``; with the ``sgg`` perception, the SGG's own
 ``predict`` time too); ``--throughput`` adds items per minute, with one and two workers, of
 the expert's and VSGM's evaluation, demo recording and episode generation, with each one's
-2-worker speed-up. Numbers are written down, never asserted.
+2-worker speed-up; ``--training`` adds behaviour cloning's seconds per 1,000 frames of MOCA and VSGM
+trained in turn on the same demos (``bench_training``). Numbers are written down, never asserted.
 """
 
 from __future__ import annotations
@@ -16,11 +17,17 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from vsgm_bench.agents.base import AgentDebug, AgentTask, Track, check_track
 from vsgm_bench.envs.actions import Action
+
+if TYPE_CHECKING:
+    from torch_geometric.data import Data
+
+    from vsgm_bench.agents.features import TrajectoryFeatures
 
 NAVIGATION = (Action.MoveAhead, Action.RotateLeft, Action.RotateRight, Action.LookUp, Action.LookDown)
 
@@ -419,6 +426,168 @@ def speedups(runs: list[ThroughputRun]) -> dict[str, float]:
     }
 
 
+TRAINING_AGENTS = ("moca", "vsgm")
+"""The agents ``bench --training`` trains side by side, the first being the reference of the ratios."""
+WALL, CPU = "wall_s_per_1k_frames", "cpu_s_per_1k_frames"
+"""The two speed figures of a training run (``TrainingRun``'s fields of those names)."""
+
+
+@dataclass(frozen=True)
+class TrainingSizes:
+    """How much ``bench --training`` trains: every agent of ``TRAINING_AGENTS`` with its shipped
+    configuration (batch size, sizes, one torch thread) on the same demos, in turn."""
+
+    demos_per_type: int = 3
+    """train trajectories per task type recorded when no demo folder is given (21 with 3, about 740
+    frames)."""
+    epochs: int = 2
+    """Epochs of each training run."""
+    rounds: int = 2
+    """Runs of each agent, alternating (moca, vsgm, moca, vsgm, ...), so that a change of the
+    machine's load reaches both."""
+
+    def __post_init__(self):
+        for name, value in vars(self).items():
+            if value < 1:
+                raise ValueError(f"training sizes must be at least 1, got {name}={value}")
+
+
+@dataclass(frozen=True)
+class TrainingRun:
+    """One timed training run of one agent."""
+
+    agent: str
+    frames: int
+    """Frames (expert steps) per epoch."""
+    wall_s_per_1k_frames: tuple[float, ...]
+    """Each epoch's wall-clock seconds per 1,000 frames, from the run's history (validation and
+    checkpoint writes excluded)."""
+    cpu_s_per_1k_frames: float
+    """The process's CPU seconds over the whole run per 1,000 frames trained (its checkpoint writes
+    included): less moved by other processes on the cores than wall-clock time."""
+    train_loss: tuple[float, ...]
+    """Each epoch's train loss: the same in every run of an agent, and a check that a faster
+    version of the code computes what the previous one did."""
+
+
+def time_training(
+    train_set: list[TrajectoryFeatures],
+    prior: Data,
+    node_dims: dict[str, int],
+    feature_settings: dict,
+    sizes: TrainingSizes = TrainingSizes(),
+    progress=None,
+) -> dict:
+    """Trains each of ``TRAINING_AGENTS`` ``sizes.rounds`` times in turn on ``train_set`` with
+    ``agents.training.train`` (``prior``, ``node_dims`` and ``feature_settings`` as it takes them), no
+    validation set, into temporary folders, and reports seconds per 1,000 frames of each (wall clock
+    per epoch, CPU per run), their medians and each agent's ratio to the first agent's medians, with
+    the load average (``os.getloadavg``) before and after: compare ratios measured in one run, never
+    figures of runs at different loads."""
+    import os
+    import tempfile
+
+    from vsgm_bench.agents.training import TrainConfig, train
+
+    frames = sum(len(t.actions) for t in train_set)
+    load_before = os.getloadavg()
+    runs: list[TrainingRun] = []
+    for _ in range(sizes.rounds):
+        for agent in TRAINING_AGENTS:
+            config = TrainConfig.load(agent, epochs=sizes.epochs)
+            with tempfile.TemporaryDirectory(prefix="vsgm-bench-train-") as out:
+                begin = time.process_time()
+                state = train(config, train_set, [], Path(out), prior, node_dims, feature_settings, progress=False)
+                cpu = time.process_time() - begin
+            history = state["history"]
+            runs.append(
+                TrainingRun(
+                    agent,
+                    frames,
+                    tuple(h["seconds_per_1k_frames"] for h in history),
+                    1000 * cpu / (frames * len(history)),
+                    tuple(h["train_loss"] for h in history),
+                )
+            )
+            if progress is not None:
+                progress()
+    return {
+        "sizes": vars(sizes),
+        "trajectories": len(train_set),
+        "frames_per_epoch": frames,
+        "load_average_before": list(load_before),
+        "load_average_after": list(os.getloadavg()),
+        "runs": [vars(run) for run in runs],
+        **training_summary(runs),
+    }
+
+
+def training_summary(runs: list[TrainingRun]) -> dict:
+    """Per agent the median seconds per 1,000 frames (wall over every epoch, CPU over every run), and
+    each agent's medians over those of the first of ``TRAINING_AGENTS``."""
+    medians = {}
+    for agent in TRAINING_AGENTS:
+        mine = [run for run in runs if run.agent == agent]
+        medians[agent] = {
+            WALL: float(np.median([seconds for run in mine for seconds in run.wall_s_per_1k_frames])),
+            CPU: float(np.median([run.cpu_s_per_1k_frames for run in mine])),
+        }
+    reference = medians[TRAINING_AGENTS[0]]
+    return {
+        "median": medians,
+        "ratio": {agent: {key: medians[agent][key] / reference[key] for key in (WALL, CPU)} for agent in medians},
+        "targets": {"vsgm_s_per_1k_frames": 2.0},
+    }
+
+
+def bench_training(sizes: TrainingSizes = TrainingSizes(), data: Path | None = None, progress=None) -> dict:
+    """``time_training`` on the demos of ``data`` (a ``vsgm-bench generate`` folder; its feature cache in
+    ``data/features``, where ``vsgm-bench train`` keeps it, built when missing), or, with no folder, on
+    ``sizes.demos_per_type`` train demos of every task type recorded into a temporary folder.
+
+    Raises:
+        ValueError: the agents' configurations ask for different features, or ``data`` is not a demo
+            folder (from ``build_feature_cache``).
+    """
+    import tempfile
+
+    from vsgm_bench.agents.features import TrajectoryFeatures, build_feature_cache, node_dims, prior_graph_data
+    from vsgm_bench.agents.training import TrainConfig
+    from vsgm_bench.data.demos import generate_demos
+
+    settings = {TrainConfig.load(agent).feature_settings() for agent in TRAINING_AGENTS}
+    if len(settings) != 1:
+        raise ValueError(f"the configurations of {', '.join(TRAINING_AGENTS)} ask for different features: {settings}")
+    (feature_settings,) = settings
+    with tempfile.TemporaryDirectory(prefix="vsgm-bench-demos-") as folder:
+        if data is None:
+            data = Path(folder) / "train"
+            generate_demos("train", data, None, sizes.demos_per_type, progress=False)
+        paths = build_feature_cache(data, data / "features", feature_settings, progress=False)
+        train_set = [TrajectoryFeatures.load(path) for path in paths]
+    prior = prior_graph_data()
+    dims = node_dims(prior, train_set[0])
+    report = time_training(train_set, prior, dims, feature_settings.to_dict(), sizes, progress)
+    report["data"] = None if data.is_relative_to(folder) else str(data)
+    return report
+
+
+def _training_lines(training: dict) -> list[str]:
+    reference = TRAINING_AGENTS[0]
+    load = (training["load_average_before"][0], training["load_average_after"][0])
+    lines = [
+        "",
+        f"| training ({training['trajectories']} trajectories, {training['frames_per_epoch']} frames per epoch, "
+        f"load {load[0]:.1f} -> {load[1]:.1f}) | wall s per 1k frames | CPU s per 1k frames | wall / {reference} "
+        f"| CPU / {reference} |",
+        "|---|---|---|---|---|",
+    ]
+    for agent, figures in training["median"].items():
+        ratio = training["ratio"][agent]
+        lines.append(f"| {agent} | {figures[WALL]:.2f} | {figures[CPU]:.2f} | {ratio[WALL]:.2f}x | {ratio[CPU]:.2f}x |")
+    return lines
+
+
 def _agent_lines(bench: dict) -> list[str]:
     episodes = f"{bench['episodes']} episode{'s' * (bench['episodes'] != 1)}"
     track = bench.get("track", Track.ORACLE)
@@ -472,4 +641,6 @@ def report_table(report: dict) -> str:
         lines += _agent_lines(report["agent"])
     if "throughput" in report:
         lines += _throughput_lines(report["throughput"])
+    if "training" in report:
+        lines += _training_lines(report["training"])
     return "\n".join(lines)

@@ -1,0 +1,62 @@
+"""`vsgm-bench bench --training`: MOCA and VSGM trained in turn on the same trajectories, their seconds per
+1,000 frames and ratios (figures written down, never asserted), on tiny hand-built trajectories."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from test_gnn_policy import NODE_DIMS, _config, _graph, _trajectory  # the same tiny trajectories
+
+from vsgm_bench.bench import (
+    CPU,
+    TRAINING_AGENTS,
+    WALL,
+    TrainingRun,
+    TrainingSizes,
+    _training_lines,
+    time_training,
+    training_summary,
+)
+
+
+def test_time_training_trains_each_agent_in_turn_and_reports_its_speed():
+    config = _config("vsgm")
+    items = [_trajectory(k, 6, config) for k in range(3)]
+    report = time_training(items, _graph(7, NODE_DIMS["prior"], 0), NODE_DIMS, {}, TrainingSizes(epochs=1, rounds=2))
+    runs = report["runs"]
+    assert [run["agent"] for run in runs] == list(TRAINING_AGENTS) * 2
+    assert report["frames_per_epoch"] == 18 and all(run["frames"] == 18 for run in runs)
+    for run in runs:
+        assert len(run[WALL]) == 1 and all(math.isfinite(s) and s > 0 for s in run[WALL])
+        assert math.isfinite(run[CPU]) and run[CPU] > 0
+    for agent in TRAINING_AGENTS:
+        first, second = (run["train_loss"] for run in runs if run["agent"] == agent)
+        assert first == second, f"{agent}: two runs of one configuration trained differently"
+    moca, vsgm = (run["train_loss"] for run in runs[:2])
+    assert moca != vsgm
+    assert report["ratio"]["moca"] == {WALL: 1.0, CPU: 1.0}
+    assert report["ratio"]["vsgm"][CPU] == report["median"]["vsgm"][CPU] / report["median"]["moca"][CPU]
+    assert len(report["load_average_before"]) == 3
+    lines = _training_lines(report)
+    assert lines[1].startswith("| training (3 trajectories, 18 frames per epoch, load ")
+    assert lines[-1].startswith(
+        f"| vsgm | {report['median']['vsgm'][WALL]:.2f} | {report['median']['vsgm'][CPU]:.2f} |"
+    )
+
+
+def test_training_summary_takes_medians_over_epochs_and_runs():
+    runs = [
+        TrainingRun("moca", 100, (2.0, 4.0), 3.0, (1.0, 0.5)),
+        TrainingRun("vsgm", 100, (5.0, 7.0), 6.0, (1.0, 0.5)),
+        TrainingRun("moca", 100, (3.0, 3.0), 5.0, (1.0, 0.5)),
+        TrainingRun("vsgm", 100, (6.0, 6.0), 7.0, (1.0, 0.5)),
+    ]
+    summary = training_summary(runs)
+    assert summary["median"] == {"moca": {WALL: 3.0, CPU: 4.0}, "vsgm": {WALL: 6.0, CPU: 6.5}}
+    assert summary["ratio"]["vsgm"] == {WALL: 2.0, CPU: 6.5 / 4.0}
+
+
+def test_training_sizes_must_be_positive():
+    with pytest.raises(ValueError, match="rounds=0"):
+        TrainingSizes(rounds=0)
