@@ -8,10 +8,9 @@ Baselines: MOCA (Singh et al., ICCV 2021, arXiv:2012.03208) and ALFRED's Seq2Seq
 al., CVPR 2020, arXiv:1912.01734).
 """
 
-# registers llm, skill-expert, skill-random and skill-bc; text-expert and text-random
-from vsgm_bench.agents import llm_agent, skill_agents, skill_bc, text_agents  # noqa: F401
-from vsgm_bench.agents.modular import agent as _modular  # noqa: F401  (registers modular)
+from vsgm_bench.agents import skills  # noqa: F401  (registers the skill and text levels' agents)
 from vsgm_bench.agents.base import AGENTS, LEARNED_AGENTS, Agent, make_agent, register_agent  # noqa: F401
+from vsgm_bench.agents.modular import agent as _modular  # noqa: F401  (registers modular)
 
 for _name, _entry_point in LEARNED_AGENTS.items():
     AGENTS.register_entry_point(_name, _entry_point)

@@ -98,7 +98,7 @@ class GraphView:
 
 
 class ChatError(StrEnum):
-    """Why a language model's reply gave no plan to run (``agents/llm_agent.py``)."""
+    """Why a language model's reply gave no plan to run (``agents/skills/llm.py``)."""
 
     MALFORMED_JSON = "malformed_json"
     """The reply is not a JSON object (EmbodiedBench's ``json.JSONDecodeError`` in ``VLMPlanner.json_to_action``)."""

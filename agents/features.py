@@ -34,8 +34,8 @@ from vsgm_bench.agents.perception import (
     perception_source,
     word_vectors,
 )
+from vsgm_bench.core.files import atomic_path, write_json
 from vsgm_bench.envs.actions import Action
-from vsgm_bench.files import atomic_path, write_json
 
 IGNORE = -100
 """Target value of steps without a label (no interaction, padding): cross-entropy's ``ignore_index``."""

@@ -1,5 +1,5 @@
 """The one training loop of every learned part: behaviour cloning of the policies (``agents/training.py``,
-the VSGM paper's Eq. 3), of ``skill-bc`` (``agents/skill_bc.py``) and the SGG's decoder (``agents/sgg/train.py``).
+the VSGM paper's Eq. 3), of ``skill-bc`` (``agents/skills/bc.py``) and the SGG's decoder (``agents/sgg/train.py``).
 
 A training supplies what is its own (a ``Training``): its model and optimizer, its batches, its
 ``loss(batch)``, its validation, its learning rate, its history entry and its checkpoint's entries. The
@@ -13,7 +13,7 @@ loop (``fit``) owns the rest, as LeRobot's ``lerobot_train.py`` does around its 
 * the epoch loop; a training that streams batches without epochs (the SGG, whose random streams live
   in its checkpoint) runs epochs of one optimizer step each;
 * the optimizer step (``optimizer_step``), with the gradient clipped to ``LoopSettings.clip_norm``;
-* checkpoints written atomically (``vsgm_bench.files``): the last one every ``save_every`` epochs and
+* checkpoints written atomically (``vsgm_bench.core.files``): the last one every ``save_every`` epochs and
   when a call stops (``LAST_CHECKPOINT``, which a rerun resumes from), and the best one, by validation
   loss (train loss without a validation set), as MOCA picks its checkpoint (``BEST_CHECKPOINT``);
 * resuming: ``resume_point`` reads the last checkpoint and refuses, with a ValueError naming the file,
@@ -37,7 +37,7 @@ from typing import Any, Generic, Protocol, TypeVar
 import numpy as np
 import torch
 
-from vsgm_bench.files import atomic_path, write_json
+from vsgm_bench.core.files import atomic_path, write_json
 
 LAST_CHECKPOINT = "last.pt"
 """A run folder's checkpoint of its last epoch, which training resumes from."""

@@ -80,7 +80,7 @@ install_python_env() {
         log "vsgm-bench already installed in $VENV (extras $EXTRAS)"
     fi
     if [[ ",$EXTRAS," == *",lerobot,"* ]]; then
-        local lerobot; lerobot=$("$py" -c "from vsgm_bench.lerobot_export import LEROBOT_VERSION; print(LEROBOT_VERSION)")
+        local lerobot; lerobot=$("$py" -c "from vsgm_bench.data.lerobot import LEROBOT_VERSION; print(LEROBOT_VERSION)")
         if ! "$py" -c "import importlib.metadata as m, sys; sys.exit(m.version('lerobot') != '$lerobot')" 2>/dev/null; then
             log "installing lerobot==$lerobot without its dependencies"
             "$py" -m pip install -q --no-deps "lerobot==$lerobot" 2>&1 | quiet_pip

@@ -1,6 +1,6 @@
 """The expert demonstration format, and ``DemoDataset``, its reader.
 
-``vsgm-bench generate`` (``vsgm_bench.datasets``) writes the format; training (``agents``) reads
+``vsgm-bench generate`` (``vsgm_bench.data.demos``) writes the format; training (``agents``) reads
 it through ``DemoDataset``. A dataset is a folder in ManiSkill's trajectory convention
 (``RecordEpisode``: HDF5 data plus a JSON of the same layout), with one HDF5 file per trajectory::
 

@@ -631,7 +631,5 @@ HeatPlaceEnv = TASK_ENVS["VSGM-HeatPlace-v0"]
 CoolPlaceEnv = TASK_ENVS["VSGM-CoolPlace-v0"]
 CleanPlaceEnv = TASK_ENVS["VSGM-CleanPlace-v0"]
 MixedEnv = TASK_ENVS[MIXED_ENV_ID]
-"""Each class under its own name, where pickle (spawned workers) and users find it."""
-
-for _env_id, _cls in TASK_ENVS.items():
-    gym.register(_env_id, entry_point=_cls, max_episode_steps=MAX_STEPS)
+"""Each class under its own name, where pickle (spawned workers), users and the package's
+registration (``vsgm_bench.TASK_ENV_ENTRY_POINTS``) find it."""

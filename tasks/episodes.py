@@ -28,9 +28,9 @@ from typing import Any
 
 import numpy as np
 
+from vsgm_bench.core.files import write_text
 from vsgm_bench.envs.catalog import assets_dir
 from vsgm_bench.envs.floor_plans import SPLITS
-from vsgm_bench.files import write_text
 from vsgm_bench.tasks.definitions import TASK_TYPES, TaskParams
 from vsgm_bench.tasks.expert import ExpertFailed, ExpertRunner, Subgoal, expert_mask
 from vsgm_bench.tasks.language import ANNOTATIONS, Annotation, Annotator
@@ -358,7 +358,7 @@ class _TryFeed:
 
 class _Solver:
     """Solves tries in this process (``workers`` 1, in the order they are submitted) or in
-    ``workers`` spawned processes (``vsgm_bench.workers.map_in_processes``, results as each one
+    ``workers`` spawned processes (``vsgm_bench.core.workers.map_in_processes``, results as each one
     ends). Use as a context manager: the pool (or the env) is closed on exit."""
 
     def __init__(self, split: str, workers: int):
@@ -376,7 +376,7 @@ class _Solver:
 
             self._env = gym.make("VSGM-Household-v0").unwrapped
         else:
-            from vsgm_bench.workers import map_in_processes
+            from vsgm_bench.core.workers import map_in_processes
 
             self._feed = _TryFeed(self.workers)
             self._results = map_in_processes(_solve_in_worker, self._feed, self.workers, ordered=False)

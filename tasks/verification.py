@@ -18,8 +18,15 @@ from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from vsgm_bench.core.files import (
+    append_json_line,
+    exclusive_lock,
+    json_line,
+    resume_json_lines,
+    write_bytes,
+    write_json,
+)
 from vsgm_bench.envs.actions import Action
-from vsgm_bench.files import append_json_line, exclusive_lock, json_line, resume_json_lines, write_bytes, write_json
 from vsgm_bench.tasks.episodes import Episode, episodes_path, read_list, reset_to, worker_env
 from vsgm_bench.tasks.expert import expert_mask
 
@@ -94,7 +101,7 @@ def _verify_in_worker(episode: Episode) -> tuple[str, bool]:
 
 def _outcomes(episodes: list[Episode], workers: int) -> Iterator[tuple[str, bool]]:
     """(id, solved) of each episode, as each replay ends: in this process, or in ``workers``
-    spawned ones (``vsgm_bench.workers.map_in_processes``)."""
+    spawned ones (``vsgm_bench.core.workers.map_in_processes``)."""
     if workers == 1:
         import gymnasium as gym
 
@@ -105,7 +112,7 @@ def _outcomes(episodes: list[Episode], workers: int) -> Iterator[tuple[str, bool
         finally:
             env.close()
     else:
-        from vsgm_bench.workers import map_in_processes
+        from vsgm_bench.core.workers import map_in_processes
 
         yield from map_in_processes(_verify_in_worker, episodes, workers, ordered=False)
 

@@ -14,8 +14,8 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import pytest
 from hypothesis import HealthCheck, settings
 
+from vsgm_bench.core.runtime import configure_threads
 from vsgm_bench.envs.catalog import load_catalog
-from vsgm_bench.runtime import configure_threads
 
 configure_threads()
 

@@ -13,7 +13,7 @@ import pytest
 import vsgm_bench  # noqa: F401
 from vsgm_bench.agents import make_agent
 from vsgm_bench.envs.floor_plans import SPLITS
-from vsgm_bench.evaluation import evaluate_episode
+from vsgm_bench.evaluation.low import evaluate_episode
 from vsgm_bench.tasks.definitions import TASK_TYPES
 from vsgm_bench.tasks.episodes import LIST_VERSION, MIXED_ENV_ID, Episode, annotate, episodes_path, load_episodes
 from vsgm_bench.tasks.language import ANNOTATIONS, HELD_OUT, UNSEEN_SPLITS, annotation_seed

@@ -14,9 +14,9 @@ import pytest
 import torch
 from typer.testing import CliRunner
 
-from vsgm_bench import datasets
 from vsgm_bench.cli import app
-from vsgm_bench.datasets import DemoSettings, DemoSummary, generate_demos
+from vsgm_bench.data import demos as datasets
+from vsgm_bench.data.demos import DemoSettings, DemoSummary, generate_demos
 from vsgm_bench.envs.catalog import STATE_FLAGS
 from vsgm_bench.envs.scene_builder import MAX_INSTANCES
 from vsgm_bench.tasks.definitions import TASK_TYPES
@@ -208,8 +208,8 @@ def test_kill_9_mid_trajectory_then_resume_gives_the_uninterrupted_files(demos, 
     reference, _ = demos
     folder = tmp_path / "killed"
     code = (
-        "from vsgm_bench.runtime import configure_threads; configure_threads(); "
-        "from vsgm_bench.datasets import generate_demos; "
+        "from vsgm_bench.core.runtime import configure_threads; configure_threads(); "
+        "from vsgm_bench.data.demos import generate_demos; "
         f"generate_demos({SPLIT!r}, {str(folder)!r}, {types!r}, 1, progress=False, width={SIZE}, height={SIZE})"
     )
     kill_9(

@@ -1,4 +1,4 @@
-"""``vsgm_bench.files``: atomic writes leave the complete file or the old one, never a partial one; a
+"""``vsgm_bench.core.files``: atomic writes leave the complete file or the old one, never a partial one; a
 JSON-lines record reads back its complete lines and resumes after a torn one; a folder lock has one
 holder at a time and is released when its holder dies."""
 
@@ -11,7 +11,7 @@ import sys
 
 import pytest
 
-from vsgm_bench.files import (
+from vsgm_bench.core.files import (
     append_json_line,
     atomic_path,
     exclusive_lock,

@@ -12,9 +12,7 @@ import pytest
 from typer.testing import CliRunner
 
 from vsgm_bench.cli import app
-from vsgm_bench.envs.actions import Action
-from vsgm_bench.envs.camera import DEPTH_SCALE
-from vsgm_bench.lerobot_export import (
+from vsgm_bench.data.lerobot import (
     ACTION_KEY,
     DEPTH_KEY,
     IMAGE_KEY,
@@ -26,6 +24,8 @@ from vsgm_bench.lerobot_export import (
     export_lerobot,
     lerobot_dataset_class,
 )
+from vsgm_bench.envs.actions import Action
+from vsgm_bench.envs.camera import DEPTH_SCALE
 from vsgm_bench.tasks.definitions import TASK_TYPES
 from vsgm_bench.tasks.demos import INDEX_NAME, DemoDataset
 from vsgm_bench.tasks.episodes import load_episodes, select_episodes
@@ -69,7 +69,7 @@ def test_a_corrupt_index_or_a_missing_trajectory_is_refused(tmp_path):
 
 
 def test_unknown_format_and_a_full_output_folder_are_refused(tmp_path, monkeypatch):
-    from vsgm_bench import lerobot_export
+    from vsgm_bench.data import lerobot as lerobot_export
 
     demos, out = tmp_path / "demos", tmp_path / "out"
     monkeypatch.setattr(lerobot_export, "_demos", lambda folder: None)  # a demo folder, as far as _check_out goes
@@ -106,7 +106,7 @@ class _LeRobotModule(types.ModuleType):
 
 
 def test_torchvisions_missing_ops_are_declared_and_other_import_errors_name_the_install(monkeypatch):
-    from vsgm_bench import lerobot_export
+    from vsgm_bench.data import lerobot as lerobot_export
 
     declared = []
     monkeypatch.setattr(lerobot_export, "_declare_torchvision_ops", lambda: declared.append(True))
@@ -133,7 +133,7 @@ def _shortest_types(count: int) -> list[str]:
 def exported(tmp_path_factory):
     pytest.importorskip("lerobot")
     lerobot_dataset_class()  # with PyPI's torchvision (a CUDA build), after declaring the ops its import needs
-    from vsgm_bench.datasets import generate_demos
+    from vsgm_bench.data.demos import generate_demos
 
     root = tmp_path_factory.mktemp("lerobot")
     demos, out = root / "demos", root / "out"

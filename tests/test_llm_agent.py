@@ -1,4 +1,4 @@
-"""The ``llm`` agent (agents/llm_agent.py) against a local OpenAI-compatible server on 127.0.0.1 that
+"""The ``llm`` agent (agents/skills/llm.py) against a local OpenAI-compatible server on 127.0.0.1 that
 serves scripted chat-completion replies: plans, re-planning, the prompt, and every failure kind."""
 
 from __future__ import annotations
@@ -17,9 +17,9 @@ import pytest
 from PIL import Image
 
 from vsgm_bench.agents.base import ChatError, ChatExchange, make_agent
-from vsgm_bench.agents.llm_agent import GLOBAL_IDS, SCHEMA_NAME, LlmAgent, parse_plan
-from vsgm_bench.agents.skill_agents import SkillExpertAgent
-from vsgm_bench.tasks.skills.evaluation import evaluate_skill_episode
+from vsgm_bench.agents.skills.llm import GLOBAL_IDS, SCHEMA_NAME, LlmAgent, parse_plan
+from vsgm_bench.agents.skills.scripted import SkillExpertAgent
+from vsgm_bench.evaluation.skill import evaluate_skill_episode
 from vsgm_bench.tasks.skills.executor import INVALID_FEEDBACK, SUCCESS_FEEDBACK
 from vsgm_bench.tasks.skills.names import EB_SKILLS
 
@@ -180,7 +180,7 @@ def test_the_record_holds_a_placeholder_for_the_image_and_text_only_sends_none(s
     chat = agent.debug_state().chat
     recorded = chat.messages[0]["content"][0]["image_url"]["url"]
     assert "base64," not in recorded and f"{IMAGE_SIZE[1]}x{IMAGE_SIZE[0]} pixels" in recorded
-    row = json.loads(json.dumps(asdict(chat)))  # as results keep it (tasks.skills.evaluation.SkillStep.chat)
+    row = json.loads(json.dumps(asdict(chat)))  # as results keep it (vsgm_bench.evaluation.skill.SkillStep.chat)
     assert row["plan"] == [22] and row["error"] is None and "base64," not in json.dumps(row)
     text_only = agent_for(server, images=False, json_schema=False)
     assert "rgb" not in text_only.requirements.channels

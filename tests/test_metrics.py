@@ -15,8 +15,8 @@ import vsgm_bench  # noqa: F401
 from vsgm_bench.agents.base import AgentDebug, AgentRequirements
 from vsgm_bench.cli import app
 from vsgm_bench.envs.actions import Action
-from vsgm_bench.evaluation import evaluate_episode
-from vsgm_bench.metrics import (
+from vsgm_bench.evaluation.low import evaluate_episode
+from vsgm_bench.evaluation.metrics import (
     Accounting,
     EpisodeResult,
     SubgoalResult,

@@ -17,7 +17,7 @@ import pytest
 import torch
 
 import vsgm_bench  # noqa: F401  (registers the envs)
-import vsgm_bench.sgg_frames
+import vsgm_bench.agents.sgg.frames
 from vsgm_bench.agents import make_agent
 from vsgm_bench.agents.perception import (
     ATTRIBUTE_DIM,
@@ -41,7 +41,7 @@ from vsgm_bench.agents.perception.backbone import load_efficientnet
 from vsgm_bench.envs.actions import Action
 from vsgm_bench.envs.catalog import STATE_FLAGS
 from vsgm_bench.envs.scene_builder import MAX_INSTANCES, instance_class_names
-from vsgm_bench.evaluation import agent_task, evaluate_episode
+from vsgm_bench.evaluation.low import agent_task, evaluate_episode
 
 # ---------------------------------------------------------------------------------------------- classes and words
 
@@ -415,7 +415,7 @@ def test_no_module_of_agents_but_perception_reads_the_segmentation_channels():
     assert all(name.startswith("perception/") for name in readers), readers
     assert "perception/oracle.py" in readers, "the check finds the oracle's reads"
     # the SGG's training labels (a COCO annotation's segmentation) are read outside the agents
-    labels = Path(vsgm_bench.sgg_frames.__file__)
+    labels = Path(vsgm_bench.agents.sgg.frames.__file__)
     assert _channel_reads(ast.parse(labels.read_text())), "the check finds the frame set's label reads"
 
 

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 import sapien
 
+from vsgm_bench.core.runtime import bare_scene
 from vsgm_bench.envs.catalog import load_catalog
 from vsgm_bench.envs.objects import configure_actor_builder, configure_articulation_builder
-from vsgm_bench.runtime import bare_scene
 
 DROP_HEIGHT = 0.03
 SETTLE_STEPS = 300

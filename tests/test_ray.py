@@ -21,7 +21,7 @@ import pytest
 from typer.testing import CliRunner
 
 from vsgm_bench.cli import app
-from vsgm_bench.runner import (
+from vsgm_bench.evaluation.runner import (
     RayAddressError,
     RunSpec,
     check_ray_address,

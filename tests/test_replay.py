@@ -16,9 +16,9 @@ from vsgm_bench.agents import make_agent
 from vsgm_bench.agents.base import AgentDebug, GraphView
 from vsgm_bench.cli import app
 from vsgm_bench.envs.scene_builder import instance_class_names
-from vsgm_bench.evaluation import evaluate_episode
+from vsgm_bench.evaluation.low import evaluate_episode
+from vsgm_bench.evaluation.runner import RunSpec, run_jobs
 from vsgm_bench.replay import EpisodeRecorder, replay_file_name
-from vsgm_bench.runner import RunSpec, run_jobs
 from vsgm_bench.tasks.episodes import load_episodes
 
 runner = CliRunner()

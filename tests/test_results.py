@@ -11,7 +11,8 @@ import pytest
 from typer.testing import CliRunner
 
 from vsgm_bench.cli import app
-from vsgm_bench.metrics import Accounting, EpisodeResult, SubgoalResult
+from vsgm_bench.evaluation.metrics import Accounting, EpisodeResult, SubgoalResult
+from vsgm_bench.evaluation.runner import JobResult, write_results
 from vsgm_bench.results import (
     SplitRuns,
     hierarchical_bootstrap,
@@ -21,7 +22,6 @@ from vsgm_bench.results import (
     summarise,
     trajectory,
 )
-from vsgm_bench.runner import JobResult, write_results
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 

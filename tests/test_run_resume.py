@@ -20,10 +20,9 @@ import pytest
 from typer.testing import CliRunner
 
 from vsgm_bench.cli import app
-from vsgm_bench.files import exclusive_lock, temp_path, temp_pattern
-from vsgm_bench.metrics import Accounting, EpisodeResult, SubgoalResult
-from vsgm_bench.replay import EpisodeRecorder, recording_error
-from vsgm_bench.runner import (
+from vsgm_bench.core.files import exclusive_lock, temp_path, temp_pattern
+from vsgm_bench.evaluation.metrics import Accounting, EpisodeResult, SubgoalResult
+from vsgm_bench.evaluation.runner import (
     EPISODES_NAME,
     JOBS_DIR,
     RESULTS_NAME,
@@ -37,6 +36,7 @@ from vsgm_bench.runner import (
     start_run,
     write_results,
 )
+from vsgm_bench.replay import EpisodeRecorder, recording_error
 from vsgm_bench.tasks.definitions import TASK_TYPES
 from vsgm_bench.tasks.episodes import load_episodes
 

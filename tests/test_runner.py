@@ -15,9 +15,9 @@ import pytest
 from typer.testing import CliRunner
 
 from vsgm_bench.cli import app
-from vsgm_bench.runner import RunSpec, run_jobs
+from vsgm_bench.core.workers import map_in_processes
+from vsgm_bench.evaluation.runner import RunSpec, run_jobs
 from vsgm_bench.tasks.episodes import load_episodes, select_episodes
-from vsgm_bench.workers import map_in_processes
 
 runner = CliRunner()
 
@@ -112,7 +112,7 @@ def _pool_workers(pid: int) -> list[psutil.Process]:
 
 def test_pool_workers_exit_when_their_parent_dies():
     code = (
-        "import time; from vsgm_bench.workers import map_in_processes; "
+        "import time; from vsgm_bench.core.workers import map_in_processes; "
         "list(map_in_processes(time.sleep, [600, 600], workers=2))"
     )
     parent = subprocess.Popen([sys.executable, "-c", code], env={**os.environ, "OMP_NUM_THREADS": "1"})

@@ -1,4 +1,4 @@
-"""SGG frame sets (``vsgm_bench.sgg_data``): determinism, exact resumption, the COCO export read by
+"""SGG frame sets (``vsgm_bench.data.sgg``): determinism, exact resumption, the COCO export read by
 pycocotools, masks and attributes checked against the simulator, and clear errors. Small frames of
 valid_unseen (four floor plans) and one shared env keep it fast."""
 
@@ -19,9 +19,9 @@ from typer.testing import CliRunner
 
 import vsgm_bench  # noqa: F401  (registers the envs)
 from vsgm_bench.agents.perception.classes import attribute_vectors, class_vocabulary
+from vsgm_bench.agents.sgg.frames import FrameSet, FrameSetError
 from vsgm_bench.cli import app
-from vsgm_bench.envs.catalog import STATE_FLAGS
-from vsgm_bench.sgg_data import (
+from vsgm_bench.data.sgg import (
     BLOCK_FRAMES,
     COCO_NAME,
     DEPTH_DIR,
@@ -31,7 +31,7 @@ from vsgm_bench.sgg_data import (
     frame_name,
     render_frames,
 )
-from vsgm_bench.sgg_frames import FrameSet, FrameSetError
+from vsgm_bench.envs.catalog import STATE_FLAGS
 from vsgm_bench.tasks.demos import depth_to_stored
 
 SPLIT = "valid_unseen"
@@ -112,8 +112,8 @@ def test_kill_9_mid_block_then_resume_gives_the_uninterrupted_set(env, reference
     """A real ``kill -9`` of a run in its own process (its own, fresh env), resumed here."""
     out = tmp_path / "killed"
     code = (
-        "import time; from vsgm_bench.runtime import configure_threads; configure_threads(); "
-        "from vsgm_bench.sgg_data import render_frames; "
+        "import time; from vsgm_bench.core.runtime import configure_threads; configure_threads(); "
+        "from vsgm_bench.data.sgg import render_frames; "
         f"render_frames({SPLIT!r}, {FRAMES}, {str(out)!r}, seed={SEED}, size={SIZE}, "
         "progress=lambda done, total: time.sleep(0.3))"
     )

@@ -19,11 +19,11 @@ from typer.testing import CliRunner
 from vsgm_bench.agents.perception.classes import class_vocabulary
 from vsgm_bench.agents.perception.instances import Instances
 from vsgm_bench.agents.sgg import SGGConfig, evaluate_sgg, load_sgg, train_sgg
+from vsgm_bench.agents.sgg.frames import FrameSet
 from vsgm_bench.agents.sgg.model import DenseMaps, group_instances, read_checkpoint
 from vsgm_bench.agents.sgg.pyramid import normalise, padded_side
 from vsgm_bench.cli import app
 from vsgm_bench.envs.catalog import STATE_FLAGS
-from vsgm_bench.sgg_frames import FrameSet
 
 SIDE = 64
 SHAPE_CLASSES = {3: (220, 40, 40), 11: (40, 60, 220), 25: (40, 200, 60)}

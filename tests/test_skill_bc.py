@@ -11,7 +11,7 @@ import torch
 
 from vsgm_bench.agents.base import AgentTask, make_agent
 from vsgm_bench.agents.learned import shipped_checkpoint_path
-from vsgm_bench.agents.skill_bc import (
+from vsgm_bench.agents.skills.bc import (
     FAILED,
     FINAL_CHECKPOINT,
     SUCCEEDED,
@@ -25,16 +25,16 @@ from vsgm_bench.agents.skill_bc import (
     type_words,
 )
 from vsgm_bench.agents.training import LAST_CHECKPOINT
-from vsgm_bench.files import temp_path
+from vsgm_bench.core.files import temp_path
+from vsgm_bench.data.skill_demos import record_skill_demos
+from vsgm_bench.evaluation.skill import evaluate_skill_episode
 from vsgm_bench.tasks.skills.demos import (
     SkillDemoFolderError,
     demo_file,
     load_skill_demos,
     read_skill_demo,
-    record_skill_demos,
 )
 from vsgm_bench.tasks.skills.env import make_skill_env
-from vsgm_bench.tasks.skills.evaluation import evaluate_skill_episode
 from vsgm_bench.tasks.skills.executor import SUCCESS_FEEDBACK
 from vsgm_bench.tasks.skills.names import EB_SKILLS, Skill, Verb
 

@@ -13,9 +13,7 @@ from typer.testing import CliRunner
 
 from vsgm_bench.agents.base import ActionLevel, agent_level
 from vsgm_bench.cli import app
-from vsgm_bench.replay import recording_error, replay_file_name
-from vsgm_bench.results import skill_success_interval, skill_table
-from vsgm_bench.runner import (
+from vsgm_bench.evaluation.runner import (
     JOBS_DIR,
     RESULTS_NAME,
     JobResult,
@@ -23,7 +21,9 @@ from vsgm_bench.runner import (
     RunSpec,
     run_jobs,
 )
-from vsgm_bench.tasks.skills.evaluation import SkillEpisodeResult, SkillStep
+from vsgm_bench.evaluation.skill import SkillEpisodeResult, SkillStep
+from vsgm_bench.replay import recording_error, replay_file_name
+from vsgm_bench.results import skill_success_interval, skill_table
 
 cli = CliRunner()
 
@@ -263,7 +263,7 @@ def test_a_bad_skill_bc_checkpoint_is_a_one_line_error(tmp_path):
 
 def test_run_json_keeps_the_shipped_skill_bc_checkpoint_digest():
     from vsgm_bench.agents.learned import shipped_checkpoint_path
-    from vsgm_bench.runner import checkpoint_sha256
+    from vsgm_bench.evaluation.runner import checkpoint_sha256
 
     digest = checkpoint_sha256("skill-bc", None)
     assert digest is not None and digest == checkpoint_sha256("x", str(shipped_checkpoint_path("skill-bc")))

@@ -9,11 +9,11 @@ import pytest
 
 from vsgm_bench.agents.base import ActionLevel, AgentDebug, AgentRequirements
 from vsgm_bench.envs.floor_plans import SPLITS
+from vsgm_bench.evaluation.skill import evaluate_skill_episode
 from vsgm_bench.tasks.episodes import load_episodes
 from vsgm_bench.tasks.language import UNSEEN_SPLITS
 from vsgm_bench.tasks.skills import subsets
 from vsgm_bench.tasks.skills.env import make_skill_env
-from vsgm_bench.tasks.skills.evaluation import evaluate_skill_episode
 from vsgm_bench.tasks.skills.subsets import (
     COLOUR_WORDS,
     COMPLEX_CLOSINGS,

@@ -7,16 +7,16 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 from vsgm_bench.agents.base import AgentTask, make_agent
-from vsgm_bench.evaluation import evaluate_episode
-from vsgm_bench.tasks.definitions import goal_conditions_met
-from vsgm_bench.tasks.episodes import load_episodes
-from vsgm_bench.tasks.skills.env import SkillEnv, make_skill_env
-from vsgm_bench.tasks.skills.evaluation import (
+from vsgm_bench.evaluation.low import evaluate_episode
+from vsgm_bench.evaluation.skill import (
     aggregate_skill_results,
     evaluate_skill_agent,
     evaluate_skill_episode,
     skill_agent_task,
 )
+from vsgm_bench.tasks.definitions import goal_conditions_met
+from vsgm_bench.tasks.episodes import load_episodes
+from vsgm_bench.tasks.skills.env import SkillEnv, make_skill_env
 from vsgm_bench.tasks.skills.names import EB_SKILLS
 
 RESOLUTION = 300

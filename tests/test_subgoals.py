@@ -14,8 +14,8 @@ import vsgm_bench  # noqa: F401
 from vsgm_bench.agents.base import AgentDebug, AgentRequirements
 from vsgm_bench.envs.actions import HORIZON_STEP, Action, NavState
 from vsgm_bench.envs.robot import HORIZON_LIMITS
-from vsgm_bench.evaluation import evaluate_subgoal
-from vsgm_bench.metrics import SubgoalResult, aggregate_subgoals
+from vsgm_bench.evaluation.low import evaluate_subgoal
+from vsgm_bench.evaluation.metrics import SubgoalResult, aggregate_subgoals
 from vsgm_bench.results import table
 from vsgm_bench.tasks.env import GOTO_REACHED, subgoal_targets
 from vsgm_bench.tasks.episodes import MIXED_ENV_ID

@@ -14,7 +14,7 @@ from vsgm_bench.agents import make_agent
 from vsgm_bench.agents.base import AgentDebug, AgentRequirements
 from vsgm_bench.envs.actions import Action
 from vsgm_bench.envs.floor_plans import SPLITS, room_type_of, split_floor_plans
-from vsgm_bench.evaluation import evaluate_episode, evaluate_subgoal
+from vsgm_bench.evaluation.low import evaluate_episode, evaluate_subgoal
 from vsgm_bench.tasks import definitions
 from vsgm_bench.tasks.definitions import TASK_TYPES, TaskParams, goal_conditions_met
 from vsgm_bench.tasks.env import TaskStepInfo

@@ -10,9 +10,9 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 from vsgm_bench.agents.base import ActionLevel, AgentTask, make_agent
+from vsgm_bench.evaluation.skill import aggregate_skill_results, evaluate_skill_agent, evaluate_skill_episode
 from vsgm_bench.tasks.episodes import load_episodes
 from vsgm_bench.tasks.expert import put_lands_in_view, put_view
-from vsgm_bench.tasks.skills.evaluation import aggregate_skill_results, evaluate_skill_agent, evaluate_skill_episode
 from vsgm_bench.tasks.skills.text import NOTHING_HAPPENS, WELCOME, TextEnv, listing, make_text_env
 
 

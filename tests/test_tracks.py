@@ -40,10 +40,10 @@ from vsgm_bench.cli import app
 from vsgm_bench.envs.actions import Action
 from vsgm_bench.envs.catalog import STATE_FLAGS
 from vsgm_bench.envs.household import MIN_VISIBLE_PIXELS, PRIVILEGED_CHANNELS
-from vsgm_bench.evaluation import evaluate_episode
+from vsgm_bench.evaluation.low import evaluate_episode
+from vsgm_bench.evaluation.runner import RunSpec, run_jobs
 from vsgm_bench.replay import EpisodeRecorder
 from vsgm_bench.results import results_markdown, run_label, summarise
-from vsgm_bench.runner import RunSpec, run_jobs
 
 runner = CliRunner()
 

@@ -15,7 +15,7 @@ from typer.testing import CliRunner
 
 from vsgm_bench.agents.training import LAST_CHECKPOINT
 from vsgm_bench.cli import app
-from vsgm_bench.datasets import generate_demos
+from vsgm_bench.data.demos import generate_demos
 from vsgm_bench.tasks.demos import INDEX_NAME, DemoDataset, trajectory_name
 
 SPLIT = "valid_seen"

@@ -11,7 +11,6 @@ from typing import Any
 import pytest
 import torch
 
-from vsgm_bench import files
 from vsgm_bench.agents.trainer import (
     BEST_CHECKPOINT,
     HISTORY_FILE,
@@ -25,6 +24,7 @@ from vsgm_bench.agents.trainer import (
     fit,
     resume_point,
 )
+from vsgm_bench.core import files
 
 EPOCHS = 6
 INPUTS = torch.linspace(-1, 1, 60).reshape(20, 3)

@@ -17,7 +17,7 @@ from vsgm_bench.agents.base import LEARNED_AGENTS, AgentTask
 from vsgm_bench.agents.features import CACHE_SETTINGS, TrajectoryFeatures, build_feature_cache
 from vsgm_bench.agents.training import TrainConfig, train_from_demos
 from vsgm_bench.cli import app
-from vsgm_bench.datasets import generate_demos
+from vsgm_bench.data.demos import generate_demos
 from vsgm_bench.envs.actions import Action
 
 SIZE = 64

@@ -13,7 +13,7 @@ import torch
 from typer.testing import CliRunner
 
 from vsgm_bench.cli import app
-from vsgm_bench.files import json_lines
+from vsgm_bench.core.files import json_lines
 from vsgm_bench.tasks.episodes import _ListFile, load_episodes, replay
 from vsgm_bench.tasks.verification import (
     VerificationRecordError,

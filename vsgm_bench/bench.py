@@ -251,8 +251,8 @@ def bench_agent(
     import vsgm_bench  # noqa: F401
     from vsgm_bench.agents import make_agent
     from vsgm_bench.agents.perception import SGGPerception
-    from vsgm_bench.evaluation import evaluate_episode
-    from vsgm_bench.runner import RunSpec
+    from vsgm_bench.evaluation.low import evaluate_episode
+    from vsgm_bench.evaluation.runner import RunSpec
     from vsgm_bench.tasks.episodes import MIXED_ENV_ID
 
     kwargs = ({"checkpoint": checkpoint} if checkpoint else {}) | ({"perception": perception} if perception else {})
@@ -343,7 +343,7 @@ THROUGHPUT_WORKERS = (1, 2)
 
 
 def _evaluation_run(work: str, jobs: list, workers: int, ray_address: str | None = None) -> ThroughputRun:
-    from vsgm_bench.runner import run_jobs
+    from vsgm_bench.evaluation.runner import run_jobs
 
     begin = time.perf_counter()
     results = run_jobs(jobs, workers, ray_address=ray_address)
@@ -371,8 +371,8 @@ def bench_throughput(sizes: ThroughputSizes = ThroughputSizes(), progress=None) 
     checkpoint's on valid_seen pick & place, demo recording (``datasets.demo_throughput``) and
     episode generation (``tasks.episodes.generate_split`` into a temporary list); and each work's
     2-worker speed-up, measured in the same run."""
-    from vsgm_bench.datasets import demo_throughput
-    from vsgm_bench.runner import RAY_LOCAL, RunSpec
+    from vsgm_bench.data.demos import demo_throughput
+    from vsgm_bench.evaluation.runner import RAY_LOCAL, RunSpec
     from vsgm_bench.tasks.definitions import TASK_TYPES
 
     expert = RunSpec(

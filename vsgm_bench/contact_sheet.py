@@ -18,9 +18,9 @@ import sapien
 from mani_skill.render.shaders import PREBUILT_SHADER_CONFIGS, set_shader_pack
 from PIL import Image, ImageDraw
 
+from vsgm_bench.core.runtime import bare_scene
 from vsgm_bench.envs.catalog import Catalog, load_catalog
 from vsgm_bench.envs.objects import configure_actor_builder, configure_articulation_builder, load_manifest
-from vsgm_bench.runtime import bare_scene
 
 TILE = 256
 """Tile side in pixels."""

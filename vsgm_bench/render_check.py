@@ -13,7 +13,7 @@ def find_render_device() -> str:
     """Returns the name of the render device SAPIEN uses, or raises RuntimeError."""
     import sapien
 
-    from vsgm_bench.runtime import RENDER_DEVICE
+    from vsgm_bench.core.runtime import RENDER_DEVICE
 
     try:
         device = sapien.Device(RENDER_DEVICE)

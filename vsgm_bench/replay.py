@@ -39,8 +39,8 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from vsgm_bench.agents.base import AgentDebug
+from vsgm_bench.core.files import atomic_path
 from vsgm_bench.envs.actions import Action
-from vsgm_bench.files import atomic_path
 
 APPLICATION_ID = "vsgm-bench"
 TIMELINE = "step"
@@ -163,7 +163,7 @@ class EpisodeRecorder:
     """Writes one episode to ``path`` as a Rerun recording (see the module docstring for what is
     logged where). Use as a context manager, or call ``close()``: closing writes the file's footer.
 
-    The recording goes to a temp file (``vsgm_bench.files.atomic_path``) that ``close()`` renames
+    The recording goes to a temp file (``vsgm_bench.core.files.atomic_path``) that ``close()`` renames
     to ``path``: a file of that name is always a whole recording. A ``with`` block that raises
     removes the temp file; a writer killed outright leaves it (``files.temp_pattern`` finds it).
 

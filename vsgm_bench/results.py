@@ -26,7 +26,7 @@ from typing import Any, TypeVar
 import numpy as np
 
 from vsgm_bench.agents.base import Track
-from vsgm_bench.metrics import (
+from vsgm_bench.evaluation.metrics import (
     Accounting,
     EpisodeResult,
     SubgoalResult,
@@ -34,7 +34,7 @@ from vsgm_bench.metrics import (
     aggregate,
     aggregate_subgoals,
 )
-from vsgm_bench.runner import RESULTS_NAME, SUBGOAL_COLUMNS, is_skill_level
+from vsgm_bench.evaluation.runner import RESULTS_NAME, SUBGOAL_COLUMNS, is_skill_level
 
 T = TypeVar("T")
 

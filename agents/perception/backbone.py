@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from vsgm_bench.files import atomic_path
+from vsgm_bench.core.files import atomic_path
 
 VISUAL_DIM = 1280
 """feat^V: channels of EfficientNet-Lite0's last feature map."""

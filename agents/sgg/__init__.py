@@ -13,6 +13,7 @@ from pathlib import Path
 
 from vsgm_bench.agents.perception.instances import InstancePredictor
 from vsgm_bench.agents.sgg.evaluate import SGGEvaluation, evaluate_sgg
+from vsgm_bench.agents.sgg.frames import FrameSet
 from vsgm_bench.agents.sgg.model import (
     CANDIDATES,
     SGGConfig,
@@ -23,7 +24,6 @@ from vsgm_bench.agents.sgg.model import (
 )
 from vsgm_bench.agents.sgg.train import TrainResult, train_sgg
 from vsgm_bench.envs.catalog import assets_dir
-from vsgm_bench.sgg_frames import FrameSet
 
 DEFAULT_SGG = "sgg.pt"
 """The shipped SGG's file name in ``assets/sgg/``."""

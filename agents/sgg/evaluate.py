@@ -27,9 +27,9 @@ from pycocotools.cocoeval import COCOeval
 
 from vsgm_bench.agents.perception.classes import class_vocabulary
 from vsgm_bench.agents.perception.instances import InstancePredictor, Instances
+from vsgm_bench.agents.sgg.frames import Frame, FrameSet, encode_masks
+from vsgm_bench.core.files import write_json
 from vsgm_bench.envs.catalog import STATE_FLAGS
-from vsgm_bench.files import write_json
-from vsgm_bench.sgg_frames import Frame, FrameSet, encode_masks
 
 OBJECT_AREA_RANGE = (100.0, 1e10)
 """Area range (pixels) of the "objects >= 100 px" figures: the issue's AP50 targets."""

@@ -43,9 +43,9 @@ from vsgm_bench.agents.sgg.pyramid import (
     normalise,
     padded_side,
 )
+from vsgm_bench.core.files import atomic_path
 from vsgm_bench.envs.catalog import STATE_FLAGS
 from vsgm_bench.envs.household import MIN_VISIBLE_PIXELS
-from vsgm_bench.files import atomic_path
 
 BACKGROUND = 0
 """Label of pixels that belong to no catalog object (floor, wall, robot, nothing)."""

@@ -29,7 +29,7 @@ from vsgm_bench.agents.perception.backbone import (
     load_efficientnet,
     onnx_session,
 )
-from vsgm_bench.files import atomic_path
+from vsgm_bench.core.files import atomic_path
 
 PYRAMID_BLOCKS = {"c3": (3, 5), "c4": (5, 11), "c5": (11, 16)}
 """Lite0's MBConv blocks [start, end) per pyramid level; blocks 0-2 (stride 4) run before c3."""

@@ -29,6 +29,7 @@ import torch
 import torch.nn.functional as F
 
 from vsgm_bench.agents.perception.classes import class_vocabulary
+from vsgm_bench.agents.sgg.frames import FrameSet
 from vsgm_bench.agents.sgg.model import (
     BACKGROUND,
     OFFSET_UNIT,
@@ -50,7 +51,6 @@ from vsgm_bench.agents.trainer import (
     resume_point,
 )
 from vsgm_bench.envs.catalog import STATE_FLAGS
-from vsgm_bench.sgg_frames import FrameSet
 
 MEMORY_CACHE_FRAMES = 4000
 """Largest frame set kept in memory during training (about 3 GB with features)."""

@@ -1,16 +1,17 @@
 """Skill-level expert demonstrations: what ``skill-expert`` chose, and what the env said, per episode.
 
-The data a skill-level behaviour-cloning baseline learns from (issue 17, item 5; ``agents/skill_bc.py``).
-``record_skill_demos`` runs ``skill-expert`` on listed episodes of a split with
-``tasks/skills/evaluation.py``'s episode loop (EB-ALFRED's ``evaluator/eb_alfred_evaluator.py``),
-keeping its trace, and writes one JSON file per episode, ``skilldemo_{index}.json`` (``index``: the
-episode's index in the split's list, ``tasks.episodes.select_episodes``' index space)::
+The data a skill-level behaviour-cloning baseline learns from (issue 17, item 5; ``agents/skills/bc.py``).
+This module is their format and reader; the recorder (``vsgm_bench.data.skill_demos``) runs
+``skill-expert`` on listed episodes of a split with the skill level's episode loop
+(``vsgm_bench.evaluation.skill``, EB-ALFRED's ``evaluator/eb_alfred_evaluator.py``), keeping its
+trace, and writes one JSON file per episode, ``skilldemo_{index}.json`` (``index``: the episode's
+index in the split's list, ``tasks.episodes.select_episodes``' index space)::
 
     {"format": "vsgm-bench-skill-demos", "version": 1, "split", "episode_index", "episode_name",
      "task_type", "goal", "skills": [the episode's skill texts],
      "steps": [{"skill", "feedback", "success"} per skill run], "success"}
 
-Each file is written atomically (``vsgm_bench.files``) once its episode has ended, so a file of its
+Each file is written atomically (``vsgm_bench.core.files``) once its episode has ended, so a file of its
 final name is always complete; a rerun skips the episodes whose file exists, so a run killed at any
 point (``kill -9`` included) loses at most the episode in flight, and resuming ends with the same
 files as an uninterrupted run: the expert is deterministic and every episode is reset with seed 0.
@@ -25,14 +26,11 @@ skill level is evaluated at (``EB_RESOLUTION``).
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from vsgm_bench.files import exclusive_lock, temp_pattern, write_json
-from vsgm_bench.tasks.episodes import MIXED_ENV_ID, load_episodes
-from vsgm_bench.tasks.skills.env import EB_RESOLUTION, make_skill_env
+from vsgm_bench.tasks.skills.env import EB_RESOLUTION
 
 FORMAT_NAME = "vsgm-bench-skill-demos"
 FORMAT_VERSION = 1
@@ -129,71 +127,3 @@ def load_skill_demos(demo_dir: str | Path) -> list[SkillDemo]:
     if not demos:
         raise SkillDemoFolderError(f"{demo_dir} holds no skill demos ({DEMO_FILES}); record them first")
     return sorted(demos, key=lambda demo: (demo.split, demo.episode_index))
-
-
-def record_skill_demos(
-    split: str = "train",
-    out_dir: str | Path = "skilldemos",
-    indices: Sequence[int] | None = None,
-    resolution: int = DEMO_RESOLUTION,
-    progress: Callable[[SkillDemo], None] | None = None,
-) -> list[SkillDemo]:
-    """Records ``skill-expert`` on the listed episodes ``indices`` of ``split`` (all when None) into
-    ``out_dir`` (created), one file per episode, in one skill env; episodes whose
-    file exists are skipped (read back, not rerun). Returns the demos of ``indices`` in order;
-    ``progress`` is called after each newly recorded one.
-
-    Raises:
-        SkillDemoFolderError: another recorder holds the folder, or an existing file of the split
-            is not a whole record of it.
-    """
-    episodes = load_episodes(split)
-    selected = list(range(len(episodes))) if indices is None else [int(i) for i in indices]
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    demos: list[SkillDemo] = []
-    env = None
-    with exclusive_lock(out, SkillDemoFolderError(f"another skill demo recorder is writing to {out}")):
-        for path in out.glob(temp_pattern(DEMO_FILES)):
-            path.unlink(missing_ok=True)  # left by a recorder killed mid-write
-        try:
-            for index in selected:
-                path = out / demo_file(index)
-                if path.exists():
-                    demo = read_skill_demo(path)
-                    if demo.split != split or demo.episode_name != episodes[index].id:
-                        raise SkillDemoFolderError(
-                            f"{path} holds {demo.split} episode {demo.episode_name}, not {split} episode "
-                            f"{index} ({episodes[index].id}); record each split into its own folder"
-                        )
-                    demos.append(demo)
-                    continue
-                if env is None:
-                    env = make_skill_env(MIXED_ENV_ID, resolution=resolution, split=split)
-                demo = _record(env, split, index)
-                write_json(path, demo.to_dict())
-                demos.append(demo)
-                if progress is not None:
-                    progress(demo)
-        finally:
-            if env is not None:
-                env.close()
-    return demos
-
-
-def _record(env, split: str, index: int) -> SkillDemo:
-    """The expert's run of episode ``index`` (``evaluation.evaluate_skill_episode``'s trace)."""
-    from vsgm_bench.agents.base import make_agent
-    from vsgm_bench.tasks.skills.evaluation import evaluate_skill_episode
-
-    result = evaluate_skill_episode(env, make_agent(EXPERT), index, DEMO_SEED)
-    return SkillDemo(
-        split,
-        index,
-        result.episode_name,
-        result.task_type,
-        result.instruction,
-        tuple(skill.text for skill in env.skills),
-        tuple(SkillDemoStep(s.skill, s.feedback, s.success) for s in result.trace if s.skill is not None),
-        result.success,
-    )

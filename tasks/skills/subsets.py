@@ -27,11 +27,11 @@ from typing import Any
 
 import numpy as np
 
+from vsgm_bench.core.files import write_text
 from vsgm_bench.envs.catalog import assets_dir, load_catalog
 from vsgm_bench.envs.floor_plans import room_type_of
 from vsgm_bench.envs.geometry import class_geometry
 from vsgm_bench.envs.world import HouseholdWorld
-from vsgm_bench.files import write_text
 from vsgm_bench.tasks.episodes import EPISODES_DIR, MIXED_ENV_ID, Episode, load_episodes
 from vsgm_bench.tasks.language import UNSEEN_SPLITS, Describer, Noun, Phrasing, _plural, goal_text
 

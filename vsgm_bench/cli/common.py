@@ -14,7 +14,7 @@ import typer
 
 if TYPE_CHECKING:
     from vsgm_bench.agents.base import ActionLevel, Track
-    from vsgm_bench.metrics import Accounting
+    from vsgm_bench.evaluation.metrics import Accounting
 
 Tasks = Annotated[list[str], typer.Option("--tasks", help="Task types (ALFRED names or env ids), or all.")]
 """``--tasks``: read with ``task_names``."""
@@ -96,7 +96,7 @@ def check_agent(agent: str, checkpoint: Path | None, track: str | None = None, p
     that a bad one is a one-line error."""
     from vsgm_bench.agents import AGENTS
     from vsgm_bench.agents.base import LEARNED_AGENTS, ActionLevel, AgentRequirements, Track, check_track
-    from vsgm_bench.agents.skill_bc import AGENT_NAME as SKILL_BC
+    from vsgm_bench.agents.skills.bc import AGENT_NAME as SKILL_BC
 
     if agent not in AGENTS:
         fail(f"unknown agent {agent!r}; registered agents: {', '.join(sorted(AGENTS))}")
@@ -120,7 +120,7 @@ def check_agent(agent: str, checkpoint: Path | None, track: str | None = None, p
         if track is not None and perception != SGGPerception.name and SGGPerception.channels <= Track(track).channels:
             hint = f"run it with --perception {SGGPerception.name} (the learned SGG on RGB-D)"
     elif agent == SKILL_BC:
-        from vsgm_bench.agents.skill_bc import load_skill_bc
+        from vsgm_bench.agents.skills.bc import load_skill_bc
 
         try:
             load_skill_bc(checkpoint)
@@ -166,7 +166,7 @@ def writable_dir(path: Path) -> Path:
 
 def parse_accounting(name: str) -> Accounting:
     """The ``metrics.Accounting`` named ``name`` (``--accounting``)."""
-    from vsgm_bench.metrics import Accounting
+    from vsgm_bench.evaluation.metrics import Accounting
 
     try:
         return Accounting(name.lower())
@@ -186,7 +186,7 @@ def parse_level(
     """The ``--level`` named ``name``, checked against the agent's own level and the options that
     belong to one level only."""
     from vsgm_bench.agents.base import ActionLevel, agent_level
-    from vsgm_bench.metrics import Accounting
+    from vsgm_bench.evaluation.metrics import Accounting
 
     try:
         level = ActionLevel(name.lower())

@@ -27,7 +27,7 @@ def episodes_generate(
     list when --per-type is raised or --alfred-sizes given (new episodes are appended)."""
     from tqdm import tqdm
 
-    from vsgm_bench.runtime import configure_threads
+    from vsgm_bench.core.runtime import configure_threads
     from vsgm_bench.tasks import episodes as lists
 
     check_split(split)
@@ -53,7 +53,7 @@ def episodes_strips(
     tile: int = typer.Option(200, min=64, max=600),
 ) -> None:
     """Renders one expert demonstration per task type as a PNG strip (a frame per subgoal)."""
-    from vsgm_bench.runtime import configure_threads
+    from vsgm_bench.core.runtime import configure_threads
     from vsgm_bench.strips import write_strips
 
     check_split(split)
@@ -79,7 +79,7 @@ def episodes_verify(
     run resumes from its record, replaying only what it had not verified (or the list changed since)."""
     from tqdm import tqdm
 
-    from vsgm_bench.runtime import configure_threads
+    from vsgm_bench.core.runtime import configure_threads
     from vsgm_bench.tasks.verification import verify_split
 
     for name in split:
@@ -120,7 +120,7 @@ def _over_lists(splits: list[str], verb: str, work):
     from tqdm import tqdm
 
     import vsgm_bench  # noqa: F401
-    from vsgm_bench.runtime import configure_threads
+    from vsgm_bench.core.runtime import configure_threads
     from vsgm_bench.tasks.episodes import load_episodes
 
     for name in splits:

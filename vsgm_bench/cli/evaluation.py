@@ -25,7 +25,7 @@ from vsgm_bench.cli.common import (
 )
 
 if TYPE_CHECKING:
-    from vsgm_bench.runner import RunSettings
+    from vsgm_bench.evaluation.runner import RunSettings
 
 app = typer.Typer()
 
@@ -93,7 +93,8 @@ def run(
     """Evaluates an agent on a split's fixed episodes; writes results.json and episodes.csv. Resumes
     the interrupted run of the same command in --out, skipping the episodes already done."""
     from vsgm_bench.agents.base import ActionLevel, Track
-    from vsgm_bench.runner import (
+    from vsgm_bench.core.runtime import configure_threads
+    from vsgm_bench.evaluation.runner import (
         RayAddressError,
         RunFolderError,
         RunSettings,
@@ -101,7 +102,6 @@ def run(
         check_ray_address,
         run_folder_lock,
     )
-    from vsgm_bench.runtime import configure_threads
 
     check_split(split)
     chosen_track, perception = track_and_perception(agent, checkpoint, track, perception)
@@ -150,10 +150,10 @@ def _evaluate_in(out: Path, settings: RunSettings, overwrite: bool, workers: int
     from tqdm import tqdm
 
     from vsgm_bench.agents.base import ActionLevel
-    from vsgm_bench.metrics import aggregate
+    from vsgm_bench.evaluation.metrics import aggregate
+    from vsgm_bench.evaluation.runner import EPISODES_NAME, RESULTS_NAME, run_in_folder, start_run, write_results
+    from vsgm_bench.evaluation.skill import aggregate_skill_results
     from vsgm_bench.results import table
-    from vsgm_bench.runner import EPISODES_NAME, RESULTS_NAME, run_in_folder, start_run, write_results
-    from vsgm_bench.tasks.skills.evaluation import aggregate_skill_results
 
     jobs, finished = start_run(out, settings, overwrite)
     if finished:
@@ -194,7 +194,8 @@ def report(
     """Merges several runs into one markdown table and a PNG bar plot."""
     import json
 
-    from vsgm_bench.files import write_text
+    from vsgm_bench.core.files import write_text
+    from vsgm_bench.evaluation.runner import RESULTS_NAME
     from vsgm_bench.results import (
         is_skill_report,
         merge_reports,
@@ -203,7 +204,6 @@ def report(
         plot_skill_reports,
         run_label,
     )
-    from vsgm_bench.runner import RESULTS_NAME
 
     reports, labels = [], []
     for path in results:
@@ -239,7 +239,7 @@ def results(
     ),
 ) -> None:
     """The paper's tables from every configuration and seed: mean and 95% CI, beside the paper."""
-    from vsgm_bench.files import write_json, write_text
+    from vsgm_bench.core.files import write_json, write_text
     from vsgm_bench.results import plot_results, results_markdown, summarise
 
     if not runs.is_dir():

@@ -26,8 +26,8 @@ def sgg_data(
     resumable (also after kill -9); writes DIR/coco.json when complete."""
     from tqdm import tqdm
 
-    from vsgm_bench.runtime import configure_threads
-    from vsgm_bench.sgg_data import check_settings, render_frames
+    from vsgm_bench.core.runtime import configure_threads
+    from vsgm_bench.data.sgg import check_settings, render_frames
 
     try:
         check_settings(split, frames, seed)
@@ -76,7 +76,7 @@ def sgg_train(
     import torch
 
     from vsgm_bench.agents.sgg import SGGConfig, train_sgg
-    from vsgm_bench.runtime import configure_threads
+    from vsgm_bench.core.runtime import configure_threads
 
     configure_threads()
     torch.set_num_threads(threads)
@@ -122,7 +122,7 @@ def sgg_eval(
     """COCO mask AP / AP50 / AP_s,m,l and AP over objects >= 100 px (pycocotools), per-class IoU and
     state-flag accuracy of an SGG on a frame set, and a picture of predictions beside ground truth."""
     from vsgm_bench.agents.sgg import evaluate_sgg, load_sgg
-    from vsgm_bench.runtime import configure_threads
+    from vsgm_bench.core.runtime import configure_threads
 
     configure_threads()
     writable_dir(out)

@@ -28,9 +28,10 @@ def skills_record(
     from tqdm import tqdm
 
     import vsgm_bench.agents  # noqa: F401
-    from vsgm_bench.runtime import configure_threads
+    from vsgm_bench.core.runtime import configure_threads
+    from vsgm_bench.data.skill_demos import record_skill_demos
     from vsgm_bench.tasks.episodes import load_episodes
-    from vsgm_bench.tasks.skills.demos import DEMO_FILES, DEMO_RESOLUTION, SkillDemoFolderError, record_skill_demos
+    from vsgm_bench.tasks.skills.demos import DEMO_FILES, DEMO_RESOLUTION, SkillDemoFolderError
 
     check_split(split)
     writable_dir(out)
@@ -57,8 +58,8 @@ def skills_train(
     """Trains the skill-bc baseline by behaviour cloning on skill demos (resumes from OUT/last.pt);
     OUT/skill_bc.pt is the checkpoint to ship or pass as --checkpoint."""
     import vsgm_bench.agents  # noqa: F401
-    from vsgm_bench.agents.skill_bc import train_skill_bc
-    from vsgm_bench.runtime import configure_threads
+    from vsgm_bench.agents.skills.bc import train_skill_bc
+    from vsgm_bench.core.runtime import configure_threads
 
     if not demos.is_dir():
         fail(f"{demos} is not a folder of skill demos (make one with `vsgm-bench skills record`)")
@@ -80,7 +81,7 @@ def skills_subsets(
     complex_instruction, spatial, visual_appearance, long_horizon) from its episode list;
     deterministic: the same list gives a byte-identical file."""
     import vsgm_bench  # noqa: F401
-    from vsgm_bench.runtime import configure_threads
+    from vsgm_bench.core.runtime import configure_threads
     from vsgm_bench.tasks.skills.subsets import SUBSET_SPLITS, generate_subsets, read_subsets
 
     for name in split:

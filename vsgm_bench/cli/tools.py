@@ -89,9 +89,9 @@ def bench(
         report_table,
         run_benchmark,
     )
+    from vsgm_bench.core.files import write_json
+    from vsgm_bench.core.runtime import configure_threads
     from vsgm_bench.envs.floor_plans import room_type_of
-    from vsgm_bench.files import write_json
-    from vsgm_bench.runtime import configure_threads
 
     for number in floor_plans:
         try:
@@ -146,8 +146,8 @@ def tour(
     from tqdm import tqdm
 
     import vsgm_bench  # noqa: F401
+    from vsgm_bench.core.runtime import configure_threads
     from vsgm_bench.envs.floor_plans import load_floor_plan
-    from vsgm_bench.runtime import configure_threads
     from vsgm_bench.tour import render_rooms, tour_frames, write_tour
 
     try:

@@ -39,8 +39,8 @@ def generate(
 ) -> None:
     """Records the expert demonstrations of a split's listed episodes (ManiSkill trajectory layout);
     resumes an interrupted run, skipping the trajectories already written."""
-    from vsgm_bench.datasets import COMPRESSIONS, DemoFolderError, generate_demos
-    from vsgm_bench.runtime import configure_threads
+    from vsgm_bench.core.runtime import configure_threads
+    from vsgm_bench.data.demos import COMPRESSIONS, DemoFolderError, generate_demos
 
     check_split(split)
     if compression not in COMPRESSIONS:
@@ -71,7 +71,7 @@ def export_demos(
 ) -> None:
     """Exports expert demos to a format other tools load: a LeRobot dataset, one episode per
     trajectory (needs the optional lerobot extra: docs/TASKS.md)."""
-    from vsgm_bench.lerobot_export import FORMATS, LeRobotExportError, export_lerobot
+    from vsgm_bench.data.lerobot import FORMATS, LeRobotExportError, export_lerobot
 
     if fmt not in FORMATS:
         fail(f"unknown format {fmt!r}; choose from {', '.join(FORMATS)}")

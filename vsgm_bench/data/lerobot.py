@@ -50,9 +50,9 @@ from typing import Any
 
 import numpy as np
 
+from vsgm_bench.core.files import temp_path, write_json
 from vsgm_bench.envs.actions import Action
 from vsgm_bench.envs.camera import DEPTH_SCALE
-from vsgm_bench.files import temp_path, write_json
 from vsgm_bench.tasks.demos import INDEX_NAME, DemoDataset, depth_to_stored
 
 FORMATS = ("lerobot",)

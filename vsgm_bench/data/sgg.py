@@ -45,12 +45,7 @@ import numpy as np
 from pycocotools import mask as mask_util
 
 from vsgm_bench.agents.perception.classes import attribute_vectors, class_vocabulary
-from vsgm_bench.envs.actions import HEADINGS, HORIZON_STEP, Action, NavState
-from vsgm_bench.envs.catalog import STATE_FLAGS
-from vsgm_bench.envs.floor_plans import SPLITS
-from vsgm_bench.envs.robot import HORIZON_LIMITS
-from vsgm_bench.files import append_json_line, cut_to, exclusive_lock, fsync_path, temp_pattern, write_bytes, write_json
-from vsgm_bench.sgg_frames import (
+from vsgm_bench.agents.sgg.frames import (
     COCO_NAME,
     DEPTH_DIR,
     FRAME_SET_VERSION,
@@ -61,6 +56,19 @@ from vsgm_bench.sgg_frames import (
     encode_masks,
     finished_frames,
 )
+from vsgm_bench.core.files import (
+    append_json_line,
+    cut_to,
+    exclusive_lock,
+    fsync_path,
+    temp_pattern,
+    write_bytes,
+    write_json,
+)
+from vsgm_bench.envs.actions import HEADINGS, HORIZON_STEP, Action, NavState
+from vsgm_bench.envs.catalog import STATE_FLAGS
+from vsgm_bench.envs.floor_plans import SPLITS
+from vsgm_bench.envs.robot import HORIZON_LIMITS
 from vsgm_bench.tasks.demos import depth_to_stored
 from vsgm_bench.tasks.episodes import Episode, load_episodes, reset_to
 from vsgm_bench.tasks.expert import expert_mask

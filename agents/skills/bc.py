@@ -62,7 +62,7 @@ from vsgm_bench.agents.trainer import (
     resume_point,
 )
 from vsgm_bench.agents.vocabulary import Vocabulary, tokenize
-from vsgm_bench.files import write_bytes, write_json
+from vsgm_bench.core.files import write_bytes, write_json
 from vsgm_bench.tasks.skills.executor import SUCCESS_FEEDBACK
 from vsgm_bench.tasks.skills.names import INSTANCE_SEPARATOR, Skill, Verb
 

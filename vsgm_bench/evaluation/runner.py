@@ -6,9 +6,9 @@ list, the index space of the demo files too, with one of its annotations (``repe
 episode is evaluated once per annotation, as ALFRED's are). At the low level each is evaluated in
 ``VSGM-Mixed-v0`` with ``evaluation.evaluate_episode`` (and, with ``subgoals``, every subgoal with
 ``evaluate_subgoal``); at the skill level (``ActionLevel.SKILL``) in the skill env over it with
-``tasks.skills.evaluation.evaluate_skill_episode``, on the listed episodes or a capability
+``vsgm_bench.evaluation.skill.evaluate_skill_episode``, on the listed episodes or a capability
 subset's entries (``tasks.skills.subsets``), its results EB-ALFRED's. ``workers > 1`` runs jobs in spawned
-processes (``vsgm_bench.workers``); results are ordered like the serial run's and equal to it;
+processes (``vsgm_bench.core.workers``); results are ordered like the serial run's and equal to it;
 ``ray_address`` runs them as Ray tasks, one per episode, on a cluster or a one-machine Ray
 listening on 127.0.0.1. At the low level the env is made with the run's track's ``obs_mode``
 (``agents.base.Track``: what the track forbids is absent), and an agent that needs more than the
@@ -18,9 +18,9 @@ ALFRED's exact one, whose dropped episodes leave the aggregates. Outputs: ``resu
 (config, versions, per-episode rows, aggregates), ``episodes.csv`` and the paper-style table,
 written atomically.
 
-A run's folder is resumable as ``vsgm-bench generate``'s (``vsgm_bench.datasets``): ``run.json``
+A run's folder is resumable as ``vsgm-bench generate``'s (``vsgm_bench.data.demos``): ``run.json``
 holds the settings that define the jobs and their results (``RunSettings``), and each finished
-job is recorded at once, atomically (``vsgm_bench.files``), as ``jobs/{episode index}-{repeat_idx}.json``; the
+job is recorded at once, atomically (``vsgm_bench.core.files``), as ``jobs/{episode index}-{repeat_idx}.json``; the
 records are the run's state. ``start_run`` refuses a folder that holds a run of other settings
 (unless told to overwrite it), removes the previous results files (so that none is left looking
 current) and the temp files of writers killed mid-write, and returns the jobs already done;
@@ -51,10 +51,16 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 from vsgm_bench.agents.base import ActionLevel, Track
-from vsgm_bench.files import exclusive_lock, temp_pattern, write_json, write_text
-from vsgm_bench.metrics import Accounting, EpisodeResult, SubgoalResult, aggregate_by_type, aggregate_subgoals
-from vsgm_bench.tasks.skills.evaluation import SkillEpisodeResult, aggregate_skill_results
-from vsgm_bench.workers import init_process, map_in_processes
+from vsgm_bench.core.files import exclusive_lock, temp_pattern, write_json, write_text
+from vsgm_bench.core.workers import init_process, map_in_processes
+from vsgm_bench.evaluation.metrics import (
+    Accounting,
+    EpisodeResult,
+    SubgoalResult,
+    aggregate_by_type,
+    aggregate_subgoals,
+)
+from vsgm_bench.evaluation.skill import SkillEpisodeResult, aggregate_skill_results
 
 RESULTS_NAME = "results.json"
 EPISODES_NAME = "episodes.csv"
@@ -300,7 +306,7 @@ class _JobRunner:
                     MIXED_ENV_ID, split=job.spec.split, obs_mode=job.spec.track.obs_mode
                 ).unwrapped
             else:
-                from vsgm_bench.tasks.skills.evaluation import make_level_env
+                from vsgm_bench.evaluation.skill import make_level_env
 
                 self.envs[key] = make_level_env(job.spec.level, job.spec.split, job.spec.resolution)
         return self.envs[key]
@@ -308,7 +314,7 @@ class _JobRunner:
     def __call__(self, job: Job) -> JobResult:
         from vsgm_bench.agents import make_agent
         from vsgm_bench.agents.base import check_track
-        from vsgm_bench.evaluation import evaluate_episode, evaluate_subgoal
+        from vsgm_bench.evaluation.low import evaluate_episode, evaluate_subgoal
 
         kwargs = dict(job.spec.agent_options) | ({"checkpoint": job.spec.checkpoint} if job.spec.checkpoint else {})
         agent = make_agent(job.spec.agent, **kwargs)
@@ -347,7 +353,7 @@ class _JobRunner:
 
     @staticmethod
     def _skill_episode(env, agent, job: Job) -> SkillEpisodeResult:
-        from vsgm_bench.tasks.skills.evaluation import evaluate_skill_episode
+        from vsgm_bench.evaluation.skill import evaluate_skill_episode
 
         options = {"instruction": job.instruction, "level": job.spec.level, "repeat_idx": job.repeat_idx}
         if job.spec.replay is None:

@@ -30,7 +30,7 @@ def _exit_when_orphaned(parent: int) -> None:
 
 def init_process() -> None:
     """What every process that renders needs first (a pool worker, a Ray task's process)."""
-    from vsgm_bench.runtime import configure_threads
+    from vsgm_bench.core.runtime import configure_threads
 
     configure_threads()
 

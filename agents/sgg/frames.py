@@ -21,9 +21,9 @@ from PIL import Image
 from pycocotools import mask as mask_utils
 
 from vsgm_bench.agents.perception.classes import check_vocabulary
+from vsgm_bench.core.files import json_lines
 from vsgm_bench.envs.camera import depth_to_metres
 from vsgm_bench.envs.catalog import STATE_FLAGS
-from vsgm_bench.files import json_lines
 
 FRAME_SET_VERSION = 1
 """``meta.json``'s ``version``: the format ``vsgm-bench sgg data`` writes and this reader reads."""

@@ -8,7 +8,7 @@ the split's list.
 Why one file per trajectory: ManiSkill's single growing HDF5 is broken by a ``kill -9`` during a
 write. Here a trajectory is written, frame by frame (an episode of ``MAX_STEPS`` steps would not fit
 in memory), to a hidden temp file, fsynced and then ``os.replace``d to ``traj_{id}.h5``
-(``vsgm_bench.files``): a file of that name is always complete. Each file also carries its JSON
+(``vsgm_bench.core.files``): a file of that name is always complete. Each file also carries its JSON
 entry (``attrs["episode"]``), so the index is a function of the files: a run starts by deleting
 stale temp files and re-reading the complete ones, and rewrites ``trajectories.json`` atomically
 after every trajectory. Killing a run at any moment therefore loses at most the trajectories in
@@ -16,7 +16,7 @@ flight, and a rerun skips what is done and ends with the same files as an uninte
 recording is deterministic (the same episode gives the same arrays in any process, after any
 other episode) and HDF5 timestamps are off, so the files are byte-identical. A folder lock
 (``files.exclusive_lock``, released by the kernel when its holder dies) keeps two runs from writing
-one folder, and spawned workers (``vsgm_bench.workers``) exit when their parent dies instead of
+one folder, and spawned workers (``vsgm_bench.core.workers``) exit when their parent dies instead of
 finishing orphaned work.
 """
 
@@ -33,11 +33,12 @@ from typing import Any
 import h5py
 import numpy as np
 
+from vsgm_bench.core.files import atomic_path, exclusive_lock, temp_pattern, write_json
+from vsgm_bench.core.workers import map_in_processes
 from vsgm_bench.envs.actions import ACTIONS
 from vsgm_bench.envs.camera import DEPTH_SCALE
 from vsgm_bench.envs.household import MAX_STEPS
 from vsgm_bench.envs.scene_builder import instance_class_names
-from vsgm_bench.files import atomic_path, exclusive_lock, temp_pattern, write_json
 from vsgm_bench.tasks.definitions import TASK_TYPES
 from vsgm_bench.tasks.demos import (
     FORMAT_NAME,
@@ -50,7 +51,6 @@ from vsgm_bench.tasks.demos import (
     trajectory_name,
 )
 from vsgm_bench.tasks.episodes import MIXED_ENV_ID, select_episodes
-from vsgm_bench.workers import map_in_processes
 
 CONTROL_MODE = "alfred_action_mask"
 """How ``actions`` are applied: ALFRED's action id plus an interaction mask, not a joint controller."""

@@ -14,8 +14,8 @@ from dataclasses import asdict, dataclass, fields
 from typing import TYPE_CHECKING, Any
 
 from vsgm_bench.agents.base import ActionLevel, Agent, AgentTask, make_agent
-from vsgm_bench.evaluation import agent_task
-from vsgm_bench.metrics import groups_and_all
+from vsgm_bench.evaluation.low import agent_task
+from vsgm_bench.evaluation.metrics import groups_and_all
 from vsgm_bench.tasks.episodes import MIXED_ENV_ID, load_episodes
 from vsgm_bench.tasks.skills.env import EB_RESOLUTION, SkillEnv, make_skill_env
 

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 from vsgm_bench.agents.base import ActionLevel, Agent, AgentTask
 from vsgm_bench.envs.actions import Action
-from vsgm_bench.metrics import Accounting, EpisodeResult, SubgoalResult
+from vsgm_bench.evaluation.metrics import Accounting, EpisodeResult, SubgoalResult
 
 if TYPE_CHECKING:
     from vsgm_bench.replay import EpisodeRecorder
