@@ -132,7 +132,8 @@ EXACT_STATE_SOURCES = frozenset({"oracle"})
 """Perception sources whose state flags are the simulator's (the others' are predictions)."""
 
 EXACT_MASK_SOURCES = frozenset({"oracle"})
-"""Perception sources whose masks are the simulator's: an instance's nearest point is its distance.
+"""Perception sources whose masks and ids are the simulator's: an instance's nearest point is its
+distance, and its id names the object across frames (the memory matches on it).
 A learned mask bleeds onto what lies around the object, so its distance is a percentile of its
 points' (``MASK_DISTANCE_PERCENTILE``)."""
 
@@ -240,8 +241,12 @@ class Remembered:
     points: np.ndarray
     """(n, 3) world points (at most ``MEMORY_POINTS``)."""
     last_seen: int
+    instance_id: int
+    """The source's id of the instance when last seen (an object's own id for the oracle)."""
     excluded: bool = False
     """Left out of target choice: failed interactions, an unreachable pose, or already placed."""
+    inspected: bool = False
+    """An openable receptacle the search has opened (or tried to) to look inside."""
 
     @property
     def centre(self) -> np.ndarray:
@@ -255,14 +260,24 @@ class Remembered:
 MEMORY_POINTS = 800
 """Points kept per remembered object (a regular subsample)."""
 
-MATCH_MARGIN = 0.05
-"""Metres by which two horizontal footprints of one class may miss each other and still be one object."""
+MATCH_OVERLAP = 0.3
+"""Share of the smaller horizontal footprint two views of one class must share to be one object."""
+
+MATCH_SLACK = 0.02
+"""Metres added to every footprint side before comparing (thin objects, one-pixel-wide views)."""
+
+MOVED_DISTANCE = 0.5
+"""Metres a re-identified object's points may move before they replace its remembered ones."""
 
 
 class ObjectMemory:
-    """The perceived instances of the episode, by class, merged by overlapping footprints."""
+    """The perceived instances of the episode, by class: a perceived object is a remembered one of
+    its class with the same source id when the source's ids name objects (the oracle's segmentation
+    ids, ``by_id``), else the one whose horizontal footprint it overlaps most, by at least
+    ``MATCH_OVERLAP`` of the smaller one (adjacent cabinets stay apart)."""
 
-    def __init__(self):
+    def __init__(self, by_id: bool):
+        self.by_id = by_id
         self.objects: list[Remembered] = []
 
     def update(self, objects: list[PerceivedObject], step: int, camera: np.ndarray, holding: bool) -> None:
@@ -273,23 +288,29 @@ class ObjectMemory:
             if len(points) < 3:
                 continue
             points = points[:: max(1, len(points) // MEMORY_POINTS)]
-            low, high = points.min(axis=0), points.max(axis=0)
-            match = next(
-                (
-                    o
-                    for o in self.objects
-                    if o.class_index == seen.class_index
-                    and np.all(low[:2] <= o.bounds[1, :2] + MATCH_MARGIN)
-                    and np.all(high[:2] >= o.bounds[0, :2] - MATCH_MARGIN)
-                ),
-                None,
-            )
+            match = self._match(seen, points)
             if match is None:
-                self.objects.append(Remembered(seen.class_index, points, step))
+                self.objects.append(Remembered(seen.class_index, points, step, seen.instance_id))
                 continue
-            merged = np.concatenate([match.points, points])
+            moved = np.linalg.norm(points.mean(axis=0) - match.centre) > MOVED_DISTANCE and self.by_id
+            merged = points if moved else np.concatenate([match.points, points])
             match.points = merged[:: max(1, len(merged) // MEMORY_POINTS)]
             match.last_seen = step
+
+    def _match(self, seen: PerceivedObject, points: np.ndarray) -> Remembered | None:
+        same = [o for o in self.objects if o.class_index == seen.class_index]
+        if self.by_id:
+            return next((o for o in same if o.instance_id == seen.instance_id), None)
+        low, high = points[:, :2].min(axis=0), points[:, :2].max(axis=0)
+        best, best_overlap = None, MATCH_OVERLAP
+        for obj in same:
+            bounds = obj.bounds[:, :2]
+            sides = np.clip(np.minimum(high, bounds[1]) - np.maximum(low, bounds[0]) + MATCH_SLACK, 0.0, None)
+            smaller = min(np.prod(high - low + MATCH_SLACK), np.prod(bounds[1] - bounds[0] + MATCH_SLACK))
+            overlap = float(np.prod(sides) / smaller)
+            if overlap >= best_overlap:
+                best, best_overlap = obj, overlap
+        return best
 
     def of_class(self, class_index: int) -> list[Remembered]:
         return [o for o in self.objects if o.class_index == class_index and not o.excluded]
@@ -312,6 +333,8 @@ class _Pending:
     target: PerceivedObject | None = None
     aim: np.ndarray | None = None
     """World point under the mask's centroid (where a put lands)."""
+    inspection: bool = False
+    """An OpenObject of the search (looking inside a receptacle), not of the program."""
 
 
 @dataclass
@@ -391,7 +414,7 @@ class ModularAgent:
     def reset(self, task: AgentTask) -> None:
         self.params = self.program_model.predict(task.goal, task.instructions)
         self.program = program_of(self.params)
-        self.memory = ObjectMemory()
+        self.memory = ObjectMemory(by_id=self.perception_name in EXACT_MASK_SOURCES)
         self.progress = _Progress()
         self.steps = 0
         self.pending: _Pending | None = None
@@ -424,7 +447,7 @@ class ModularAgent:
             if target is not None:
                 row, col = (int(v) for v in target.pixel_centroid)
                 aim = graph.points[row, col].astype(np.float64) if graph.valid[row, col] else target.centroid
-            self.pending = _Pending(action, pose, held, np.asarray(obs["rgb"]), target, aim)
+            self.pending = _Pending(action, pose, held, np.asarray(obs["rgb"]), target, aim, self._inspecting)
         self._record(graph, action, mask, recovery)
         return {"action": int(action), "mask": mask}
 
@@ -457,6 +480,8 @@ class ModularAgent:
             self.path = []
             return
         if not last.action.interactive:
+            return
+        if last.inspection:
             return
         if self._succeeded(last, obs, graph, held):
             self._interaction_done(last, pose)
@@ -546,6 +571,7 @@ class ModularAgent:
 
     # ------------------------------------------------------------------ decisions
     _at_goal = False
+    _inspecting = False
     _acted_on: PerceivedObject | None = None
     _pose_now: Pose = Pose(0, 0, 0)
 
@@ -554,6 +580,7 @@ class ModularAgent:
         cell = self.map.pose_cell(pose[0], pose[1])
         self._pose_now = Pose(cell[0], cell[1], int(round(pose[2] / 90.0)) % len(HEADINGS))
         self._acted_on = None
+        self._inspecting = False
         recovery = (
             RECOVERY_LADDER[min(progress.recovery, len(RECOVERY_LADDER)) - 1].value if progress.recovery else None
         )
@@ -585,7 +612,7 @@ class ModularAgent:
             if visible is not None:
                 self._acted_on = visible
                 return action, visible.mask, recovery
-        nav = self._navigate(cls, pose, another=another)
+        nav = self._navigate(graph, cls, pose, another=another)
         if nav is None and progress.must_move:
             progress.must_move = False
             return self._decide(graph, pose, held)
@@ -594,8 +621,8 @@ class ModularAgent:
                 self._at_goal = True
                 self._advance_if_done()
                 return self._decide(graph, pose, held)
-            nav = self._look_for(graph, cls, pose)
-        return nav, None, recovery
+            return self._look_for(graph, cls, pose), None, recovery
+        return nav[0], nav[1], recovery
 
     def _another(self, step: ProgramStep) -> bool:
         """Whether the step's object must be another instance than those placed: its own flag, or,
@@ -661,39 +688,46 @@ class ModularAgent:
         here = self.map.pose_point(self._pose_now.cell)
         return min(candidates, key=lambda o: float(np.linalg.norm(o.centre[:2] - here)))
 
-    def _navigate(self, cls: str, pose, another: bool) -> Action | None:
+    def _navigate(self, graph: SceneGraph, cls: str, pose, another: bool) -> tuple[Action, np.ndarray | None] | None:
         """The next move toward a pose within reach of the target class (None: already at one,
         facing it, the camera framing it); explores when the class is not mapped."""
-        progress = self.progress
         free = self.map.pose_free()
         if self.target is None or self.target.excluded or self.target.class_index != self.index[cls]:
             self.target = self._choose_target(cls, another)
         while self.target is not None:
-            goals = interaction_poses(self.map, self.target.points, free) - progress.avoid_poses
-            if self._pose_now in goals:
-                centre = self.target.centre
-                forward = float(np.linalg.norm(centre[:2] - np.asarray(pose[:2])))
-                wanted = framing_horizon(forward, float(centre[2]))
-                if abs(wanted - pose[3]) >= HORIZON_STEP / 2:
-                    return Action.LookDown if wanted > pose[3] else Action.LookUp
-                return None
-            path = plan_path(free, self._pose_now, goals)
-            if path:
-                return path[0]
+            move = self._approach(self.target, free, pose)
+            if move is not False:
+                return None if move is None else (move, None)
             self.target.excluded = True
             self.target = self._choose_target(cls, another)
-            if self.target is None:
-                progress.cause = FailureCause.NAVIGATION_FAILED
-        return self._explore(free, cls)
+        return self._explore(graph, free, cls, pose)
 
-    def _explore(self, free: np.ndarray, cls: str) -> Action:
+    def _approach(self, obj: Remembered, free: np.ndarray, pose) -> Action | None | bool:
+        """The next move toward a pose within reach of ``obj`` that frames it; None when at one;
+        False when none can be reached."""
+        goals = interaction_poses(self.map, obj.points, free) - self.progress.avoid_poses
+        if self._pose_now in goals:
+            centre = obj.centre
+            forward = float(np.linalg.norm(centre[:2] - np.asarray(pose[:2])))
+            wanted = framing_horizon(forward, float(centre[2]))
+            if abs(wanted - pose[3]) >= HORIZON_STEP / 2:
+                return Action.LookDown if wanted > pose[3] else Action.LookUp
+            return None
+        path = plan_path(free, self._pose_now, goals)
+        return path[0] if path else False
+
+    def _explore(self, graph: SceneGraph, free: np.ndarray, cls: str, pose) -> tuple[Action, np.ndarray | None]:
+        """The next move of the search for ``cls``: toward the best frontier (``rank_frontiers``),
+        with a look-around at each one reached; once no frontier is left, open the mapped closed
+        receptacles one by one, the prior's likeliest first (EPA's and CAPEAM's objects hidden in
+        receptacles); then the target is given up as not found."""
         progress = self.progress
         if progress.frontier is not None and (progress.frontier == self._pose_now.cell or free[progress.frontier] < 0):
             progress.tried_frontiers.add(progress.frontier)
             progress.frontier = None
             if free[self._pose_now.cell] > 0:
                 progress.looks = LOOK_AROUND - 1
-                return Action.RotateLeft
+                return Action.RotateLeft, None
         for _ in range(8):
             if progress.frontier is None:
                 ranked = rank_frontiers(
@@ -711,12 +745,49 @@ class ModularAgent:
             goals = {Pose(*progress.frontier, h) for h in range(len(HEADINGS))}
             path = plan_path(free, self._pose_now, goals)
             if path:
-                return path[0]
+                return path[0], None
             progress.tried_frontiers.add(progress.frontier)
             progress.frontier = None
-        progress.cause = progress.cause or FailureCause.TARGET_NOT_FOUND
+        while (container := self._next_container(cls)) is not None:
+            move = self._approach(container, free, pose)
+            if move is False:
+                container.inspected = True
+                continue
+            if move is not None:
+                return move, None
+            container.inspected = True
+            seen = [
+                o
+                for o in graph.of_class(container.class_index)
+                if self._distance(o, np.array([pose[0], pose[1], EYE_HEIGHT])) <= INTERACTION_DISTANCE - REACH_SLACK
+            ]
+            if seen:
+                chosen = min(seen, key=lambda o: float(np.linalg.norm(o.centroid - container.centre)))
+                self._acted_on, self._inspecting = chosen, True
+                return Action.OpenObject, chosen.mask
+        mapped = any(o.class_index == self.index[cls] for o in self.memory.objects)
+        progress.cause = FailureCause.NAVIGATION_FAILED if mapped else FailureCause.TARGET_NOT_FOUND
         progress.done = True
-        return Action.Stop
+        return Action.Stop, None
+
+    def _next_container(self, cls: str) -> Remembered | None:
+        """The next mapped openable receptacle to look inside for ``cls``: the prior's likeliest
+        (its affinity with the target class), else the nearest."""
+        here = self.map.pose_point(self._pose_now.cell)
+        target = self.index[cls]
+        candidates = [
+            o
+            for o in self.memory.objects
+            if self.classes[o.class_index] in OPENABLE and not o.inspected and not o.excluded
+        ]
+        if not candidates:
+            return None
+
+        def rank(obj: Remembered) -> tuple[float, float]:
+            prior = float(self.affinity[target, obj.class_index]) if self.affinity is not None else 0.0
+            return -prior, float(np.linalg.norm(obj.centre[:2] - here))
+
+        return min(candidates, key=rank)
 
     def _look_for(self, graph: SceneGraph, cls: str, pose) -> Action:
         """At an interaction pose but the instance is not in the frame within reach: another pose
