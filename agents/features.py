@@ -151,10 +151,18 @@ class TrajectoryFeatures:
     """(S,) fraction of subgoals completed before the step."""
     graphs: dict[str, list[Data]] = field(default_factory=dict)
     """Per memory graph, the graph after each observation (float16 node features)."""
+    _sequences: dict[str, GraphSequence] = field(default_factory=dict, init=False, repr=False, compare=False)
+    """``sequence``'s results, computed once per trajectory (not saved)."""
+
+    def sequence(self, name: str) -> GraphSequence:
+        """The graphs ``name`` of every step as one ``GraphSequence`` (what ``collate`` batches)."""
+        if name not in self._sequences:
+            self._sequences[name] = GraphSequence.of(self.graphs[name])
+        return self._sequences[name]
 
     def save(self, path: Path) -> None:
         with atomic_path(path) as tmp:
-            torch.save(self.__dict__, tmp)
+            torch.save({k: v for k, v in self.__dict__.items() if k != "_sequences"}, tmp)
 
     @classmethod
     def load(cls, path: Path) -> TrajectoryFeatures:
@@ -177,6 +185,80 @@ def graph_batch(graphs: list[Data]) -> Batch:
         x=torch.cat([g.x for g in graphs]).float(),
         edge_index=torch.cat([g.edge_index for g in graphs], 1) + ptr[:-1].repeat_interleave(edges),
         batch=torch.arange(len(graphs)).repeat_interleave(nodes),
+        ptr=ptr,
+    )
+
+
+@dataclass(frozen=True)
+class GraphSequence:
+    """One memory graph at every step of a trajectory, concatenated step after step, each node
+    feature row stored once for the run of steps in which the node keeps it: a node whose features
+    equal those of the node at its position the step before reads that step's row. Algorithm 2's
+    global graph keeps its nodes in order and changes only the ones a frame merges into, so most of
+    its rows repeat from step to step (8.6 nodes per distinct row over 21 train demos); ``GraphEncoder`` projects each
+    row once."""
+
+    rows: torch.Tensor
+    """(R, D) the distinct node feature rows, in the cache's dtype."""
+    node_row: torch.Tensor
+    """(N,) the row of every node, step after step."""
+    nodes: torch.Tensor
+    """(S,) nodes of each step's graph."""
+    edge_index: torch.Tensor
+    """(2, E) every step's edges, step after step, numbered within their step's graph."""
+    edges: torch.Tensor
+    """(S,) edges of each step's graph."""
+
+    @classmethod
+    def of(cls, graphs: list[Data]) -> GraphSequence:
+        rows, node_rows = [], []
+        previous, previous_rows, count = None, None, 0
+        for graph in graphs:
+            x = graph.x
+            node_row = torch.full((x.shape[0],), -1)
+            if previous is not None:
+                overlap = min(x.shape[0], previous.shape[0])
+                same = (x[:overlap] == previous[:overlap]).all(1)
+                node_row[:overlap] = torch.where(same, previous_rows[:overlap], -1)
+            new = node_row < 0
+            node_row[new] = torch.arange(count, count + int(new.sum()))
+            rows.append(x[new])
+            node_rows.append(node_row)
+            previous, previous_rows, count = x, node_row, count + int(new.sum())
+        return cls(
+            torch.cat(rows),
+            torch.cat(node_rows),
+            torch.tensor([g.x.shape[0] for g in graphs]),
+            torch.cat([g.edge_index for g in graphs], 1),
+            torch.tensor([g.edge_index.shape[1] for g in graphs]),
+        )
+
+
+def sequence_batch(sequences: list[GraphSequence], steps: int) -> Batch:
+    """``graph_batch`` of ``steps`` steps of each sequence, time-major (graph ``t * B + b`` is step
+    ``t`` of sequence ``b``; empty after a sequence's last step), built without a per-graph loop and
+    holding each sequence's distinct rows only: ``x`` (R, D) float32 and ``node_row`` (N,), node
+    ``j``'s features being ``x[node_row[j]]`` (``GraphEncoder``'s ``node_row``)."""
+    size = len(sequences)
+
+    def time_major(counts: list[torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+        """(the graph of every item, time-major; the order that sorts the items by it)."""
+        graph = torch.cat([torch.arange(len(c)).repeat_interleave(c) * size + b for b, c in enumerate(counts)])
+        return graph, torch.argsort(graph, stable=True)
+
+    per_graph = torch.zeros(steps, size, dtype=torch.long)
+    for b, sequence in enumerate(sequences):
+        per_graph[: len(sequence.nodes), b] = sequence.nodes
+    ptr = torch.cat([per_graph.new_zeros(1), per_graph.flatten().cumsum(0)])
+    offsets = torch.tensor([0] + [len(s.rows) for s in sequences]).cumsum(0)
+    node_graph, node_order = time_major([s.nodes for s in sequences])
+    edge_graph, edge_order = time_major([s.edges for s in sequences])
+    edge_graph = edge_graph[edge_order]
+    return Batch(
+        x=torch.cat([s.rows for s in sequences]).float(),
+        node_row=torch.cat([s.node_row + offsets[b] for b, s in enumerate(sequences)])[node_order],
+        edge_index=torch.cat([s.edge_index for s in sequences], 1)[:, edge_order] + ptr[edge_graph],
+        batch=node_graph[node_order],
         ptr=ptr,
     )
 

@@ -57,8 +57,13 @@ class GraphEncoder(nn.Module):
             self.conv1, self.conv2 = GATConv(hidden, hidden), GATConv(hidden, out_dim)
         self.out_dim = out_dim
 
-    def forward(self, x: torch.Tensor, edge_index: torch.Tensor) -> torch.Tensor:
-        h = self.project(x)
+    def forward(self, x: torch.Tensor, edge_index: torch.Tensor, node_row: torch.Tensor | None = None) -> torch.Tensor:
+        """Node embeddings ``h^i`` (N, out_dim) of the nodes of ``edge_index``; ``node_row`` (N,): node
+        ``j``'s features are ``x[node_row[j]]`` (each distinct row projected once, ``GraphSequence``;
+        dropout still draws a mask per node); None: row ``j``."""
+        linear, relu, dropout = self.project
+        h = relu(linear(x))
+        h = dropout(h if node_row is None else h[node_row])
         if self.conv == "gat":
             return torch.softmax(self.conv2(torch.relu(self.conv1(h, edge_index)), edge_index), dim=-1)
         edge_index, weight = gcn_norm(edge_index, None, h.shape[0], add_self_loops=True)
@@ -143,7 +148,8 @@ class GraphReader(nn.Module):
     def encode(self, graphs: Batch, shared: bool = False) -> EncodedGraphs:
         """Embeds every node; ``shared``: ``graphs`` holds one graph that every step and trajectory
         reads (the prior graph), encoded once instead of once per step."""
-        keys, values = self.embed.project(self.encoder(graphs.x, graphs.edge_index))
+        nodes = self.encoder(graphs.x, graphs.edge_index, getattr(graphs, "node_row", None))
+        keys, values = self.embed.project(nodes)
         return EncodedGraphs(keys, values, graphs.batch, graphs.ptr, shared)
 
     def read(

@@ -29,6 +29,7 @@ gradients against ``step`` over the whole padded batch.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import asdict, dataclass, field
 from typing import Any
@@ -639,9 +640,25 @@ class Seq2SeqPolicy(_PolicyBase):
         return (context, context), {}
 
 
+@functools.cache
+def _bernoulli_is_serial() -> bool:
+    """Whether ``bernoulli_(p)`` draws ``torch.rand(dtype=torch.float64) < p`` on this machine: its
+    serial CPU kernel does (uniform doubles from the generator, one per element), on Intel CPUs
+    PyTorch's MKL builds draw from MKL's generator instead. Probed once, the global generator's
+    state restored."""
+    with torch.random.fork_rng():
+        torch.manual_seed(0)
+        drawn = torch.empty(64).bernoulli_(0.5)
+        torch.manual_seed(0)
+        return torch.equal(drawn, (torch.rand(64, dtype=torch.float64) < 0.5).float())
+
+
 def _dropout_mask(shape: tuple[int, ...], keep: float) -> torch.Tensor:
-    """``nn.functional.dropout(torch.ones(shape), 1 - keep)`` with the same draw and values (its CPU
-    kernel draws ``bernoulli_(keep)`` and divides by ``keep``), without the ones and the product."""
+    """``nn.functional.dropout(torch.ones(shape), 1 - keep)``, the same draw and values (its CPU kernel
+    draws ``bernoulli_(keep)`` and divides by ``keep``), without the ones and the product; where
+    ``bernoulli_`` is serial, from ``torch.rand``, which draws the same doubles twice as fast."""
+    if _bernoulli_is_serial():
+        return (torch.rand(shape, dtype=torch.float64) < keep).float().div_(keep)
     return torch.empty(shape).bernoulli_(keep).div_(keep)
 
 

@@ -26,7 +26,7 @@ import torch
 import yaml
 from torch_geometric.data import Data
 
-from vsgm_bench.agents.features import IGNORE, FeatureSettings, TrajectoryFeatures, empty_graph, graph_batch
+from vsgm_bench.agents.features import IGNORE, FeatureSettings, TrajectoryFeatures, graph_batch, sequence_batch
 from vsgm_bench.agents.learned import load_checkpoint
 from vsgm_bench.agents.policy import PolicyBatch, PolicyConfig, PolicyOutput, build_policy
 from vsgm_bench.agents.trainer import (
@@ -144,10 +144,7 @@ def collate(
         if name == "prior":
             graphs[name] = graph_batch([prior])
             continue
-        empty = empty_graph(config.node_dims[name])
-        graphs[name] = graph_batch(
-            [t.graphs[name][s] if s < len(t.actions) else empty for s in range(steps) for t in trajectories]
-        )
+        graphs[name] = sequence_batch([t.sequence(name) for t in trajectories], steps)
     lengths = torch.tensor([len(t.actions) for t in trajectories])
     return PolicyBatch(goal, instructions, frames, prev_actions, graphs, lengths), targets
 

@@ -5,12 +5,14 @@ same seed, so that dropout is on and must draw the same masks."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import pytest
 import torch
 from test_gnn_policy import CONFIGS, _config  # the same tiny policies
 from torch_geometric.data import Batch, Data
 
-from vsgm_bench.agents.features import IGNORE, empty_graph, graph_batch
+from vsgm_bench.agents.features import IGNORE, GraphSequence, empty_graph, graph_batch, sequence_batch
 from vsgm_bench.agents.gnn import GraphEmbed
 from vsgm_bench.agents.policy import PolicyBatch, PolicyConfig, PolicyOutput, _dropout_mask, build_policy
 from vsgm_bench.agents.training import behaviour_cloning_loss
@@ -167,3 +169,64 @@ def test_dropout_masks_are_the_masks_dropout_draws():
     torch.manual_seed(5)
     for shape, expected in zip(((3, 8, 2, 2), (3, 16)), drawn):
         assert torch.equal(_dropout_mask(shape, 0.7), expected)
+
+
+def _growing_graphs(steps: int, dim: int, generator: torch.Generator) -> list[Data]:
+    """A global graph's life: a node added every other step, one node's features changed at every
+    third; the rest repeat the step before."""
+    graphs, x = [], torch.zeros(0, dim)
+    for t in range(steps):
+        if t % 2 == 0:
+            x = torch.cat([x, torch.randn(1, dim, generator=generator)])
+        if t % 3 == 2:
+            x = x.clone()
+            x[0] = torch.randn(dim, generator=generator)
+        graph = _graph(x.shape[0], dim, generator)
+        graphs.append(Data(x=x.half(), edge_index=graph.edge_index))
+    return graphs
+
+
+def test_sequence_batch_equals_graph_batch_and_stores_repeated_rows_once():
+    generator = torch.Generator().manual_seed(3)
+    lengths = (5, 2, 4)
+    trajectories = [_growing_graphs(n, 4, generator) for n in lengths]
+    sequences = [GraphSequence.of(graphs) for graphs in trajectories]
+    for graphs, sequence in zip(trajectories, sequences):
+        assert torch.equal(sequence.rows[sequence.node_row], torch.cat([g.x for g in graphs]))
+        assert len(sequence.rows) < len(sequence.node_row)
+    steps = max(lengths)
+    empty = empty_graph(4)
+    padded = [trajectories[b][t] if t < lengths[b] else empty for t in range(steps) for b in range(len(lengths))]
+    ours, reference = sequence_batch(sequences, steps), graph_batch(padded)
+    assert torch.equal(ours.x[ours.node_row], reference.x)
+    for key in ("edge_index", "batch", "ptr"):
+        assert torch.equal(ours[key], reference[key]), key
+
+
+def test_collated_batch_with_distinct_rows_trains_like_the_plain_graph_batch():
+    """``collate``'s graphs (``sequence_batch``, each repeated row projected once) against the same
+    graphs node by node (``graph_batch``): outputs, loss and gradients, dropout on."""
+    torch.manual_seed(0)
+    config = _config("vsgm")
+    generator = torch.Generator().manual_seed(4)
+    batch, targets = _batch(config)
+    steps, size = batch.prev_actions.shape
+    plain = {}
+    for name in ("current", "global", "map"):
+        trajectories = [_growing_graphs(n, config.node_dims[name], generator) for n in LENGTHS]
+        batch.graphs[name] = sequence_batch([GraphSequence.of(graphs) for graphs in trajectories], steps)
+        empty = empty_graph(config.node_dims[name])
+        plain[name] = graph_batch(
+            [trajectories[b][t] if t < LENGTHS[b] else empty for t in range(steps) for b in range(size)]
+        )
+    policy = build_policy(config).train()
+    output, loss, grads = _loss_and_grads(policy, batch, targets, lambda p, b: p(b))
+    reference, reference_loss, reference_grads = _loss_and_grads(
+        policy, replace(batch, graphs=batch.graphs | plain), targets, lambda p, b: p(b)
+    )
+    for name in ("action_logits", "class_logits", "subgoal_progress", "progress"):
+        torch.testing.assert_close(getattr(output, name), getattr(reference, name), rtol=RTOL, atol=ATOL)
+    torch.testing.assert_close(loss, reference_loss, rtol=RTOL, atol=ATOL)
+    assert grads.keys() == reference_grads.keys()
+    for name, grad in grads.items():
+        torch.testing.assert_close(grad, reference_grads[name], rtol=RTOL, atol=ATOL, msg=f"gradient of {name}")
