@@ -140,6 +140,9 @@ points' (``MASK_DISTANCE_PERCENTILE``)."""
 MASK_DISTANCE_PERCENTILE = 20.0
 """The percentile of a learned mask's point distances taken as the object's distance."""
 
+INSPECTED_RADIUS = 0.6
+"""Metres around an opened receptacle within which another of the search's candidates is the same one."""
+
 PLACED_RADIUS = 0.3
 """Metres around where an object was put within which an instance counts as that placed one (a
 second pick of the two-object task takes another, CAPEAM's masking of the first)."""
@@ -243,6 +246,8 @@ class Remembered:
     last_seen: int
     instance_id: int
     """The source's id of the instance when last seen (an object's own id for the oracle)."""
+    sightings: int = 1
+    """Frames it was perceived in (a learned source's false detections are seen in few)."""
     excluded: bool = False
     """Left out of target choice: failed interactions, an unreachable pose, or already placed."""
     inspected: bool = False
@@ -265,6 +270,10 @@ MATCH_OVERLAP = 0.3
 
 MATCH_SLACK = 0.02
 """Metres added to every footprint side before comparing (thin objects, one-pixel-wide views)."""
+
+CONFIRMED_SIGHTINGS = 3
+"""Frames after which a remembered object is as trusted as any other: targets seen in fewer come after
+those seen in as many, nearest first within each."""
 
 MOVED_DISTANCE = 0.5
 """Metres a re-identified object's points may move before they replace its remembered ones."""
@@ -296,6 +305,7 @@ class ObjectMemory:
             merged = points if moved else np.concatenate([match.points, points])
             match.points = merged[:: max(1, len(merged) // MEMORY_POINTS)]
             match.last_seen = step
+            match.sightings += 1
 
     def _match(self, seen: PerceivedObject, points: np.ndarray) -> Remembered | None:
         same = [o for o in self.objects if o.class_index == seen.class_index]
@@ -352,6 +362,8 @@ class _Progress:
     frontier: tuple[int, int] | None = None
     tried_frontiers: set[tuple[int, int]] = field(default_factory=set)
     avoid_poses: set[Pose] = field(default_factory=set)
+    inspected: list[np.ndarray] = field(default_factory=list)
+    """Where the receptacles the search opened stand (a learned source may remember one twice)."""
     placed: list[np.ndarray] = field(default_factory=list)
     """Where the objects put so far went (a second pick takes another instance)."""
     reaim: bool = False
@@ -686,7 +698,10 @@ class ModularAgent:
         if not candidates:
             return None
         here = self.map.pose_point(self._pose_now.cell)
-        return min(candidates, key=lambda o: float(np.linalg.norm(o.centre[:2] - here)))
+        return min(
+            candidates,
+            key=lambda o: (-min(o.sightings, CONFIRMED_SIGHTINGS), float(np.linalg.norm(o.centre[:2] - here))),
+        )
 
     def _navigate(self, graph: SceneGraph, cls: str, pose, another: bool) -> tuple[Action, np.ndarray | None] | None:
         """The next move toward a pose within reach of the target class (None: already at one,
@@ -756,6 +771,7 @@ class ModularAgent:
             if move is not None:
                 return move, None
             container.inspected = True
+            progress.inspected.append(container.centre)
             seen = [
                 o
                 for o in graph.of_class(container.class_index)
@@ -778,7 +794,10 @@ class ModularAgent:
         candidates = [
             o
             for o in self.memory.objects
-            if self.classes[o.class_index] in OPENABLE and not o.inspected and not o.excluded
+            if self.classes[o.class_index] in OPENABLE
+            and not o.inspected
+            and not o.excluded
+            and not any(np.linalg.norm(o.centre[:2] - p[:2]) < INSPECTED_RADIUS for p in self.progress.inspected)
         ]
         if not candidates:
             return None
