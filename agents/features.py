@@ -12,8 +12,9 @@ atomically and skipped when present, so building it resumes after an interruptio
 
 from __future__ import annotations
 
+import pickle
 from collections.abc import Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -161,12 +162,44 @@ class TrajectoryFeatures:
         return self._sequences[name]
 
     def save(self, path: Path) -> None:
+        """Writes the trajectory as tensors and plain containers (each graph as its ``x`` and
+        ``edge_index``), which ``load`` reads with ``torch.load(weights_only=True)``."""
+        payload = {f.name: getattr(self, f.name) for f in fields(self) if f.init}
+        payload["graphs"] = {
+            name: [{"x": g.x, "edge_index": g.edge_index} for g in graphs] for name, graphs in self.graphs.items()
+        }
         with atomic_path(path) as tmp:
-            torch.save({k: v for k, v in self.__dict__.items() if k != "_sequences"}, tmp)
+            torch.save(payload, tmp)
 
     @classmethod
     def load(cls, path: Path) -> TrajectoryFeatures:
-        return cls(**torch.load(path, weights_only=False))
+        """Reads a file ``save`` wrote. A feature cache comes with a shared demo folder, so nothing but
+        tensors and plain containers is unpickled; ValueError naming the file for anything else (an
+        object whose loading could run code, a cache of an older vsgm-bench, a truncated file)."""
+        rebuild = "delete it and `vsgm-bench train` rebuilds it"
+        try:
+            payload = torch.load(path, map_location="cpu", weights_only=True)
+        except pickle.UnpicklingError as err:
+            raise ValueError(f"feature cache file {path} is refused: {unsafe_pickle_reason(err)}; {rebuild}") from err
+        except Exception as err:  # torch raises several kinds for a truncated or foreign file
+            raise ValueError(f"{path} is not a readable feature cache file ({type(err).__name__}); {rebuild}") from err
+        names = {f.name for f in fields(cls) if f.init}
+        if not isinstance(payload, dict) or set(payload) != names:
+            raise ValueError(f"{path} is not a feature cache file (expected the entries {sorted(names)}); {rebuild}")
+        graphs = {name: [Data(**graph) for graph in steps] for name, steps in payload["graphs"].items()}
+        return cls(**{**payload, "graphs": graphs})
+
+
+def unsafe_pickle_reason(err: pickle.UnpicklingError) -> str:
+    """Why ``torch.load(weights_only=True)`` refused a file, in one line (torch's message spans a
+    screen): the object it would not unpickle (a global such as ``posix.system``: loading it could run
+    code), else the damage it met (an unknown pickle operation)."""
+    lines = [line.strip() for line in str(err).splitlines() if line.strip()]
+    refused = [line for line in lines if "GLOBAL" in line or line.startswith("Unsupported global")]
+    if refused:
+        return f"it holds an object besides tensors and plain containers, whose loading could run code ({refused[0]})"
+    damage = [line for line in lines if line.startswith("Unsupported")]
+    return f"it is damaged or not a torch file ({(damage or lines or [type(err).__name__])[0]})"
 
 
 def policy_graph(graph: Data, dtype: torch.dtype = torch.float32) -> Data:

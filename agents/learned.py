@@ -23,6 +23,7 @@ instead.
 
 from __future__ import annotations
 
+import pickle
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -31,7 +32,14 @@ import numpy as np
 import torch
 
 from vsgm_bench.agents.base import AgentDebug, AgentRequirements, AgentTask, GraphView
-from vsgm_bench.agents.features import AgentMemory, FeatureSettings, StepFeatures, prior_graph_data, single_graph_batch
+from vsgm_bench.agents.features import (
+    AgentMemory,
+    FeatureSettings,
+    StepFeatures,
+    prior_graph_data,
+    single_graph_batch,
+    unsafe_pickle_reason,
+)
 from vsgm_bench.agents.perception import SceneGraph, perception_source
 from vsgm_bench.agents.policy import PolicyConfig, PolicyOutput, build_policy
 from vsgm_bench.agents.vocabulary import Vocabulary
@@ -54,12 +62,18 @@ def shipped_checkpoint(agent: str) -> Path | None:
 
 
 def load_checkpoint(path: str | Path, agent: str) -> dict[str, Any]:
-    """Reads a training checkpoint and checks that it is one for ``agent``."""
+    """Reads a training checkpoint and checks that it is one for ``agent``.
+
+    Checkpoints are files users share, so they are read with ``torch.load(weights_only=True)``: tensors
+    and plain containers only, never a pickled object whose loading could run code (ValueError
+    naming the file and the refused object)."""
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"checkpoint {path} does not exist")
     try:
-        payload = torch.load(path, map_location="cpu", weights_only=False)
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as err:
+        raise ValueError(f"{path} is refused: {unsafe_pickle_reason(err)}") from err
     except Exception as err:  # torch raises several kinds for a file that is not a checkpoint
         raise ValueError(f"{path} is not a vsgm-bench checkpoint ({type(err).__name__})") from err
     if not isinstance(payload, dict) or "policy_config" not in payload:
