@@ -12,8 +12,8 @@ https://github.com/roy402/VSGM).
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, replace
 
 import torch
 from torch import nn
@@ -25,6 +25,8 @@ from torch_geometric.utils import scatter, softmax
 Linear = Callable[[nn.Linear, torch.Tensor], torch.Tensor]
 """How a caller applies a linear layer at one step of a recurrence (plain ``layer(x)``, or a
 version that sums the layer's weight gradient over the steps once)."""
+Affine = Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]
+"""``Linear`` for a weight and bias that are no layer's own: ``(x, weight, bias) -> x · weightᵀ + bias``."""
 
 
 class GraphEncoder(nn.Module):
@@ -180,29 +182,6 @@ class EncodedGraphs:
     shared: bool = False
     """One graph read by every step of every trajectory."""
 
-    def by_step(self, steps: int, batch: int) -> list[EncodedGraphs]:
-        """``at_step`` of each of ``steps`` steps, from one split of the node tensors: its backward is
-        one concatenation, where slicing them step by step would build a zero-filled gradient of
-        every node per step."""
-        if self.shared:
-            return [self] * steps
-        bounds = self.ptr[::batch]
-        if bounds.numel() != steps + 1:
-            raise ValueError(f"{self.ptr.numel() - 1} graphs are not {steps} steps of {batch} graphs")
-        sizes = bounds.diff().tolist()
-        parts = zip(*(t.split(sizes) for t in (self.keys, self.values, self.graph_of_node)))
-        return [
-            EncodedGraphs(keys, values, graph_of_node - t * batch, self.ptr[t * batch : (t + 1) * batch + 1] - start)
-            for t, ((keys, values, graph_of_node), start) in enumerate(zip(parts, bounds[:-1].tolist()))
-        ]
-
-    def renumbered(self, row_of: torch.Tensor) -> EncodedGraphs:
-        """One step's graphs with graph ``b`` renumbered ``row_of[b]`` (``at_step``'s ``row_of``); a
-        shared graph is every row's."""
-        if self.shared:
-            return self
-        return EncodedGraphs(self.keys, self.values, row_of[self.graph_of_node], self.ptr, self.shared)
-
     def at_step(self, step: int, batch: int, row_of: torch.Tensor | None = None) -> EncodedGraphs:
         """The ``batch`` graphs of time step ``step`` (graphs ``step * batch`` to ``(step + 1) *
         batch - 1``), indexed from 0; a shared graph is every step's. ``row_of`` (batch,) renumbers
@@ -219,3 +198,79 @@ class EncodedGraphs:
         return EncodedGraphs(
             self.keys[start:stop], self.values[start:stop], graph_of_node, self.ptr[first : last + 1] - start
         )
+
+
+@dataclass
+class JoinedGraphs:
+    """One step's graphs of several readers side by side, for ``forward``'s teacher forcing: the
+    readers' encoded nodes (``shared`` ones apart) reader after reader, so that Eq. 2 for all of
+    them is one query projection (their ``W_3`` stacked), one grouped softmax and one sum per step
+    instead of one of each per reader (``GraphReader.read``); the same sums, grouped by (row,
+    reader) instead of by row."""
+
+    names: tuple[str, ...]
+    """The joined readers (none shared), in the order their nodes and features come."""
+    keys: torch.Tensor
+    """(N, node_dim) the step's nodes' ``W_2 h_j``, reader after reader."""
+    values: torch.Tensor
+    """(N, out_dim) their ``W_1 h_j``."""
+    graph_of_node: torch.Tensor
+    """(N,) each node's graph (the row of the decoder state reading it)."""
+    reader_of_node: torch.Tensor
+    """(N,) each node's reader, an index into ``names``."""
+    sizes: list[int]
+    """Nodes of each reader at this step."""
+    query: tuple[torch.Tensor, torch.Tensor]
+    """The joined readers' ``W_3`` and bias, stacked (the same tensors at every step of a batch)."""
+    shared: dict[str, EncodedGraphs]
+    """The readers whose one graph every row reads (the prior graph), read alone."""
+
+    @classmethod
+    def by_step(
+        cls, readers: Mapping[str, GraphReader], encoded: dict[str, EncodedGraphs], steps: int, batch: int
+    ) -> list[JoinedGraphs]:
+        """``encoded`` (time-major, as ``GraphReader.encode`` gives it) joined step by step, from one
+        gather and one split of the node tensors; ``readers``: the graphs' readers."""
+        shared = {g: e for g, e in encoded.items() if e.shared}
+        names = tuple(g for g, e in encoded.items() if not e.shared)
+        parts = [encoded[g] for g in names]
+        layers = [readers[g].embed.query for g in names]
+        if not parts:
+            empty, index = torch.zeros(0), torch.zeros(0, dtype=torch.long)
+            return [cls(names, empty, empty, index, index, [], (empty, empty), shared)] * steps
+        query = torch.cat([layer.weight for layer in layers]), torch.cat([layer.bias for layer in layers])
+        graph = torch.cat([e.graph_of_node for e in parts])
+        reader = torch.cat([torch.full((len(e.keys),), k) for k, e in enumerate(parts)])
+        slot = (graph // batch) * len(parts) + reader
+        order = torch.argsort(slot, stable=True)
+        per_slot = torch.bincount(slot, minlength=steps * len(parts)).view(steps, len(parts))
+        sizes = per_slot.sum(1).tolist()
+        columns = (
+            torch.cat([e.keys for e in parts])[order],
+            torch.cat([e.values for e in parts])[order],
+            (graph % batch)[order],
+            reader[order],
+        )
+        split = zip(*(column.split(sizes) for column in columns))
+        return [cls(names, *step, counts, query, shared) for step, counts in zip(split, per_slot.tolist())]
+
+    def renumbered(self, row_of: torch.Tensor) -> JoinedGraphs:
+        """The step's graphs with graph ``b`` renumbered ``row_of[b]`` (``EncodedGraphs.at_step``'s)."""
+        return replace(self, graph_of_node=row_of[self.graph_of_node])
+
+    def read(
+        self, lang_hidden: torch.Tensor, out_dim: int, affine: Affine = nn.functional.linear
+    ) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
+        """Eq. 2 of every joined reader -> per reader (``X^GE`` (rows, out_dim), α over its nodes), as
+        ``GraphReader.read`` gives them; ``affine(x, weight, bias)`` applies the stacked ``W_3``."""
+        if not self.names:
+            return {}
+        query = affine(lang_hidden, *self.query)
+        rows, readers = query.shape[0], len(self.names)
+        queries = query.reshape(rows * readers, -1)
+        group = self.graph_of_node * readers + self.reader_of_node
+        scores = (self.keys * queries[group]).sum(-1)
+        alpha = softmax(scores, group, num_nodes=rows * readers)
+        pooled = scatter(alpha.unsqueeze(-1) * self.values, group, dim=0, dim_size=rows * readers, reduce="sum")
+        features = torch.relu(pooled).view(rows, readers, out_dim).unbind(1)
+        return dict(zip(self.names, zip(features, alpha.split(self.sizes))))

@@ -21,6 +21,8 @@ validation) computes once per batch what does not depend on the recurrent state 
 Eq. 1 and the nodes' projections of Eq. 2, the language's attention keys and dynamic-filter heads,
 the previous actions' embeddings, Seq2Seq's frame encoder, every step's dropout masks — runs only
 the recurrence step by step, over the trajectories still running (padding is never computed),
+reading the graphs of every reader with one query projection and one grouped readout per step
+(``gnn.JoinedGraphs``),
 sums the per-step layers' weight gradients once (``RecurrentWeights``) and applies the heads
 (LAPM, MOPM, progress) once to every step's features. Its values are those of ``step`` at every
 real step, dropout masks included: ``tests/test_batched_encoders.py`` checks outputs and
@@ -39,7 +41,7 @@ from torch import nn
 from torch.nn.utils.rnn import pack_padded_sequence, pad_packed_sequence
 from torch_geometric.data import Batch
 
-from vsgm_bench.agents.gnn import EncodedGraphs, GraphReader, Linear
+from vsgm_bench.agents.gnn import EncodedGraphs, GraphReader, JoinedGraphs, Linear
 from vsgm_bench.agents.perception.backbone import VISUAL_DIM, feature_map_size
 from vsgm_bench.envs.actions import ACTIONS
 from vsgm_bench.envs.scene_builder import instance_class_names
@@ -385,7 +387,12 @@ class DecoderState:
         )
 
     def linear(self, layer: nn.Linear, x: torch.Tensor) -> torch.Tensor:
-        return layer(x) if self.weights is None else self.weights.linear(layer.weight, layer.bias, x)
+        return self.affine(x, layer.weight, layer.bias)
+
+    def affine(self, x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
+        """``x · weightᵀ + bias`` (``gnn.Affine``), through ``weights`` where set (``weight`` then the
+        same tensor at every step)."""
+        return nn.functional.linear(x, weight, bias) if self.weights is None else self.weights.linear(weight, bias, x)
 
     def lstm_cell(
         self, cell: nn.LSTMCell, x: torch.Tensor, hx: tuple[torch.Tensor, torch.Tensor]
@@ -403,6 +410,8 @@ class DecoderState:
         return torch.sigmoid(o) * torch.tanh(c), c
 
 
+StepGraphs = dict[str, EncodedGraphs] | JoinedGraphs
+"""One step's encoded graphs as ``recurrent_step`` reads them: per graph (``step``), or joined (``forward``)."""
 StepFeatures = tuple[torch.Tensor, torch.Tensor]
 """What the heads read after a decoder step: LAPM's and the progress heads' context, MOPM's input."""
 
@@ -442,7 +451,7 @@ class _PolicyBase(nn.Module):
             frames = frames * torch.cat([m if len(rows) == size else m[rows] for m, rows in drawn])
         visual = self.frame_features(frames).split([len(rows) for rows in running])
         prev = self.action_embedding(batch.prev_actions.flatten()[slot]).split([len(rows) for rows in running])
-        by_step = {g: graphs.by_step(steps, size) for g, graphs in encoded.items()}
+        by_step = self.join_graphs(encoded, steps, size)
         features, attention = [], {}
         row_of = None
         for t, rows in enumerate(running):
@@ -452,7 +461,7 @@ class _PolicyBase(nn.Module):
                 row_of = torch.full((size,), -1).index_put_((rows,), torch.arange(len(rows)))
             if masks is not None:
                 state.masks = {s: m[t] if state.rows is None else m[t][state.rows] for s, m in masks.items()}
-            graphs = {g: step[t] if row_of is None else step[t].renumbered(row_of) for g, step in by_step.items()}
+            graphs = by_step[t] if row_of is None else by_step[t].renumbered(row_of)
             out, attention = self.recurrent_step(state, visual[t], prev[t], graphs)
             features.append(out)
         heads = self.heads(tuple(torch.cat(part) for part in zip(*features)))
@@ -473,11 +482,11 @@ class _PolicyBase(nn.Module):
         return frames
 
     def recurrent_step(
-        self, state: DecoderState, visual: torch.Tensor, prev: torch.Tensor, graphs: dict[str, EncodedGraphs]
+        self, state: DecoderState, visual: torch.Tensor, prev: torch.Tensor, graphs: StepGraphs
     ) -> tuple[StepFeatures, dict[str, torch.Tensor]]:
         """The recurrence of one step (``visual``: ``frame_features`` of the frame, ``prev``: the
-        previous action's embedding) -> what the heads read and the graphs' attention α; updates
-        ``state`` in place."""
+        previous action's embedding, ``graphs``: the step's encoded graphs) -> what the heads read and
+        the graphs' attention α; updates ``state`` in place."""
         raise NotImplementedError
 
     def heads(
@@ -510,6 +519,10 @@ class _PolicyBase(nn.Module):
 
     def encode_graphs(self, graphs: dict[str, Batch]) -> dict[str, EncodedGraphs]:
         return {}
+
+    def join_graphs(self, encoded: dict[str, EncodedGraphs], steps: int, size: int) -> list[JoinedGraphs]:
+        """``encoded`` (``encode_graphs`` of a time-major batch) as ``forward``'s steps read them."""
+        return JoinedGraphs.by_step({}, encoded, steps, size)
 
     def progress_heads(self, features: torch.Tensor) -> tuple[torch.Tensor | None, torch.Tensor | None]:
         if not self.config.progress_aux:
@@ -572,15 +585,29 @@ class MocaPolicy(_PolicyBase):
         """Eq. 1 for the graphs of one kind (the prior graph is one graph that every step shares)."""
         return self.readers[name].encode(graphs, shared=name == "prior")
 
+    def read_graphs(
+        self, state: DecoderState, graphs: StepGraphs
+    ) -> tuple[list[torch.Tensor], dict[str, torch.Tensor]]:
+        """Eq. 2 of every enabled graph queried by the action LSTM's previous hidden state ``H^lang``
+        -> (the ``X^GE`` in ``config.graphs`` order, α per graph); the joined graphs of ``forward``
+        with their readers' ``W_3`` stacked into one projection."""
+        lang_hidden = state.lstm["instr"][0]
+        if not isinstance(graphs, JoinedGraphs):
+            reads = {g: self.readers[g].read(graphs[g], lang_hidden, state.linear) for g in self.config.graphs}
+        else:
+            reads = {g: self.readers[g].read(e, lang_hidden, state.linear) for g, e in graphs.shared.items()}
+            reads |= graphs.read(lang_hidden, self.config.graph_out, state.affine)
+        return [reads[g][0] for g in self.config.graphs], {g: reads[g][1] for g in self.config.graphs}
+
+    def join_graphs(self, encoded: dict[str, EncodedGraphs], steps: int, size: int) -> list[JoinedGraphs]:
+        return JoinedGraphs.by_step(self.readers, encoded, steps, size)
+
     def recurrent_step(
-        self, state: DecoderState, frame: torch.Tensor, prev: torch.Tensor, graphs: dict[str, EncodedGraphs]
+        self, state: DecoderState, frame: torch.Tensor, prev: torch.Tensor, graphs: StepGraphs
     ) -> tuple[StepFeatures, dict[str, torch.Tensor]]:
         """Both LSTMs' step (MOCA's ``step``; ``frame``: the dropped-out frame features) with the
-        graph readouts of Eq. 2 (``graphs``: this step's encoded graphs) queried by the action
-        LSTM's previous hidden state."""
-        lang_hidden = state.lstm["instr"][0]
-        reads = {g: self.readers[g].read(graphs[g], lang_hidden, state.linear) for g in self.config.graphs}
-        graph_features = [reads[g][0] for g in self.config.graphs]
+        graph readouts of Eq. 2 (``read_graphs``)."""
+        graph_features, attention = self.read_graphs(state, graphs)
         for stream in self.streams:
             h, c = state.lstm[stream]
             language = state.language[stream]
@@ -594,7 +621,7 @@ class MocaPolicy(_PolicyBase):
             state.lstm[stream] = (self.drop(h, state, stream), c)
             if stream == "instr":  # LAPM's context: the action stream's
                 context = torch.cat([h, visual, attended, prev], dim=-1)
-        return (context, state.lstm["goal"][0]), {g: reads[g][1] for g in self.config.graphs}
+        return (context, state.lstm["goal"][0]), attention
 
 
 class Seq2SeqPolicy(_PolicyBase):
@@ -629,7 +656,7 @@ class Seq2SeqPolicy(_PolicyBase):
         return self.frame_encoder(frames)
 
     def recurrent_step(
-        self, state: DecoderState, visual: torch.Tensor, prev: torch.Tensor, graphs: dict[str, EncodedGraphs]
+        self, state: DecoderState, visual: torch.Tensor, prev: torch.Tensor, graphs: StepGraphs
     ) -> tuple[StepFeatures, dict[str, torch.Tensor]]:
         """ALFRED's Seq2Seq step (it reads no graphs); MOPM reads the same context as LAPM."""
         h, c = state.lstm["lang"]

@@ -13,7 +13,7 @@ from test_gnn_policy import CONFIGS, _config  # the same tiny policies
 from torch_geometric.data import Batch, Data
 
 from vsgm_bench.agents.features import IGNORE, GraphSequence, empty_graph, graph_batch, sequence_batch
-from vsgm_bench.agents.gnn import GraphEmbed
+from vsgm_bench.agents.gnn import GraphEmbed, JoinedGraphs
 from vsgm_bench.agents.policy import PolicyBatch, PolicyConfig, PolicyOutput, _dropout_mask, build_policy
 from vsgm_bench.agents.training import behaviour_cloning_loss
 
@@ -146,21 +146,24 @@ def test_shared_readout_equals_the_readout_of_one_copy_per_row():
     torch.testing.assert_close(alpha, copies_alpha.view(3, 5), rtol=RTOL, atol=ATOL)
 
 
-def test_graphs_split_by_step_equal_each_step_sliced_alone():
+def test_joined_graphs_read_each_step_like_each_reader_alone():
     torch.manual_seed(0)
     config = _config("vsgm")
     batch, _ = _batch(config)
     steps, size = batch.prev_actions.shape
-    encoded = build_policy(config).encode_graphs(batch.graphs)
-    row_of = torch.tensor([0, -1, 1])
-    for name, graphs in encoded.items():
-        for t, split in enumerate(graphs.by_step(steps, size)):
-            pairs = ((split, graphs.at_step(t, size)), (split.renumbered(row_of), graphs.at_step(t, size, row_of)))
-            for mine, alone in pairs:
-                for key in ("keys", "values", "graph_of_node"):
-                    assert torch.equal(getattr(mine, key), getattr(alone, key)), (name, t, key)
-                assert mine.shared == alone.shared
-            assert graphs.shared or torch.equal(split.ptr, graphs.at_step(t, size).ptr), (name, t)
+    policy = build_policy(config)
+    encoded = policy.encode_graphs(batch.graphs)
+    joined = JoinedGraphs.by_step(policy.readers, encoded, steps, size)
+    row_of, lang = torch.tensor([0, -1, 1]), torch.randn(size, policy.dec)  # the second trajectory has ended
+    assert set(joined[0].shared) == {"prior"} and joined[0].names == ("current", "global", "map")
+    for t, step in enumerate(joined):
+        cases = [(step, lang, None)] + [(step.renumbered(row_of), lang[:2], row_of)] * (t >= LENGTHS[1])
+        for graphs, rows, renumber in cases:
+            reads = graphs.read(rows, config.graph_out)
+            for name in graphs.names:
+                alone = policy.readers[name].read(encoded[name].at_step(t, size, renumber), rows)
+                for mine, expected in zip(reads[name], alone):
+                    torch.testing.assert_close(mine, expected, rtol=RTOL, atol=ATOL, msg=f"{name} at step {t}")
 
 
 def test_dropout_masks_are_the_masks_dropout_draws():
