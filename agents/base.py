@@ -107,9 +107,12 @@ class ChatError(StrEnum):
     UNKNOWN_ID = "unknown_id"
     """A plan's action id is outside the skill list (EB's invalid action)."""
     TIMEOUT = "timeout"
-    """No reply within the client's timeout."""
+    """No whole reply within the client's deadline (the request's, not each read's)."""
     HTTP_ERROR = "http_error"
-    """The server could not be reached or answered with an HTTP error status."""
+    """The server could not be reached, answered with an HTTP error status, or sent a body that is
+    not a chat completion."""
+    TOO_LARGE = "too_large"
+    """The server's body is longer than the client reads (``agents/skills/llm.py``'s ``MAX_RESPONSE_BYTES``)."""
 
 
 @dataclass(frozen=True)
@@ -120,7 +123,8 @@ class ChatExchange:
     """The request's messages, images replaced by a placeholder that gives their size."""
     reply: str | None
     """The model's raw reply text; for an HTTP error the server's body or the transport error; None
-    after a timeout."""
+    after a timeout. At most ``agents/skills/llm.py``'s ``KEPT_REPLY_CHARS`` of it, a longer text
+    cut there with a note of how much was left out."""
     error: ChatError | None
     """Why the reply gave no plan; or ``UNKNOWN_ID`` with a non-empty ``plan`` when the plan was cut
     before its first unknown id (EB's rule); None when the whole plan is usable."""

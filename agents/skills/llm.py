@@ -21,9 +21,13 @@ from __future__ import annotations
 
 import base64
 import io
+import ipaddress
 import json
 import os
+import queue
+import threading
 import time
+import warnings
 from collections import deque
 from dataclasses import dataclass, replace
 from typing import Any
@@ -48,9 +52,18 @@ from vsgm_bench.tasks.skills.names import EB_SKILLS
 DEFAULT_API_KEY_ENV = "OPENAI_API_KEY"
 """The environment variable that holds the API key, unless the agent is told another."""
 DEFAULT_TIMEOUT_S = 120.0
-"""Seconds to wait for one chat completion."""
+"""Seconds one chat completion may take, from connecting to the body's last byte."""
 DEFAULT_MAX_TOKENS = 2048
 """The reply's token limit (EB's ``max_completion_tokens``, ``planner/remote_model.py``)."""
+MAX_RESPONSE_BYTES = 1 << 20
+"""The most of a server's HTTP body the client reads (1 MiB). A reply of ``DEFAULT_MAX_TOKENS`` tokens
+is some 10 kB of JSON, so a longer body is no model's reply but a failed exchange (``ChatError.TOO_LARGE``)."""
+KEPT_REPLY_CHARS = 8 * DEFAULT_MAX_TOKENS
+"""The most of a reply (or of an error's body) an exchange keeps for the results' trace: twice the about
+4 characters a token of a reply within ``DEFAULT_MAX_TOKENS``, so a model's reply is kept whole and a
+server's flood is cut (an act() keeps up to ``MAX_CONSECUTIVE_FAILURES`` exchanges)."""
+LOOPBACK_NAMES = frozenset({"localhost"})
+"""Host names that reach this machine without the network, besides loopback addresses."""
 MAX_CONSECUTIVE_FAILURES = 3
 """Failed exchanges in a row (no usable plan) after which the agent gives up (returns None)."""
 MAX_PLAN_ACTIONS = 20
@@ -294,13 +307,15 @@ def parse_plan(reply: str, skill_count: int) -> tuple[tuple[int, ...], ChatError
     """The skill ids of a reply and why it gave none (EB's ``json_to_action``). An id outside
     ``[0, skill_count)`` cuts the plan before it (``UNKNOWN_ID``, no ids left when it is the first);
     an empty ``executable_plan`` is the model's empty plan (no ids, no error). Unlike EB, a reply
-    wrapped in one Markdown code fence is read too."""
+    wrapped in one Markdown code fence is read too. Whatever the text, the result is a plan or an
+    error, never an exception (an id of thousands of digits, nesting beyond the recursion limit:
+    ``MALFORMED_JSON``)."""
     text = reply.strip()
     if text.startswith(CODE_FENCE) and text.endswith(CODE_FENCE) and len(text) > 2 * len(CODE_FENCE):
         text = text[len(CODE_FENCE) : -len(CODE_FENCE)].removeprefix("json")
     try:
         data = json.loads(text)
-    except json.JSONDecodeError:
+    except (ValueError, RecursionError):  # not JSON, an integer beyond Python's digit limit, too deep
         return (), ChatError.MALFORMED_JSON
     if not isinstance(data, dict):
         return (), ChatError.MALFORMED_JSON
@@ -314,6 +329,108 @@ def parse_plan(reply: str, skill_count: int) -> tuple[tuple[int, ...], ChatError
         if not 0 <= skill_id < skill_count:
             return tuple(ids[:position]), ChatError.UNKNOWN_ID
     return tuple(ids), None
+
+
+def kept_reply(text: str) -> str:
+    """``text`` as an exchange keeps it: whole up to ``KEPT_REPLY_CHARS``, else cut there with a note
+    of how many characters were left out."""
+    if len(text) <= KEPT_REPLY_CHARS:
+        return text
+    return f"{text[:KEPT_REPLY_CHARS]} [... {len(text) - KEPT_REPLY_CHARS} more characters not kept]"
+
+
+def _is_loopback(host: str) -> bool:
+    if host.lower() in LOOPBACK_NAMES:
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def api_key_headers(base_url: str, api_key_env: str | None) -> dict[str, str]:
+    """The requests' Authorization header: the key in the environment variable ``api_key_env``
+    (``DEFAULT_API_KEY_ENV`` when None), sent only where no one on the way can read it: over https,
+    or to a loopback host (``127.0.0.0/8``, ``::1``, ``localhost``). A key that would go over plain
+    http to another host is not sent: ValueError when ``api_key_env`` was named, a warning (and no
+    header) for the default variable's, which is often set for other tools. No header when the
+    variable is unset. ValueError for a ``base_url`` that is not an http(s) URL with a host."""
+    try:
+        url = httpx.URL(base_url)
+    except httpx.InvalidURL as err:
+        raise ValueError(f"base_url {base_url!r} is not a URL: {err}") from err
+    if url.scheme not in ("http", "https") or not url.host:
+        raise ValueError(f"base_url must be an http:// or https:// URL with a host, got {base_url!r}")
+    name = api_key_env or DEFAULT_API_KEY_ENV
+    key = os.environ.get(name)
+    if not key:
+        return {}
+    if url.scheme == "https" or _is_loopback(url.host):
+        return {"Authorization": f"Bearer {key}"}
+    refusal = (
+        f"the API key in ${name} is not sent to {base_url}: plain http to {url.host}, not a loopback address, "
+        "would carry it in the clear; use an https:// base URL or a server on 127.0.0.1"
+    )
+    if api_key_env is not None:
+        raise ValueError(refusal)
+    warnings.warn(f"{refusal} (requests go without it)", stacklevel=3)
+    return {}
+
+
+@dataclass(frozen=True)
+class HttpReply:
+    """What ``post_json`` got: the body, or why there is none to read."""
+
+    status: int | None
+    """The HTTP status; None when no response came (a timeout, a transport error)."""
+    body: bytes
+    """The body read (its first ``max_bytes`` for ``TOO_LARGE``)."""
+    error: ChatError | None
+    """``TIMEOUT``, ``TOO_LARGE``, ``HTTP_ERROR`` (transport); None when the whole body came in time."""
+    detail: str | None
+    """The transport error, for ``HTTP_ERROR``."""
+    seconds: float = 0.0
+
+
+def _read_reply(
+    url: str, payload: dict[str, Any], headers: dict[str, str], timeout_s: float, max_bytes: int, deadline: float
+) -> HttpReply:
+    body = bytearray()
+    try:
+        with httpx.stream("POST", url, json=payload, headers=headers, timeout=timeout_s) as response:
+            for chunk in response.iter_bytes():
+                body += chunk
+                if len(body) > max_bytes:
+                    return HttpReply(response.status_code, bytes(body[:max_bytes]), ChatError.TOO_LARGE, None)
+                if time.monotonic() > deadline:
+                    return HttpReply(response.status_code, b"", ChatError.TIMEOUT, None)
+            return HttpReply(response.status_code, bytes(body), None, None)
+    except httpx.TimeoutException:
+        return HttpReply(None, b"", ChatError.TIMEOUT, None)
+    except (httpx.HTTPError, httpx.StreamError) as error:
+        return HttpReply(None, b"", ChatError.HTTP_ERROR, repr(error))
+
+
+def post_json(
+    url: str, payload: dict[str, Any], headers: dict[str, str], timeout_s: float, max_bytes: int = MAX_RESPONSE_BYTES
+) -> HttpReply:
+    """POSTs ``payload`` as JSON and reads the body, the whole exchange (connecting, sending, every
+    read) within ``timeout_s``: httpx's timeout bounds each read, which a server sending a byte at a
+    time renews forever. The request runs in a daemon thread, which stops once past the deadline or
+    ``max_bytes``; the caller waits for it until the deadline and then leaves it (its socket closes
+    within one more read timeout)."""
+    start = time.monotonic()
+    outcome: queue.Queue[HttpReply] = queue.Queue(maxsize=1)
+
+    def request() -> None:
+        outcome.put(_read_reply(url, payload, headers, timeout_s, max_bytes, start + timeout_s))
+
+    threading.Thread(target=request, name="llm-request", daemon=True).start()
+    try:
+        reply = outcome.get(timeout=timeout_s)
+    except queue.Empty:
+        reply = HttpReply(None, b"", ChatError.TIMEOUT, None)
+    return replace(reply, seconds=time.monotonic() - start)
 
 
 def png_data_url(rgb: np.ndarray) -> str:
@@ -331,9 +448,11 @@ class LlmAgent:
         base_url: the API's root, e.g. ``http://127.0.0.1:8000/v1``; requests go to
             ``{base_url}/chat/completions``.
         model: the server's model name.
-        api_key_env: the environment variable that holds the key (read when the agent is made);
-            when it is unset, requests carry no Authorization header (local servers).
-        timeout_s: seconds to wait for one reply.
+        api_key_env: the environment variable that holds the key (read when the agent is made;
+            default ``DEFAULT_API_KEY_ENV``); when it is unset, requests carry no Authorization
+            header (local servers). The key goes only over https or to a loopback host
+            (``api_key_headers``).
+        timeout_s: seconds one exchange may take, the whole of it (``post_json``).
         temperature: sampling temperature (EB's 0).
         images: send the head RGB as a PNG data URL ahead of the text (OpenAI's vision format);
             False for text-only models (the prompt then asks for no visual description).
@@ -352,7 +471,7 @@ class LlmAgent:
         self,
         base_url: str,
         model: str,
-        api_key_env: str = DEFAULT_API_KEY_ENV,
+        api_key_env: str | None = None,
         timeout_s: float = DEFAULT_TIMEOUT_S,
         temperature: float = 0.0,
         images: bool = True,
@@ -371,8 +490,7 @@ class LlmAgent:
             )
         self.url = base_url.rstrip("/") + "/chat/completions"
         self.model = model
-        key = os.environ.get(api_key_env)
-        self.headers = {"Authorization": f"Bearer {key}"} if key else {}
+        self.headers = api_key_headers(base_url, api_key_env)
         self.timeout_s = timeout_s
         self.temperature = temperature
         self.images = images
@@ -460,20 +578,21 @@ class LlmAgent:
         if self.json_schema:
             schema = {"name": SCHEMA_NAME, "schema": plan_schema(self.images)}
             payload["response_format"] = {"type": "json_schema", "json_schema": schema}
-        start = time.monotonic()
+        response = post_json(self.url, payload, self.headers, self.timeout_s)
+
+        def failed(error: ChatError, text: str | None) -> ChatExchange:
+            return ChatExchange(record, None if text is None else kept_reply(text), error, response.seconds, ())
+
+        if response.error is not None:
+            return failed(response.error, response.detail or response.body.decode("utf-8", "replace") or None)
+        body = response.body.decode("utf-8", "replace")
+        if response.status is None or response.status >= 400:
+            return failed(ChatError.HTTP_ERROR, body)
         try:
-            response = httpx.post(self.url, json=payload, headers=self.headers, timeout=self.timeout_s)
-        except httpx.TimeoutException:
-            return ChatExchange(record, None, ChatError.TIMEOUT, time.monotonic() - start, ())
-        except httpx.HTTPError as error:
-            return ChatExchange(record, repr(error), ChatError.HTTP_ERROR, time.monotonic() - start, ())
-        seconds = time.monotonic() - start
-        try:
-            response.raise_for_status()
-            reply = response.json()["choices"][0]["message"]["content"]
-        except (httpx.HTTPStatusError, ValueError, KeyError, IndexError, TypeError):
-            return ChatExchange(record, response.text, ChatError.HTTP_ERROR, seconds, ())
+            reply = json.loads(body)["choices"][0]["message"]["content"]
+        except (ValueError, RecursionError, KeyError, IndexError, TypeError):
+            return failed(ChatError.HTTP_ERROR, body)
         if not isinstance(reply, str):
-            return ChatExchange(record, json.dumps(reply), ChatError.MISSING_PLAN, seconds, ())
+            return failed(ChatError.MISSING_PLAN, body)
         plan, error = parse_plan(reply, len(obs["skills"]))
-        return ChatExchange(record, reply, error, seconds, plan)
+        return ChatExchange(record, kept_reply(reply), error, response.seconds, plan)
