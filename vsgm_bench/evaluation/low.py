@@ -14,8 +14,9 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-from vsgm_bench.agents.base import ActionLevel, Agent, AgentTask
+from vsgm_bench.agents.base import ActionLevel, Agent, AgentTask, LowAction
 from vsgm_bench.envs.actions import Action
+from vsgm_bench.evaluation.loop import EpisodeLoop
 from vsgm_bench.evaluation.metrics import Accounting, EpisodeResult, SubgoalResult
 
 if TYPE_CHECKING:
@@ -45,6 +46,11 @@ def agent_task(env, agent: Agent, obs: dict[str, Any], level: ActionLevel = Acti
     )
 
 
+def is_stop(action: LowAction) -> bool:
+    """ALFRED's end of an episode by the agent: its Stop action."""
+    return int(action["action"]) == Action.Stop
+
+
 def evaluate_episode(
     env,
     agent,
@@ -62,24 +68,17 @@ def evaluate_episode(
     accounting = Accounting(accounting)
     obs, info = env.reset(seed=seed, options={"episode": episode, "repeat_idx": repeat_idx})
     agent.reset(agent_task(env, agent, obs))
+    hooks = {}
     if recorder is not None:
         recorder.log_reset(obs, info)
-    steps = 0
-    while True:
-        action = agent.act(obs)
-        if int(action["action"]) == Action.Stop:
-            if recorder is not None:
-                recorder.log_stop(agent.debug_state())
-            break
-        obs, _, terminated, truncated, info = env.step(action)
-        steps += 1
-        if recorder is not None:
-            recorder.log_step(obs, action, info, agent.debug_state())
-        if terminated or truncated or steps >= env.max_steps:
-            break
-    s, ts = info["goal_conditions"]
-    failed_out = steps > 0 and not info["last_action_success"] and info["fails"] >= env.max_fails
-    t = accounting.steps(steps, failed_out)
+        hooks = {
+            "on_stop": lambda: recorder.log_stop(agent.debug_state()),
+            "on_step": lambda obs, action, info: recorder.log_step(obs, action, info, agent.debug_state()),
+        }
+    played = EpisodeLoop(stops=is_stop, max_steps=env.max_steps).play(env, agent, obs, info, **hooks)
+    s, ts = played.info["goal_conditions"]
+    failed_out = played.steps > 0 and not played.info["last_action_success"] and played.info["fails"] >= env.max_fails
+    t = accounting.steps(played.steps, failed_out)
     return EpisodeResult(
         env.episode.id, env.params.task_type, s == ts, s, ts, env.episode.expert_length, t, accounting, repeat_idx
     )
@@ -108,18 +107,17 @@ def evaluate_subgoal(env, agent, episode: int, index: int, seed: int = 0, repeat
                 env.episode.id, index, subgoal.kind, False, expert_length, 0, prefix_failed=True, repeat_idx=repeat_idx
             )
     env.restart_limits()
-    steps, success = 0, False
-    while steps < env.max_steps:
-        action = agent.act(obs)
-        if int(action["action"]) == Action.Stop:
-            break
-        obs, _, terminated, truncated, info = env.step(action)
-        steps += 1
-        if info["fails"] >= env.max_fails:  # ALFRED breaks on the max_fails-th failure before its tracker check
-            break
-        if info["subgoal_index"] > index:
-            success = True
-            break
-        if terminated or truncated:
-            break
-    return SubgoalResult(env.episode.id, index, subgoal.kind, success, expert_length, steps, repeat_idx=repeat_idx)
+
+    def failed_out(info: dict[str, Any]) -> bool:
+        return info["fails"] >= env.max_fails
+
+    def done(info: dict[str, Any]) -> bool:
+        return info["subgoal_index"] > index
+
+    loop = EpisodeLoop(stops=is_stop, ends=lambda info: failed_out(info) or done(info), max_steps=env.max_steps)
+    played = loop.play(env, agent, obs, info)
+    # ALFRED breaks on the max_fails-th failure before its tracker check: that step fails the subgoal
+    success = not played.stopped and not failed_out(played.info) and done(played.info)
+    return SubgoalResult(
+        env.episode.id, index, subgoal.kind, success, expert_length, played.steps, repeat_idx=repeat_idx
+    )

@@ -14,6 +14,7 @@ from dataclasses import asdict, dataclass, fields
 from typing import TYPE_CHECKING, Any
 
 from vsgm_bench.agents.base import ActionLevel, Agent, AgentTask, make_agent
+from vsgm_bench.evaluation.loop import EpisodeLoop
 from vsgm_bench.evaluation.low import agent_task
 from vsgm_bench.evaluation.metrics import groups_and_all
 from vsgm_bench.tasks.episodes import MIXED_ENV_ID, load_episodes
@@ -124,21 +125,26 @@ def evaluate_skill_episode(
         recorder.log_reset(obs, info)
         env.executor.observer = recorder.log_low_level_step
     trace = []
-    while True:
-        action = agent.act(obs)
+    executed = [info["low_level_steps"]]
+
+    def on_choice(obs: dict[str, Any], skill: Any) -> None:
         if recorder is not None:
-            recorder.log_choice(obs, action, agent.debug_state())
-        if action is None:
-            trace.append(SkillStep(None, "", False, 0, _chat(agent)))
-            break
-        executed = info["low_level_steps"]
-        obs, _, terminated, truncated, info = env.step(action)
-        executed = info["low_level_steps"] - executed
-        trace.append(SkillStep(info["skill"], info["feedback"], info["last_skill_success"], executed, _chat(agent)))
+            recorder.log_choice(obs, skill, agent.debug_state())
+
+    def on_step(obs: dict[str, Any], skill: Any, info: dict[str, Any]) -> None:
+        executed.append(info["low_level_steps"])
+        trace.append(
+            SkillStep(
+                info["skill"], info["feedback"], info["last_skill_success"], executed[-1] - executed[-2], _chat(agent)
+            )
+        )
         if recorder is not None:
             recorder.log_feedback(obs, info)
-        if terminated or truncated:
-            break
+
+    played = EpisodeLoop(stops=lambda skill: skill is None).play(env, agent, obs, info, on_choice, on_step=on_step)
+    if played.stopped:
+        trace.append(SkillStep(None, "", False, 0, _chat(agent)))
+    obs, info = played.obs, played.info
     s, ts = info["goal_conditions"]
     return SkillEpisodeResult(
         env.episode.id,
@@ -149,7 +155,7 @@ def evaluate_skill_episode(
         info["skill_steps"],
         info["invalid_actions"],
         info["low_level_steps"],
-        trace[-1].skill is None,
+        played.stopped,
         obs["goal"],
         tuple(trace),
         repeat_idx,
