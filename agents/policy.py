@@ -445,11 +445,13 @@ class _PolicyBase(nn.Module):
         masks = self.dropout_masks(batch.frames)
         running = [(lengths > t).nonzero().squeeze(1) for t in range(steps)]
         slot = torch.cat([t * size + rows for t, rows in enumerate(running)])
-        frames = batch.frames.flatten(0, 1).index_select(0, slot).float()
-        if masks is not None:
-            drawn = zip(masks.pop("frame"), running)
-            frames = frames * torch.cat([m if len(rows) == size else m[rows] for m, rows in drawn])
-        visual = self.frame_features(frames).split([len(rows) for rows in running])
+        frames = [batch.frames[t] if len(rows) == size else batch.frames[t][rows] for t, rows in enumerate(running)]
+        if masks is None:
+            frames = [frame.float() for frame in frames]
+        else:  # a float16 frame times a float32 mask: the product of the frame as float32
+            drawn = zip(frames, masks.pop("frame"), running)
+            frames = [frame * (mask if len(rows) == size else mask[rows]) for frame, mask, rows in drawn]
+        visual = self.step_frame_features(frames)
         prev = self.action_embedding(batch.prev_actions.flatten()[slot]).split([len(rows) for rows in running])
         by_step = self.join_graphs(encoded, steps, size)
         features, attention = [], {}
@@ -479,6 +481,11 @@ class _PolicyBase(nn.Module):
 
     def frame_features(self, frames: torch.Tensor) -> torch.Tensor:
         """What a step reads of its (dropped-out) frame features, for any number of frames."""
+        return frames
+
+    def step_frame_features(self, frames: list[torch.Tensor]) -> list[torch.Tensor]:
+        """``frame_features`` of each step's frames (``forward``): the frames themselves, step by step
+        (no batch-sized copy of them is made)."""
         return frames
 
     def recurrent_step(
@@ -654,6 +661,10 @@ class Seq2SeqPolicy(_PolicyBase):
 
     def frame_features(self, frames: torch.Tensor) -> torch.Tensor:
         return self.frame_encoder(frames)
+
+    def step_frame_features(self, frames: list[torch.Tensor]) -> list[torch.Tensor]:
+        """The frame encoder over every step's frames at once."""
+        return list(self.frame_encoder(torch.cat(frames)).split([len(frame) for frame in frames]))
 
     def recurrent_step(
         self, state: DecoderState, visual: torch.Tensor, prev: torch.Tensor, graphs: StepGraphs

@@ -123,7 +123,7 @@ def collate(
     pad = torch.nn.utils.rnn.pad_sequence
     goal = pad([vocab.goal(t.goal) for t in trajectories], batch_first=True)
     instructions = pad([vocab.instructions(t.instructions) for t in trajectories], batch_first=True)
-    frames = torch.zeros(steps, batch, *trajectories[0].frames.shape[1:], dtype=trajectories[0].frames.dtype)
+    frames = torch.empty(steps, batch, *trajectories[0].frames.shape[1:], dtype=trajectories[0].frames.dtype)
     targets = {
         "actions": torch.full((steps, batch), IGNORE),
         "classes": torch.full((steps, batch), IGNORE),
@@ -134,6 +134,7 @@ def collate(
     for b, t in enumerate(trajectories):
         n = len(t.actions)
         frames[:n, b] = t.frames
+        frames[n:, b] = 0
         targets["actions"][:n, b] = t.actions
         targets["classes"][:n, b] = t.classes
         targets["subgoal_progress"][:n, b] = t.subgoal_progress
