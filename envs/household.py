@@ -12,7 +12,8 @@ Two layers, one direction of data:
   ``Dict(action=Discrete(13), mask=MultiBinary((H, W)))`` and the observation holds RGB, depth in
   metres, instance segmentation with its class table and state flags, camera intrinsics and pose,
   the robot's pose and the held object; ``obs_mode="rgbd"`` leaves out the privileged channels
-  (segmentation, class table, state flags: what an RGB-D robot has), ``obs_mode="rgb"`` gives RGB
+  (segmentation, class table, state flags: what an RGB-D robot has) and tells only whether the
+  hand holds something (``held`` 0/1, not the instance id), ``obs_mode="rgb"`` gives RGB
   only, for leaderboard-style evaluation.
   Malformed actions raise ``ValueError``; semantically invalid ones fail as in ALFRED, with
   ``info["last_action_success"] = False`` and ``info["error"]``.
@@ -559,7 +560,7 @@ def _observation_space(mode: str, height: int, width: int, num_classes: int) -> 
         "camera_intrinsics": spaces.Box(-np.inf, np.inf, (3, 3), np.float32),
         "camera_pose": spaces.Box(-np.inf, np.inf, (4, 4), np.float32),
         "agent_pose": spaces.Box(-np.inf, np.inf, (4,), np.float32),
-        "held": spaces.Discrete(MAX_INSTANCES),
+        "held": spaces.Discrete(MAX_INSTANCES if mode == FULL_OBS_MODE else 2),
     }
     if mode != FULL_OBS_MODE:
         kept = RGB_CHANNELS if mode == "rgb" else set(full) - PRIVILEGED_CHANNELS
@@ -711,7 +712,6 @@ class HouseholdEnv(gym.Env):
         params = raw["sensor_param"][HEAD_CAMERA]
         nav = self.sim.nav
         x, y = self.sim.layout.grid_point(nav.i, nav.j)
-        held = self.world.objects[self.world.held].instance_id if self.world.held else 0
         obs = {"rgb": rgb, "depth": depth_to_metres(camera["depth"][0, ..., 0].cpu().numpy())}
         if self.obs_mode == FULL_OBS_MODE:  # the privileged channels are not even computed otherwise
             obs |= {
@@ -723,8 +723,16 @@ class HouseholdEnv(gym.Env):
             "camera_intrinsics": params["intrinsic_cv"][0].cpu().numpy().astype(np.float32),
             "camera_pose": camera_to_world(params["extrinsic_cv"][0].cpu().numpy()).astype(np.float32),
             "agent_pose": np.array([x, y, nav.heading * 90.0, nav.horizon], dtype=np.float32),
-            "held": held,
+            "held": self._held(),
         }
+
+    def _held(self) -> int:
+        """The observation's ``held``: the held object's instance id (0: none) with the privileged
+        channels, else 0/1, whether the hand is full. An instance id is the simulator's knowledge:
+        ids follow the build order, so in a known floor plan one names the object (issue 31)."""
+        if self.world.held is None:
+            return 0
+        return self.world.objects[self.world.held].instance_id if self.obs_mode == FULL_OBS_MODE else 1
 
 
 gym.register("VSGM-Household-v0", entry_point=HouseholdEnv, max_episode_steps=MAX_STEPS)

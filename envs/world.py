@@ -656,13 +656,19 @@ class HouseholdWorld:
 
     @staticmethod
     def _close_and_free(obj: WorldObject) -> None:
-        """Back to the joint as built: closed, at rest and held by no drive. Setting the position
-        alone is not enough: the drive that ``open`` left would swing a door opened in the last
-        episode open again, while its flags say closed."""
+        """Back to the articulation as built: its root at the floor plan's pose, the joint closed, at
+        rest and held by no drive. Setting the position alone is not enough: the drive that ``open``
+        left would swing a door opened in the last episode open again, while its flags say closed.
+        The root is put back too: while the joints move, every PhysX step rewrites a fixed root's pose
+        in its last bits (the Microwave's height and rotation flip between two float32 values, step
+        after step), so where a root starts an episode depended on how many steps the episodes before
+        had taken, and so, at the Microwave's door edge, did the RGB frames (depth and segmentation
+        stayed equal; issue 31)."""
         obj.joint_value = 0.0
         for joint in obj.entity.active_joints:
             joint.set_drive_properties(stiffness=0.0, damping=JOINT_DAMPING)
             joint.set_drive_target(0.0)
+        obj.entity.set_root_pose(obj.base_pose)
         obj.entity.set_qpos(np.zeros((1, obj.entity.max_dof), dtype=np.float32))
         obj.entity.set_qvel(np.zeros((1, obj.entity.max_dof), dtype=np.float32))
 

@@ -4,9 +4,9 @@
 counted as a step), 1000 steps pass or 10 actions have failed; the result is scored against the
 goal conditions. ``evaluate_subgoal`` follows ``eval_subgoals.py``: the expert's actions are
 replayed for every subgoal before ``index`` (teacher forcing: an agent with a ``follow(obs,
-action)`` hook sees every prefix observation with the expert's action, so that its memory and
-recurrent state reach the subgoal as ALFRED's model does; a failing prefix action fails the
-evaluation), then the agent acts, with 1000 steps and 10 failures of its own, until the subgoal
+action)`` hook sees every prefix observation with the expert's action, its mask only in the
+oracle track (``privileged_channels``), so that its memory and recurrent state reach the subgoal
+as ALFRED's model does; a failing prefix action fails the evaluation), then the agent acts, with 1000 steps and 10 failures of its own, until the subgoal
 tracker reports subgoal ``index`` complete, the agent stops, or the limits hit.
 """
 
@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 from vsgm_bench.agents.base import ActionLevel, Agent, AgentTask, LowAction
 from vsgm_bench.envs.actions import Action
+from vsgm_bench.envs.household import PRIVILEGED_CHANNELS
 from vsgm_bench.evaluation.loop import EpisodeLoop
 from vsgm_bench.evaluation.metrics import Accounting, EpisodeResult, SubgoalResult
 
@@ -44,6 +45,14 @@ def agent_task(env, agent: Agent, obs: dict[str, Any], level: ActionLevel = Acti
         camera_intrinsics=obs.get("camera_intrinsics"),
         env=env if agent.requirements.privileged else None,
     )
+
+
+def privileged_channels(env) -> bool:
+    """Whether ``env``'s observations carry the simulator's segmentation, class table and state
+    flags (the oracle track). Only there does teacher forcing hand ``follow()`` the expert's
+    interaction masks, which are cut from that segmentation; in the other tracks it gets the
+    expert's actions alone, as ALFRED's subgoal evaluation feeds its model (issue 31)."""
+    return PRIVILEGED_CHANNELS <= set(env.observation_space.spaces)
 
 
 def is_stop(action: LowAction) -> bool:
@@ -100,7 +109,7 @@ def evaluate_subgoal(env, agent, episode: int, index: int, seed: int = 0, repeat
     for k in prefix:
         action = env.expert_action(k)
         if follow is not None:
-            follow(obs, action)
+            follow(obs, action if privileged_channels(env) else {**action, "mask": None})
         obs, _, _, _, info = env.step(action)
         if not info["last_action_success"]:
             return SubgoalResult(
