@@ -332,6 +332,36 @@ class _StepMix(torch.autograd.Function):
         return (grad.unsqueeze(1) @ values.transpose(1, 2)).squeeze(1), grad.new_zeros(()), None, None
 
 
+class _LSTMGates(torch.autograd.Function):
+    """An LSTM cell's state update from its gates (PyTorch's order: input, forget, cell, output),
+    ``c' = σ(f)·c + σ(i)·tanh(g)``, ``h' = σ(o)·tanh(c')``, as one autograd node: its backward is the
+    chain rule of the same ten operations written out, instead of the engine visiting each."""
+
+    @staticmethod
+    def forward(ctx, gates: torch.Tensor, c: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        i, f, g, o = gates.chunk(4, 1)
+        i, f, g, o = torch.sigmoid(i), torch.sigmoid(f), torch.tanh(g), torch.sigmoid(o)
+        c_next = f * c + i * g
+        squashed = torch.tanh(c_next)
+        ctx.save_for_backward(i, f, g, o, c, squashed)
+        return o * squashed, c_next
+
+    @staticmethod
+    def backward(ctx, grad_h: torch.Tensor, grad_c: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        i, f, g, o, c, squashed = ctx.saved_tensors
+        grad_c = grad_c + grad_h * o * (1 - squashed * squashed)
+        grad_gates = torch.cat(
+            [
+                grad_c * g * i * (1 - i),
+                grad_c * c * f * (1 - f),
+                grad_c * i * (1 - g * g),
+                grad_h * squashed * o * (1 - o),
+            ],
+            1,
+        )
+        return grad_gates, grad_c * f
+
+
 class RecurrentWeights:
     """The linear layers a recurrence applies at every step, with their weight gradients computed
     once per batch: autograd would compute a (out × in) weight gradient per step from a handful of
@@ -405,9 +435,7 @@ class DecoderState:
         gates = self.weights.linear(cell.weight_ih, cell.bias_ih, x) + self.weights.linear(
             cell.weight_hh, cell.bias_hh, h
         )
-        i, f, g, o = gates.chunk(4, 1)
-        c = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
-        return torch.sigmoid(o) * torch.tanh(c), c
+        return _LSTMGates.apply(gates, c)
 
 
 StepGraphs = dict[str, EncodedGraphs] | JoinedGraphs

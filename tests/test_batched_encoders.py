@@ -14,7 +14,7 @@ from torch_geometric.data import Batch, Data
 
 from vsgm_bench.agents.features import IGNORE, GraphSequence, empty_graph, graph_batch, sequence_batch
 from vsgm_bench.agents.gnn import GraphEmbed, JoinedGraphs
-from vsgm_bench.agents.policy import PolicyBatch, PolicyConfig, PolicyOutput, _dropout_mask, build_policy
+from vsgm_bench.agents.policy import PolicyBatch, PolicyConfig, PolicyOutput, _dropout_mask, _LSTMGates, build_policy
 from vsgm_bench.agents.training import behaviour_cloning_loss
 
 LENGTHS = (5, 2, 4)
@@ -233,3 +233,14 @@ def test_collated_batch_with_distinct_rows_trains_like_the_plain_graph_batch():
     assert grads.keys() == reference_grads.keys()
     for name, grad in grads.items():
         torch.testing.assert_close(grad, reference_grads[name], rtol=RTOL, atol=ATOL, msg=f"gradient of {name}")
+
+
+def test_lstm_gates_node_equals_the_cell_it_replaces():
+    generator = torch.Generator().manual_seed(6)
+    gates = torch.randn(3, 8, generator=generator, dtype=torch.float64, requires_grad=True)
+    c = torch.randn(3, 2, generator=generator, dtype=torch.float64, requires_grad=True)
+    assert torch.autograd.gradcheck(_LSTMGates.apply, (gates, c))
+    i, f, g, o = gates.chunk(4, 1)
+    c_next = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
+    for mine, expected in zip(_LSTMGates.apply(gates, c), (torch.sigmoid(o) * torch.tanh(c_next), c_next)):
+        torch.testing.assert_close(mine, expected)
