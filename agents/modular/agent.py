@@ -407,7 +407,6 @@ class ModularAgent:
         self.index = {name: k for k, name in enumerate(self.classes)}
         self.catalog = load_catalog()
         self.program: tuple[ProgramStep, ...] = ()
-        self._trace: PlanTrace | None = None
         self._debug = AgentDebug()
 
     @property
@@ -432,7 +431,6 @@ class ModularAgent:
         self.pending: _Pending | None = None
         self.target: Remembered | None = None
         self.target_class: str | None = None
-        self.path: list[Action] = []
         self.map_reset = False
         self._debug = AgentDebug()
 
@@ -489,7 +487,6 @@ class ModularAgent:
         last, self.pending = self.pending, None
         if last.action == Action.MoveAhead and math.dist(last.pose[:2], pose[:2]) < 0.05:
             self.map.mark_blocked_ahead(last.pose[0], last.pose[1], int(round(last.pose[2] / 90.0)) % len(HEADINGS))
-            self.path = []
             return
         if not last.action.interactive:
             return
@@ -542,7 +539,6 @@ class ModularAgent:
         subgoal, and so the program, is given up (``FailureCause.INTERACTION_FAILED``)."""
         progress = self.progress
         progress.recovery += 1
-        self.path = []
         if progress.recovery > len(RECOVERY_LADDER):
             progress.cause = FailureCause.INTERACTION_FAILED
             progress.done = True
@@ -632,7 +628,7 @@ class ModularAgent:
                 self._at_goal = True
                 self._advance_if_done()
                 return self._decide(graph, pose, held)
-            return self._look_for(graph, cls, pose), None, recovery
+            return self._look_for(pose), None, recovery
         return nav[0], nav[1], recovery
 
     def _another(self, step: ProgramStep) -> bool:
@@ -810,7 +806,7 @@ class ModularAgent:
 
         return min(candidates, key=rank)
 
-    def _look_for(self, graph: SceneGraph, cls: str, pose) -> Action:
+    def _look_for(self, pose) -> Action:
         """At an interaction pose but the instance is not in the frame within reach: another pose
         next time (the current one is avoided), and the camera re-aimed now."""
         self.progress.avoid_poses.add(self._pose_now)
