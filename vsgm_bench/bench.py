@@ -440,8 +440,9 @@ class TrainingSizes:
     demos_per_type: int = 3
     """train trajectories per task type recorded when no demo folder is given (21 with 3, about 740
     frames)."""
-    epochs: int = 2
-    """Epochs of each training run."""
+    epochs: int = 3
+    """Epochs of each training run (the CPU figure includes a run's set-up and checkpoint writes,
+    which three epochs make a small part of)."""
     rounds: int = 2
     """Runs of each agent, alternating (moca, vsgm, moca, vsgm, ...), so that a change of the
     machine's load reaches both."""
