@@ -228,8 +228,8 @@ class GraphSequence:
     feature row stored once for the run of steps in which the node keeps it: a node whose features
     equal those of the node at its position the step before reads that step's row. Algorithm 2's
     global graph keeps its nodes in order and changes only the ones a frame merges into, so most of
-    its rows repeat from step to step (8.6 nodes per distinct row over 21 train demos); ``GraphEncoder`` projects each
-    row once."""
+    its rows repeat from step to step (8.6 nodes per distinct row over 21 train demos);
+    ``GraphEncoder`` projects each row once."""
 
     rows: torch.Tensor
     """(R, D) the distinct node feature rows, in the cache's dtype."""
@@ -244,6 +244,7 @@ class GraphSequence:
 
     @classmethod
     def of(cls, graphs: list[Data]) -> GraphSequence:
+        """The sequence of a trajectory's graphs of one kind (one per step, in order)."""
         rows, node_rows = [], []
         previous, previous_rows, count = None, None, 0
         for graph in graphs:
