@@ -193,7 +193,8 @@ class ScaledDotAttention(nn.Module):
         query = self.query(state) if linear is None else linear(self.query, state)
         scores = (language.keys @ query.unsqueeze(-1)).squeeze(-1) / self.scale
         weights = torch.softmax(scores.masked_fill(~language.mask, -1e9), dim=1)
-        return (weights.unsqueeze(-1) * language.tokens).sum(1), weights
+        # one batched product, forward and back, instead of a (B, L, 2·dhid) product and its sum
+        return (weights.unsqueeze(1) @ language.tokens).squeeze(1), weights
 
 
 class DynamicFilters(nn.Module):

@@ -14,7 +14,15 @@ from torch_geometric.data import Batch, Data
 
 from vsgm_bench.agents.features import IGNORE, GraphSequence, empty_graph, graph_batch, sequence_batch
 from vsgm_bench.agents.gnn import GraphEmbed, JoinedGraphs
-from vsgm_bench.agents.policy import PolicyBatch, PolicyConfig, PolicyOutput, _dropout_mask, _LSTMGates, build_policy
+from vsgm_bench.agents.policy import (
+    PolicyBatch,
+    PolicyConfig,
+    PolicyOutput,
+    ScaledDotAttention,
+    _dropout_mask,
+    _LSTMGates,
+    build_policy,
+)
 from vsgm_bench.agents.training import behaviour_cloning_loss
 
 LENGTHS = (5, 2, 4)
@@ -244,3 +252,12 @@ def test_lstm_gates_node_equals_the_cell_it_replaces():
     c_next = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
     for mine, expected in zip(_LSTMGates.apply(gates, c), (torch.sigmoid(o) * torch.tanh(c_next), c_next)):
         torch.testing.assert_close(mine, expected)
+
+
+def test_attention_sums_the_tokens_with_their_weights():
+    torch.manual_seed(0)
+    attention = ScaledDotAttention(key_dim=6, query_dim=4)
+    tokens, mask = torch.randn(3, 5, 6), torch.tensor([[True] * 5, [True] * 3 + [False] * 2, [True] + [False] * 4])
+    attended, weights = attention.attend(attention.prepare(tokens, mask), torch.randn(3, 4))
+    assert not weights[~mask].any()
+    torch.testing.assert_close(attended, (weights.unsqueeze(-1) * tokens).sum(1), rtol=RTOL, atol=ATOL)
