@@ -17,7 +17,7 @@ import pytest
 import torch
 
 import vsgm_bench  # noqa: F401  (registers the envs)
-import vsgm_bench.agents.sgg.frames
+import vsgm_bench.agents.perception.frames
 from vsgm_bench.agents import make_agent
 from vsgm_bench.agents.perception import (
     ATTRIBUTE_DIM,
@@ -415,7 +415,7 @@ def test_no_module_of_agents_but_perception_reads_the_segmentation_channels():
     assert all(name.startswith("perception/") for name in readers), readers
     assert "perception/oracle.py" in readers, "the check finds the oracle's reads"
     # the SGG's training labels (a COCO annotation's segmentation) are read outside the agents
-    labels = Path(vsgm_bench.agents.sgg.frames.__file__)
+    labels = Path(vsgm_bench.agents.perception.frames.__file__)
     assert _channel_reads(ast.parse(labels.read_text())), "the check finds the frame set's label reads"
 
 

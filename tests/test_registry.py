@@ -48,6 +48,15 @@ def test_an_unknown_name_is_a_value_error_naming_the_registered_ones():
     assert registry.get("c") is None and registry.get("a") == 1
 
 
+def test_assignment_replaces_an_entry_and_del_removes_it():
+    registry: Registry[int] = Registry("widget")
+    registry.register("a")(1)
+    registry["a"] = 2
+    assert registry["a"] == 2
+    del registry["a"]
+    assert "a" not in registry and len(registry) == 0
+
+
 def test_agents_and_perception_sources_share_it():
     assert isinstance(AGENTS, Registry) and isinstance(PERCEPTION_SOURCES, Registry)
     assert set(LEARNED_AGENTS) <= set(AGENTS) and {"random", "expert", "skill-bc", "text-expert"} <= set(AGENTS)

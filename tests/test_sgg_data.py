@@ -19,7 +19,7 @@ from typer.testing import CliRunner
 
 import vsgm_bench  # noqa: F401  (registers the envs)
 from vsgm_bench.agents.perception.classes import attribute_vectors, class_vocabulary
-from vsgm_bench.agents.sgg.frames import FrameSet, FrameSetError
+from vsgm_bench.agents.perception.frames import FrameSet, FrameSetError
 from vsgm_bench.cli import app
 from vsgm_bench.data.sgg import (
     BLOCK_FRAMES,

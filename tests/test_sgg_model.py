@@ -17,9 +17,9 @@ from pycocotools import mask as mask_utils
 from typer.testing import CliRunner
 
 from vsgm_bench.agents.perception.classes import class_vocabulary
+from vsgm_bench.agents.perception.frames import FrameSet
 from vsgm_bench.agents.perception.instances import Instances
 from vsgm_bench.agents.sgg import SGGConfig, evaluate_sgg, load_sgg, train_sgg
-from vsgm_bench.agents.sgg.frames import FrameSet
 from vsgm_bench.agents.sgg.model import DenseMaps, group_instances, read_checkpoint
 from vsgm_bench.agents.sgg.pyramid import normalise, padded_side
 from vsgm_bench.cli import app

@@ -9,6 +9,7 @@ from dataclasses import replace
 import gymnasium as gym
 import numpy as np
 import pytest
+from gymnasium.envs.registration import load_env_creator
 
 import vsgm_bench  # noqa: F401
 from vsgm_bench.envs.actions import Action, NavState
@@ -30,7 +31,7 @@ def _words(text: str) -> str:
 @pytest.mark.parametrize("name", list(TASK_TYPES))
 def test_each_env_id_documents_its_task_in_maniskill_form(name):
     kind = TASK_TYPES[name]
-    cls = gym.spec(kind.env_id).entry_point
+    cls = load_env_creator(gym.spec(kind.env_id).entry_point)
     assert cls is TASK_ENVS[kind.env_id] and issubclass(cls, AlfredTaskEnv) and cls.task_type == name
     doc = _words(cls.__doc__)
     assert all(section in doc for section in SECTIONS)
@@ -43,7 +44,7 @@ def test_each_env_id_documents_its_task_in_maniskill_form(name):
 
 
 def test_the_mixed_env_documents_every_type():
-    cls = gym.spec(MIXED_ENV_ID).entry_point
+    cls = load_env_creator(gym.spec(MIXED_ENV_ID).entry_point)
     assert cls is TASK_ENVS[MIXED_ENV_ID] and cls.task_type is None
     doc = _words(cls.__doc__)
     assert all(section in doc for section in SECTIONS)
@@ -54,7 +55,7 @@ def test_the_mixed_env_documents_every_type():
 def test_env_classes_and_specs_pickle_by_reference():
     for env_id, cls in TASK_ENVS.items():
         assert pickle.loads(pickle.dumps(cls)) is cls
-        assert pickle.loads(pickle.dumps(gym.spec(env_id))).entry_point is cls
+        assert load_env_creator(pickle.loads(pickle.dumps(gym.spec(env_id))).entry_point) is cls
         assert gym.spec(env_id).kwargs == {}, "the class fixes the type: make() kwargs are the env's options"
 
 

@@ -7,6 +7,7 @@ from dataclasses import replace
 import gymnasium as gym
 import numpy as np
 import pytest
+from gymnasium.envs.registration import load_env_creator
 from gymnasium.utils.env_checker import check_env
 
 import vsgm_bench  # noqa: F401
@@ -199,7 +200,10 @@ def test_each_env_id_makes_resets_steps_and_passes_the_checker(task_envs, env_id
     obs, reward, terminated, truncated, info = env.step({"action": int(Action.RotateLeft), "mask": None})
     assert {"goal_conditions", "success", "subgoal_index", "last_action_success", "error"} <= set(info)
     assert set(TaskStepInfo.__dataclass_fields__) <= set(info)
-    assert env.__doc__ == gym.spec(env_id).entry_point.__doc__ and "**Success Conditions:**" in env.__doc__
+    assert (
+        env.__doc__ == load_env_creator(gym.spec(env_id).entry_point).__doc__
+        and "**Success Conditions:**" in env.__doc__
+    )
     check_env(env, skip_render_check=True)
 
 

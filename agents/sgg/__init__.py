@@ -11,9 +11,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from vsgm_bench.agents.perception.frames import FrameSet
 from vsgm_bench.agents.perception.instances import InstancePredictor
 from vsgm_bench.agents.sgg.evaluate import SGGEvaluation, evaluate_sgg
-from vsgm_bench.agents.sgg.frames import FrameSet
 from vsgm_bench.agents.sgg.model import (
     CANDIDATES,
     SGGConfig,

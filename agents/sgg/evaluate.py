@@ -26,8 +26,8 @@ from pycocotools.coco import COCO
 from pycocotools.cocoeval import COCOeval
 
 from vsgm_bench.agents.perception.classes import class_vocabulary
+from vsgm_bench.agents.perception.frames import Frame, FrameSet, encode_masks
 from vsgm_bench.agents.perception.instances import InstancePredictor, Instances
-from vsgm_bench.agents.sgg.frames import Frame, FrameSet, encode_masks
 from vsgm_bench.core.files import write_json
 from vsgm_bench.envs.catalog import STATE_FLAGS
 

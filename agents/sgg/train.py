@@ -29,7 +29,7 @@ import torch
 import torch.nn.functional as F
 
 from vsgm_bench.agents.perception.classes import class_vocabulary
-from vsgm_bench.agents.sgg.frames import FrameSet
+from vsgm_bench.agents.perception.frames import FrameSet
 from vsgm_bench.agents.sgg.model import (
     BACKGROUND,
     OFFSET_UNIT,

@@ -7,12 +7,15 @@ line and exit 2 (``fail``); they never end in a traceback.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
 import typer
 
 if TYPE_CHECKING:
+    from tqdm import tqdm
+
     from vsgm_bench.agents.base import ActionLevel, Track
     from vsgm_bench.evaluation.metrics import Accounting
 
@@ -224,6 +227,22 @@ def llm_options(agent: str, base_url: str | None, model: str | None) -> dict[str
     elif given:
         fail("--llm-base-url and --llm-model are options of the llm agent")
     return given
+
+
+def clocked_progress(bar: tqdm) -> Callable[[int, int], None]:
+    """A ``progress(done, total)`` callback for ``bar`` whose clock (rate, ETA) starts at its first
+    report: what was done before (resumed from a record, or while an env was built) does not count."""
+    started = False
+
+    def progress(done: int, total: int) -> None:
+        nonlocal started
+        if not started:
+            started = True
+            bar.reset(total)
+            bar.initial = done
+        bar.update(done - bar.n)
+
+    return progress
 
 
 def check_split(split: str) -> None:

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from vsgm_bench.cli.common import Splits, Tasks, Workers, check_split, fail, task_names, writable_dir
+from vsgm_bench.cli.common import Splits, Tasks, Workers, check_split, clocked_progress, fail, task_names, writable_dir
 
 app = typer.Typer(help="Build and show the splits' fixed episode lists.", no_args_is_help=True)
 
@@ -93,15 +93,8 @@ def episodes_verify(
     unsolved = []
     for name in split:
         with tqdm(desc=f"verify {name}", unit="episode") as bar:
-
-            def progress(done: int, total: int) -> None:
-                if bar.total is None:  # the clock (rate, ETA) starts after what the record already held
-                    bar.reset(total)
-                    bar.initial = done
-                bar.update(done - bar.n)
-
-            try:
-                verification = verify_split(name, record, workers, progress=progress, path=list_file)
+            try:  # the clock (rate, ETA) starts after what the record already held
+                verification = verify_split(name, record, workers, progress=clocked_progress(bar), path=list_file)
             except ValueError as err:
                 fail(str(err))
         typer.echo(

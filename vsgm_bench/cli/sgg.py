@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from vsgm_bench.cli.common import fail, writable_dir
+from vsgm_bench.cli.common import clocked_progress, fail, writable_dir
 
 app = typer.Typer(help="The learned SGG (docs/SGG.md): labelled frames, training, evaluation.", no_args_is_help=True)
 
@@ -36,18 +36,8 @@ def sgg_data(
     writable_dir(out)
     configure_threads()
     with tqdm(total=frames, desc=f"sgg frames of {split}", unit="frame") as bar:
-        started = False
-
-        def progress(done: int, total: int) -> None:
-            nonlocal started
-            if not started:  # the clock (rate, ETA) starts with the rendering, not the env build
-                started = True
-                bar.reset(total)
-                bar.initial = done
-            bar.update(done - bar.n)
-
-        try:
-            summary = render_frames(split, frames, out, seed=seed, progress=progress)
+        try:  # the clock (rate, ETA) starts with the rendering, not the env build
+            summary = render_frames(split, frames, out, seed=seed, progress=clocked_progress(bar))
         except ValueError as err:
             fail(str(err))
     typer.echo(

@@ -10,7 +10,7 @@ looked up, so that listing names loads no network library. Looking up a name tha
 from __future__ import annotations
 
 import importlib
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterator, MutableMapping
 from typing import Generic, TypeVar
 
 T = TypeVar("T")
@@ -23,8 +23,10 @@ class NotRegisteredError(KeyError, ValueError):
         return str(self.args[0])
 
 
-class Registry(Mapping[str, T], Generic[T]):
-    """Names to factories of one kind (``kind``: how errors name it, e.g. "agent")."""
+class Registry(MutableMapping[str, T], Generic[T]):
+    """Names to factories of one kind (``kind``: how errors name it, e.g. "agent"). ``register``
+    refuses a name already taken; assigning to a name replaces its entry on purpose (a test's stand-in,
+    ``monkeypatch.setitem``), and ``del`` removes it."""
 
     def __init__(self, kind: str):
         self.kind = kind
@@ -59,6 +61,12 @@ class Registry(Mapping[str, T], Generic[T]):
             module, _, attribute = entry.partition(":")
             entry = self._entries[name] = getattr(importlib.import_module(module), attribute)
         return entry
+
+    def __setitem__(self, name: str, factory: T) -> None:
+        self._entries[name] = factory
+
+    def __delitem__(self, name: str) -> None:
+        del self._entries[name]
 
     def __contains__(self, name: object) -> bool:
         return name in self._entries

@@ -45,7 +45,7 @@ import numpy as np
 from pycocotools import mask as mask_util
 
 from vsgm_bench.agents.perception.classes import attribute_vectors, class_vocabulary
-from vsgm_bench.agents.sgg.frames import (
+from vsgm_bench.agents.perception.frames import (
     COCO_NAME,
     DEPTH_DIR,
     FRAME_SET_VERSION,
