@@ -21,6 +21,7 @@ from pathlib import Path
 from vsgm_bench.core.files import (
     append_json_line,
     exclusive_lock,
+    file_sha256,
     json_line,
     resume_json_lines,
     write_bytes,
@@ -197,7 +198,7 @@ def verify_split(
             counts[1] += 1
         verification = Verification(
             split=split,
-            list_sha256=hashlib.sha256(path.read_bytes()).hexdigest(),
+            list_sha256=file_sha256(path),
             per_type={task_type: (solved, listed) for task_type, (solved, listed) in per_type.items()},
             failed=tuple(episode.id for episode in episodes if not outcomes[episode.id]),
             resumed=resumed,

@@ -8,6 +8,7 @@ until one of them is made.
 """
 
 __version__ = "0.1.0"
+"""The package version, bumped on every change that can move a score (CHANGELOG.md); results.json records it."""
 
 import gymnasium as _gym  # noqa: E402
 

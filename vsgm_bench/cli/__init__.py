@@ -2,7 +2,8 @@
 
 | module | commands |
 |---|---|
-| ``evaluation`` | ``run``, ``report``, ``results``, ``replay`` |
+| ``evaluation`` | ``run``, ``report``, ``replay`` |
+| ``results`` | ``results tables`` (also ``results RUNS``), ``results verify`` |
 | ``training`` | ``generate``, ``export-demos``, ``train``, ``export`` |
 | ``tools`` | ``list``, ``bench``, ``tour`` |
 | ``episodes`` | ``episodes generate / strips / verify / repair / annotate / list`` |
@@ -20,7 +21,7 @@ from __future__ import annotations
 import typer
 from typer.core import TyperGroup
 
-from vsgm_bench.cli import assets, episodes, evaluation, sgg, skills, tools, training
+from vsgm_bench.cli import assets, episodes, evaluation, results, sgg, skills, tools, training
 from vsgm_bench.cli.common import fail
 
 
@@ -43,5 +44,5 @@ app = typer.Typer(
 )
 for commands in (evaluation, training, tools):
     app.add_typer(commands.app)
-for group in (assets, episodes, skills, sgg):
+for group in (results, episodes, skills, sgg, assets):
     app.add_typer(group.app, name=group.__name__.rpartition(".")[2])

@@ -1,4 +1,4 @@
-"""``vsgm-bench run``, ``report``, ``results`` and ``replay``: agents evaluated on the fixed episodes,
+"""``vsgm-bench run``, ``report`` and ``replay``: agents evaluated on the fixed episodes,
 their tables and plots, and the Rerun viewer on an episode."""
 
 from __future__ import annotations
@@ -179,7 +179,7 @@ def _evaluate_in(out: Path, settings: RunSettings, overwrite: bool, workers: int
         if done:
             show_scores()
         results = run_in_folder(out, jobs, finished, workers, progress, ray_address=ray)
-    report = write_results(out, settings.config(workers, ray), results)
+    report = write_results(out, settings.config(workers, ray), results, settings.manifest())
     typer.echo(table(report))
     typer.echo(f"wrote {out / RESULTS_NAME} and {out / EPISODES_NAME}")
     if settings.spec.replay is not None:
@@ -227,36 +227,6 @@ def report(
     plot(reports, labels, out / "report.png")
     typer.echo(table_text)
     typer.echo(f"wrote {out / 'report.md'} and {out / 'report.png'}")
-
-
-@app.command("results")
-def results(
-    runs: Path = typer.Argument(..., help="Folder of <config>-s<seed>/<split>/results.json runs."),
-    out: Path = typer.Option(Path("docs/results"), help="Folder for results.md, results.json and results.png."),
-    resamples: int = typer.Option(2000, min=100, help="Bootstrap resamples for the 95% intervals."),
-    paired: str | None = typer.Option(
-        None, help="A row (config) to compare every other row with, paired on the episodes both evaluated."
-    ),
-) -> None:
-    """The paper's tables from every configuration and seed: mean and 95% CI, beside the paper."""
-    from vsgm_bench.core.files import write_json, write_text
-    from vsgm_bench.results import plot_results, results_markdown, summarise
-
-    if not runs.is_dir():
-        fail(f"{runs} is not a folder")
-    try:
-        summary = summarise(runs, resamples, paired)
-    except ValueError as err:
-        fail(f"{runs}: {err}")
-    if not summary:
-        fail(f"{runs} holds no <config>-s<seed>/<split>/results.json runs")
-    writable_dir(out)
-    text = results_markdown(summary)
-    write_text(out / "results.md", text)
-    write_json(out / "results.json", summary)
-    plot_results(summary, out / "results.png")
-    typer.echo(text)
-    typer.echo(f"wrote {out / 'results.md'}, {out / 'results.json'} and {out / 'results.png'}")
 
 
 @app.command("replay")

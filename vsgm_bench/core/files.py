@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
+import hashlib
 import json
 import os
 from collections.abc import Iterator
@@ -26,6 +27,16 @@ from typing import Any, BinaryIO
 
 TEMP_SUFFIX = ".tmp"
 """How every temp file's name ends."""
+
+
+def file_sha256(path: str | Path) -> str:
+    """The SHA-256 of the file at ``path`` (hex), read in blocks: how checkpoints, episode lists and
+    subsets are named in run folders, results manifests and verification summaries."""
+    digest = hashlib.sha256()
+    with Path(path).open("rb") as file:
+        for block in iter(lambda: file.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
 
 
 def temp_path(path: str | Path) -> Path:

@@ -35,7 +35,6 @@ holder dies.
 from __future__ import annotations
 
 import csv
-import hashlib
 import io
 import ipaddress
 import json
@@ -51,7 +50,7 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 from vsgm_bench.agents.base import ActionLevel, Track
-from vsgm_bench.core.files import exclusive_lock, temp_pattern, write_json, write_text
+from vsgm_bench.core.files import exclusive_lock, file_sha256, temp_pattern, write_json, write_text
 from vsgm_bench.core.workers import init_process, map_in_processes
 from vsgm_bench.evaluation.metrics import (
     Accounting,
@@ -230,11 +229,7 @@ def checkpoint_sha256(agent: str, checkpoint: str | None) -> str | None:
             return None
     else:
         path = Path(checkpoint)
-    digest = hashlib.sha256()
-    with path.open("rb") as file:
-        for block in iter(lambda: file.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
+    return file_sha256(path)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -264,6 +259,24 @@ class RunSettings:
         spec = {name: value for name, value in data.items() if name not in ("checkpoint_sha256", "versions")}
         return cls(spec=RunSpec.from_dict(spec), checkpoint_sha256=data["checkpoint_sha256"], versions=data["versions"])
 
+    def manifest(self) -> Manifest:
+        """What the run's results are measured with (results.json's ``manifest``), the episode list
+        and capability subset read now."""
+        from vsgm_bench.tasks.episodes import episodes_path
+
+        subset = None
+        if self.spec.subset is not None:
+            from vsgm_bench.tasks.skills.subsets import subsets_path
+
+            subset = file_sha256(subsets_path(self.spec.split))
+        return Manifest(
+            spec=self.spec,
+            checkpoint_sha256=self.checkpoint_sha256,
+            list_sha256=file_sha256(episodes_path(self.spec.split)),
+            subset_sha256=subset,
+            version=self.versions["vsgm-bench"],
+        )
+
     def config(self, workers: int, ray: str | None) -> dict[str, Any]:
         """results.json's ``config``: the settings without the versions (results.json has its
         own), and how this command ran the jobs."""
@@ -284,6 +297,45 @@ class RunSettings:
             for name in dict.fromkeys([*mine, *theirs])
             if mine.get(name) != theirs.get(name)
         ]
+
+
+MANIFEST_KEY = "manifest"
+"""results.json's key of its ``Manifest``."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class Manifest:
+    """What a results.json was measured with, so that anyone can check it and compare it with
+    another (``vsgm-bench results verify``, the leaderboard): the run's spec, the checkpoint's and
+    the episode list's (and capability subset's) SHA-256, and the package version."""
+
+    spec: RunSpec
+    checkpoint_sha256: str | None
+    list_sha256: str
+    """The SHA-256 of the split's episode list file the run read."""
+    subset_sha256: str | None
+    """The SHA-256 of the split's capability-subset file, for a run of a subset."""
+    version: str
+    """The vsgm-bench version (CHANGELOG.md: it changes with every rule that can move a score)."""
+
+    def to_dict(self) -> dict[str, Any]:
+        """The manifest as JSON values: the spec's agent, track and level first, where a reader
+        groups results by them, then the digests, the version and the whole spec."""
+        head = {"agent": self.spec.agent, "track": self.spec.track.value, "level": self.spec.level.value}
+        digests = {name: value for name, value in asdict(self).items() if name != "spec"}
+        return head | digests | {"settings": self.spec.to_dict()}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Manifest:
+        """Reads ``to_dict``'s values back (the heads are not read: ``verify`` compares them with the
+        spec); TypeError, KeyError or ValueError when it is not one."""
+        return cls(
+            spec=RunSpec.from_dict(data["settings"]),
+            checkpoint_sha256=data["checkpoint_sha256"],
+            list_sha256=data["list_sha256"],
+            subset_sha256=data["subset_sha256"],
+            version=data["version"],
+        )
 
 
 class _JobRunner:
@@ -525,23 +577,35 @@ def versions() -> dict[str, str]:
     }
 
 
-def write_results(out: Path, config: dict, results: list[JobResult]) -> dict:
+def aggregates_of(
+    level: ActionLevel, episodes: list[EpisodeResult | SkillEpisodeResult], subgoals: list[SubgoalResult]
+) -> tuple[dict[str, dict[str, float]], dict[str, dict[str, float]]]:
+    """results.json's ``aggregates`` and ``subgoals`` of a run's results at ``level``: ALFRED's
+    per type (``aggregate_by_type``, ``aggregate_subgoals``), or EB-ALFRED's at the skill and text
+    levels (``aggregate_skill_results``)."""
+    by_type = aggregate_by_type(episodes) if level == ActionLevel.LOW else aggregate_skill_results(episodes)
+    return by_type, aggregate_subgoals(subgoals) if subgoals else {}
+
+
+def write_results(out: Path, config: dict, results: list[JobResult], manifest: Manifest | None = None) -> dict:
     """Writes episodes.csv (a row per episode), then results.json, each atomically: a results.json
     means that both are complete. Returns the report. At the skill level the aggregates are
     ``aggregate_skill_results``' (EB-ALFRED's), and a row's ``trace`` (each skill, its feedback and
-    the agent's exchanges with a language model) is in results.json only."""
+    the agent's exchanges with a language model) is in results.json only. ``manifest``: what the
+    run was measured with (``RunSettings.manifest``), for ``vsgm-bench results verify``."""
     episodes = [r.episode for r in results]
     subgoals = [s for r in results for s in r.subgoals]
     rows = [r.to_dict() for r in episodes]
-    skill_level = is_skill_level(config)
+    level = ActionLevel.SKILL if is_skill_level(config) else ActionLevel.LOW
+    aggregates, subgoal_aggregates = aggregates_of(level, episodes, subgoals)
     report = {
         "config": config,
         "versions": versions(),
-        "aggregates": aggregate_skill_results(episodes) if skill_level else aggregate_by_type(episodes),
-        "subgoals": aggregate_subgoals(subgoals) if subgoals else {},
+        "aggregates": aggregates,
+        "subgoals": subgoal_aggregates,
         "episodes": rows,
         "subgoal_results": [s.to_dict() for s in subgoals],
-    }
+    } | ({} if manifest is None else {MANIFEST_KEY: manifest.to_dict()})
     out.mkdir(parents=True, exist_ok=True)
     columns = [name for name in rows[0] if name not in CSV_OMITTED] if rows else ["episode_name"]
     buffer = io.StringIO(newline="")
