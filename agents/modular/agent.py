@@ -571,6 +571,7 @@ class ModularAgent:
                 progress.step += 1
                 progress.interaction = 0
                 self._at_goal = False
+                self.target = None
             else:
                 break
         if progress.step >= len(self.program):
@@ -646,9 +647,8 @@ class ModularAgent:
 
     def _visible_instance(self, graph: SceneGraph, cls: str, pose, another: bool) -> PerceivedObject | None:
         """The perceived instance of ``cls`` in the frame to act on: within reach of the camera
-        (``_distance``), not one already placed when ``another``, not excluded; among them those in a
-        remembered object seen ``CONFIRMED_SIGHTINGS`` times when there are any (a learned source's
-        passing false detections are not acted on); the one nearest the chosen target, else the largest."""
+        (``_distance``), not one already placed when ``another``, not excluded; the one nearest the
+        chosen target, else the largest."""
         index = self.index[cls]
         camera = np.array([pose[0], pose[1], EYE_HEIGHT])
         excluded = [o for o in self.memory.objects if o.class_index == index and o.excluded]
@@ -661,8 +661,6 @@ class ModularAgent:
         ]
         if not candidates:
             return None
-        confirmed = [o for o in self.memory.objects if o.class_index == index and o.sightings >= CONFIRMED_SIGHTINGS]
-        candidates = [o for o in candidates if any(_inside(o.centroid, c.bounds) for c in confirmed)] or candidates
         if self.target is not None and self.target.class_index == index:
             return min(candidates, key=lambda o: float(np.linalg.norm(o.centroid - self.target.centre)))
         return max(candidates, key=lambda o: o.pixels)
