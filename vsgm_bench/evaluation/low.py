@@ -6,8 +6,9 @@ goal conditions. ``evaluate_subgoal`` follows ``eval_subgoals.py``: the expert's
 replayed for every subgoal before ``index`` (teacher forcing: an agent with a ``follow(obs,
 action)`` hook sees every prefix observation with the expert's action, its mask only in the
 oracle track (``privileged_channels``), so that its memory and recurrent state reach the subgoal
-as ALFRED's model does; a failing prefix action fails the evaluation), then the agent acts, with 1000 steps and 10 failures of its own, until the subgoal
-tracker reports subgoal ``index`` complete, the agent stops, or the limits hit.
+as ALFRED's model does; a failing prefix action fails the evaluation), then the agent acts, with
+1000 steps and 10 failures of its own, until the subgoal tracker reports subgoal ``index``
+complete, the agent stops, or the limits hit.
 """
 
 from __future__ import annotations
