@@ -276,6 +276,8 @@ class AlfredTaskEnv(gym.Env):
         sliced: keep only sliced (True) or unsliced (False) episodes; None keeps both.
         obs_mode, width, height, render_mode, render_size: the household world's (``HouseholdEnv``).
         max_steps, max_fails: ALFRED's limits (1000, 10).
+        episode_list: a list file of ``split`` to read instead of the shipped list (a maintainer's
+            private test list, ``tasks.episodes.load_episodes``).
     """
 
     task_type: ClassVar[str | None] = None
@@ -294,6 +296,7 @@ class AlfredTaskEnv(gym.Env):
         render_size: int = 480,
         max_steps: int = MAX_STEPS,
         max_fails: int = MAX_FAILS,
+        episode_list: str | None = None,
     ):
         if split not in SPLITS:
             raise ValueError(f"unknown split {split!r}; choose from {', '.join(SPLITS)}")
@@ -301,7 +304,7 @@ class AlfredTaskEnv(gym.Env):
         self.split = split
         self.episodes = [
             e
-            for e in load_episodes(split)
+            for e in load_episodes(split, episode_list)
             if (task_type is None or e.params.task_type == task_type)
             and (floor_plan is None or e.floor_plan == floor_plan)
             and (sliced is None or e.params.object_sliced == sliced)

@@ -41,6 +41,11 @@ LIST_VERSION = 2
 """2: each episode lists its ``annotations``; version 1 listed one goal and its instructions, read as
 the first annotation (``vsgm-bench episodes annotate`` writes the others)."""
 EPISODES_DIR = "episodes"
+PRIVATE_SPLIT = "private"
+"""``vsgm-bench episodes generate --split private``: a fresh test list that only its holder's seed
+draws, for scoring submitted agents on episodes no one trained or tuned on."""
+PRIVATE_OF = "tests_unseen"
+"""The split a private list is a list of: its held-out floor plans and its ALFRED counts per type."""
 MIXED_ENV_ID = "VSGM-Mixed-v0"
 """The task env that holds every listed episode of a split, by its index in the list
 (``select_episodes``): ``gym.make(MIXED_ENV_ID, split=split).reset(options={"episode": index})``."""
@@ -137,25 +142,33 @@ def read_list(path: Path) -> list[Episode]:
 
 
 @lru_cache(maxsize=16)
-def load_episodes(split: str) -> tuple[Episode, ...]:
-    """The shipped episode list of a split."""
+def load_episodes(split: str, path: str | None = None) -> tuple[Episode, ...]:
+    """The shipped episode list of a split, or the list file at ``path`` (a list of that split
+    drawn with another seed: a maintainer's private test list, ``vsgm-bench episodes generate
+    --split private``); ValueError when that file is a list of another split."""
     if split not in SPLITS:
         raise ValueError(f"unknown split {split!r}; choose from {', '.join(SPLITS)}")
-    path = episodes_path(split)
-    episodes = read_list(path)
+    file = episodes_path(split) if path is None else Path(path)
+    episodes = read_list(file)
     if not episodes:
-        raise FileNotFoundError(f"no episode list for {split} at {path}; run `vsgm-bench episodes --split {split}`")
+        raise FileNotFoundError(f"no episode list for {split} at {file}; run `vsgm-bench episodes --split {split}`")
+    if path is not None and json.loads(file.read_text()).get("split") != split:
+        raise ValueError(f"{file} is not a list of {split}'s episodes")
     return tuple(episodes)
 
 
 def select_episodes(
-    split: str, task_types: Sequence[str] | None = None, per_type: int | Mapping[str, int] | None = None
+    split: str,
+    task_types: Sequence[str] | None = None,
+    per_type: int | Mapping[str, int] | None = None,
+    path: str | None = None,
 ) -> list[int]:
     """The first ``per_type`` listed episodes of each task type (all types when None), type after
     type, as indices into the split's list: the one index space of an episode, shared by
     ``vsgm-bench run`` and the demo files (``VSGM-Mixed-v0``'s ``options={"episode": i}``).
     ``per_type`` caps every type alike (an int), or each type it names (a mapping: a type it does
-    not name keeps all its listed episodes); None keeps all.
+    not name keeps all its listed episodes); None keeps all. ``path``: the list file read instead
+    of the shipped one (``load_episodes``).
 
     Raises:
         ValueError: an unknown task type.
@@ -164,7 +177,7 @@ def select_episodes(
     unknown = [name for name in names if name not in TASK_TYPES]
     if unknown:
         raise ValueError(f"unknown task type {unknown[0]!r}; choose from {', '.join(TASK_TYPES)}")
-    episodes = load_episodes(split)
+    episodes = load_episodes(split, path)
     selected = []
     for name in names:
         cap = per_type.get(name) if isinstance(per_type, Mapping) else per_type
@@ -262,6 +275,11 @@ def solve_episode(env, split: str, task, seed: int, index: int) -> Episode | Non
 def _counts(episodes: list[Episode]) -> dict[str, int]:
     """Listed episodes per task type."""
     return {name: sum(e.params.task_type == name for e in episodes) for name in TASK_TYPES}
+
+
+def list_seed(path: Path) -> int:
+    """The seed the list file at ``path`` was drawn with (``generate_split``'s)."""
+    return int(json.loads(path.read_text())["seed"])
 
 
 def listed_per_type(path: Path) -> dict[str, int]:

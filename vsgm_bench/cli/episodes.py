@@ -13,8 +13,12 @@ app = typer.Typer(help="Build and show the splits' fixed episode lists.", no_arg
 
 @app.command("generate")
 def episodes_generate(
-    split: str = typer.Option(..., help="train, valid_seen, valid_unseen, tests_seen, tests_unseen."),
-    per_type: int = typer.Option(10, min=1, help="Expert-solved episodes per task type."),
+    split: str = typer.Option(
+        ...,
+        help="train, valid_seen, valid_unseen, tests_seen, tests_unseen, or private: a fresh tests_unseen list "
+        "drawn from --seed (a seed only you know) into --out, with tests_unseen's ALFRED counts by default.",
+    ),
+    per_type: int | None = typer.Option(None, min=1, help="Expert-solved episodes per task type [default: 10]."),
     alfred_sizes: bool = typer.Option(
         False, "--alfred-sizes", help="ALFRED's episodes per task type of the split instead of --per-type."
     ),
@@ -24,13 +28,23 @@ def episodes_generate(
     workers: Workers = 1,
 ) -> None:
     """(Re)builds a split's episode list deterministically; resumes an interrupted run; grows a
-    list when --per-type is raised or --alfred-sizes given (new episodes are appended)."""
+    list when --per-type is raised or --alfred-sizes given (new episodes are appended). With
+    --split private, draws a maintainer's private test list (docs/LEADERBOARD.md)."""
     from tqdm import tqdm
 
     from vsgm_bench.core.runtime import configure_threads
     from vsgm_bench.tasks import episodes as lists
 
+    if split == lists.PRIVATE_SPLIT:
+        if out is None:
+            fail("--split private writes a list that only its holder keeps: give --out FILE")
+        if out.resolve() == lists.episodes_path(lists.PRIVATE_OF).resolve():
+            fail(f"--out {out} is the shipped {lists.PRIVATE_OF} list; a private list goes elsewhere")
+        if seed == lists.list_seed(lists.episodes_path(lists.PRIVATE_OF)):
+            fail(f"--seed {seed} is the shipped {lists.PRIVATE_OF} list's: it would draw that list again")
+        split, alfred_sizes = lists.PRIVATE_OF, per_type is None
     check_split(split)
+    per_type = 10 if per_type is None else per_type
     path = out or lists.episodes_path(split)
     writable_dir(path.parent)
     configure_threads()

@@ -89,6 +89,12 @@ def run(
     llm_model: str | None = typer.Option(None, "--llm-model", help="The llm agent: the model name the server serves."),
     track: TrackName = "oracle",
     perception: PerceptionName = None,
+    episode_list: Path | None = typer.Option(
+        None,
+        "--list",
+        help="A list file of --split to evaluate on instead of the shipped list (a private test list: "
+        "`vsgm-bench episodes generate --split private`).",
+    ),
 ) -> None:
     """Evaluates an agent on a split's fixed episodes; writes results.json and episodes.csv. Resumes
     the interrupted run of the same command in --out, skipping the episodes already done."""
@@ -104,6 +110,8 @@ def run(
     )
 
     check_split(split)
+    if episode_list is not None:
+        check_list_file(episode_list, split, subset)
     chosen_track, perception = track_and_perception(agent, checkpoint, track, perception)
     chosen_accounting = parse_accounting(accounting)
     chosen_level = parse_level(level, agent, split, subset, subgoals, chosen_accounting, resolution)
@@ -135,6 +143,7 @@ def run(
         resolution=resolution,
         agent_options=agent_options,
         track=chosen_track,
+        episode_list=str(episode_list) if episode_list is not None else None,
     )
     settings = RunSettings.create(spec)
     out.mkdir(parents=True, exist_ok=True)
@@ -143,6 +152,19 @@ def run(
             _evaluate_in(out, settings, overwrite, workers, ray)
     except (RunFolderError, RayAddressError) as err:
         fail(str(err))
+
+
+def check_list_file(path: Path, split: str, subset: str | None) -> None:
+    """``--list``: a readable episode list of ``split``, and no capability subset (subsets are
+    drawn from the shipped lists); a one-line error otherwise."""
+    from vsgm_bench.tasks.episodes import load_episodes
+
+    if subset is not None:
+        fail("--subset selects entries of the shipped list; it does not go with --list")
+    try:
+        load_episodes(split, str(path))
+    except (FileNotFoundError, ValueError, KeyError) as err:
+        fail(f"--list {path}: {err}")
 
 
 def _evaluate_in(out: Path, settings: RunSettings, overwrite: bool, workers: int, ray: str | None) -> None:

@@ -116,6 +116,9 @@ class RunSpec:
     server, a learned agent's perception); never a key or other secret: run.json keeps them."""
     track: Track = Track.ORACLE
     """At the low level, what the agent may see (the env's ``obs_mode``)."""
+    episode_list: str | None = None
+    """A list file of ``split`` to evaluate on instead of the shipped list (a maintainer's private
+    test list, drawn with a seed only its holder knows: ``vsgm-bench episodes generate --split private``)."""
 
     def __post_init__(self):
         for name, kind in (("tasks", tuple), ("accounting", Accounting), ("level", ActionLevel), ("track", Track)):
@@ -140,6 +143,13 @@ class RunSpec:
     def jobs(self) -> list[Job]:
         """The run's evaluations (``select_jobs``)."""
         return select_jobs(self)
+
+    @property
+    def list_path(self) -> Path:
+        """The episode list file the run reads: ``episode_list``, else the split's shipped list."""
+        from vsgm_bench.tasks.episodes import episodes_path
+
+        return episodes_path(self.split) if self.episode_list is None else Path(self.episode_list)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -198,11 +208,11 @@ def select_jobs(spec: RunSpec) -> list[Job]:
     entries, in the subset's order, each once, with its instruction."""
     from vsgm_bench.tasks.episodes import load_episodes, select_episodes
 
-    episodes = load_episodes(spec.split)
+    episodes = load_episodes(spec.split, spec.episode_list)
     if spec.subset is None:
         return [
             Job(spec=spec, episode_index=index, episode_name=episodes[index].id, repeat_idx=repeat_idx)
-            for index in select_episodes(spec.split, list(spec.tasks), spec.episodes_per_type)
+            for index in select_episodes(spec.split, list(spec.tasks), spec.episodes_per_type, spec.episode_list)
             for repeat_idx in range(len(episodes[index].annotations[: spec.annotations]))
         ]
     from vsgm_bench.tasks.skills.subsets import load_subset
@@ -262,8 +272,6 @@ class RunSettings:
     def manifest(self) -> Manifest:
         """What the run's results are measured with (results.json's ``manifest``), the episode list
         and capability subset read now."""
-        from vsgm_bench.tasks.episodes import episodes_path
-
         subset = None
         if self.spec.subset is not None:
             from vsgm_bench.tasks.skills.subsets import subsets_path
@@ -272,7 +280,7 @@ class RunSettings:
         return Manifest(
             spec=self.spec,
             checkpoint_sha256=self.checkpoint_sha256,
-            list_sha256=file_sha256(episodes_path(self.spec.split)),
+            list_sha256=file_sha256(self.spec.list_path),
             subset_sha256=subset,
             version=self.versions["vsgm-bench"],
         )
@@ -351,16 +359,17 @@ class _JobRunner:
         import vsgm_bench  # noqa: F401
         from vsgm_bench.tasks.episodes import MIXED_ENV_ID
 
-        key = (job.spec.split, job.spec.level, job.spec.resolution, job.spec.track)
+        spec = job.spec
+        key = (spec.split, spec.episode_list, spec.level, spec.resolution, spec.track)
         if key not in self.envs:
-            if job.spec.level == ActionLevel.LOW:
+            if spec.level == ActionLevel.LOW:
                 self.envs[key] = gym.make(
-                    MIXED_ENV_ID, split=job.spec.split, obs_mode=job.spec.track.obs_mode
+                    MIXED_ENV_ID, split=spec.split, obs_mode=spec.track.obs_mode, episode_list=spec.episode_list
                 ).unwrapped
             else:
                 from vsgm_bench.evaluation.skill import make_level_env
 
-                self.envs[key] = make_level_env(job.spec.level, job.spec.split, job.spec.resolution)
+                self.envs[key] = make_level_env(spec.level, spec.split, spec.resolution, spec.episode_list)
         return self.envs[key]
 
     def __call__(self, job: Job) -> JobResult:

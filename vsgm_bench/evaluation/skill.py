@@ -162,17 +162,21 @@ def evaluate_skill_episode(
     )
 
 
-def make_level_env(level: ActionLevel, split: str, resolution: int | None = None) -> SkillEnv | TextEnv:
-    """The env of ``level`` over ``VSGM-Mixed-v0``'s ``split``: the skill env (EB-ALFRED's skills,
-    its camera ``resolution`` pixels square, EB's 500 by default) or ALFWorld's text view (the task
-    env's 300 by default, ALFWorld's THOR frames). ValueError for the low level, which has its task env."""
+def make_level_env(
+    level: ActionLevel, split: str, resolution: int | None = None, episode_list: str | None = None
+) -> SkillEnv | TextEnv:
+    """The env of ``level`` over ``VSGM-Mixed-v0``'s ``split`` (its shipped list, or the list file
+    ``episode_list``): the skill env (EB-ALFRED's skills, its camera ``resolution`` pixels square,
+    EB's 500 by default) or ALFWorld's text view (the task env's 300 by default, ALFWorld's THOR
+    frames). ValueError for the low level, which has its task env."""
+    listed = {"split": split, "episode_list": episode_list}
     if level == ActionLevel.SKILL:
-        return make_skill_env(MIXED_ENV_ID, resolution=EB_RESOLUTION if resolution is None else resolution, split=split)
+        return make_skill_env(MIXED_ENV_ID, resolution=EB_RESOLUTION if resolution is None else resolution, **listed)
     if level == ActionLevel.TEXT:
         from vsgm_bench.tasks.skills.text import make_text_env
 
         size = {} if resolution is None else {"width": resolution, "height": resolution}
-        return make_text_env(MIXED_ENV_ID, split=split, **size)
+        return make_text_env(MIXED_ENV_ID, **listed, **size)
     raise ValueError(f"the {level} level has no skill or text env; its agents act in a task env")
 
 

@@ -60,8 +60,6 @@ def verify_results(path: Path, complete: bool = False) -> Verification:
 
 
 def _manifest_problems(report: dict[str, Any], manifest: Manifest) -> list[str]:
-    from vsgm_bench.tasks.episodes import episodes_path
-
     spec, head, config = manifest.spec, report[MANIFEST_KEY], report.get("config", {})
     problems = [
         f"the manifest's {name} {head.get(name)!r} is not its settings' {value!r}"
@@ -76,7 +74,10 @@ def _manifest_problems(report: dict[str, Any], manifest: Manifest) -> list[str]:
     version = report.get("versions", {}).get("vsgm-bench")
     if version != manifest.version:
         problems.append(f"the manifest's version {manifest.version!r} is not the versions' vsgm-bench {version!r}")
-    listed = file_sha256(episodes_path(spec.split))
+    try:
+        listed = file_sha256(spec.list_path)
+    except FileNotFoundError:
+        return [*problems, f"its episode list {spec.list_path} is not here to check it against"]
     if manifest.list_sha256 != listed:
         problems.append(
             f"measured on another {spec.split} episode list (SHA-256 {manifest.list_sha256[:12]}...) than this "
