@@ -7,6 +7,7 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
+import vsgm_bench
 from vsgm_bench.cli import app
 from vsgm_bench.evaluation.metrics import EpisodeResult
 from vsgm_bench.evaluation.runner import JobResult, _JobRunner
@@ -49,7 +50,8 @@ def test_a_run_writes_a_manifest_that_verifies(results_file):
     report = json.loads(results_file.read_text())
     manifest = report["manifest"]
     assert (manifest["agent"], manifest["track"], manifest["level"]) == ("random", "oracle", "low")
-    assert manifest["version"] == report["versions"]["vsgm-bench"] and len(manifest["list_sha256"]) == 64
+    assert manifest["version"] == report["versions"]["vsgm-bench"] == vsgm_bench.__version__
+    assert len(manifest["list_sha256"]) == 64
     result = CliRunner().invoke(app, ["results", "verify", str(results_file)])
     assert result.exit_code == 0 and "ok, 4 evaluations" in result.output
 

@@ -579,11 +579,15 @@ def run_jobs(
 
 
 def versions() -> dict[str, str]:
+    """The versions a run's results depend on: this package's (``vsgm_bench.__version__``, read from
+    the code rather than the install's metadata, which an editable install keeps from its install
+    time), its simulator's, torch's, gymnasium's and Python's."""
     from importlib.metadata import version
 
-    return {name: version(name) for name in ("vsgm-bench", "mani-skill", "sapien", "torch", "gymnasium")} | {
-        "python": platform.python_version()
-    }
+    import vsgm_bench
+
+    others = {name: version(name) for name in ("mani-skill", "sapien", "torch", "gymnasium")}
+    return {"vsgm-bench": vsgm_bench.__version__} | others | {"python": platform.python_version()}
 
 
 def aggregates_of(
