@@ -116,7 +116,8 @@ class PolicyBatch:
     prev_actions: torch.Tensor
     """(T, B) the action before each step; ``num_actions`` marks the first step."""
     graphs: dict[str, Batch] = field(default_factory=dict)
-    """Per enabled graph: T·B graphs, time-major (graph ``t * B + b``); the prior graph is one graph."""
+    """Per enabled graph: T·B graphs, time-major (graph ``t * B + b``); the prior graph is one graph.
+    A batch may hold each distinct node feature row once, with ``node_row`` (``features.sequence_batch``)."""
     lengths: torch.Tensor | None = None
     """(B,) real steps of each trajectory (the steps after them are padding, with empty graphs and
     ignored targets); None: every step is real."""
