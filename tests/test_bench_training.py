@@ -60,3 +60,19 @@ def test_training_summary_takes_medians_over_epochs_and_runs():
 def test_training_sizes_must_be_positive():
     with pytest.raises(ValueError, match="rounds=0"):
         TrainingSizes(rounds=0)
+
+
+@pytest.mark.parametrize(
+    ("arguments", "message"),
+    [
+        (["--training", "--training-data", "nowhere"], "--training-data nowhere is not a demo folder"),
+        (["--training-epochs", "2"], "go with --training"),
+    ],
+)
+def test_bench_training_options_are_checked_before_anything_runs(arguments, message):
+    from typer.testing import CliRunner
+
+    from vsgm_bench.cli import app
+
+    result = CliRunner().invoke(app, ["bench", *arguments])
+    assert result.exit_code == 2 and message in result.output

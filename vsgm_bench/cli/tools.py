@@ -77,15 +77,29 @@ def bench(
     ),
     demos_per_type: int | None = typer.Option(None, min=1, help="--throughput's trajectories per type recorded."),
     generated_per_type: int | None = typer.Option(None, min=1, help="--throughput's episodes per type generated."),
+    training: bool = typer.Option(
+        False, "--training", help="Also time MOCA and VSGM training (s per 1,000 frames, one thread) in turn."
+    ),
+    training_data: Path | None = typer.Option(
+        None, help="--training's demo folder (default: a few train demos per type, recorded for it)."
+    ),
+    training_epochs: int | None = typer.Option(None, min=1, help="--training's epochs per run."),
+    training_rounds: int | None = typer.Option(None, min=1, help="--training's runs of each agent, alternating."),
+    training_demos_per_type: int | None = typer.Option(
+        None, min=1, help="--training's train demos per type recorded when no --training-data is given."
+    ),
 ) -> None:
     """Times the world's steps and resets against ManiSkill's PickCube-v1 in the same run."""
     from tqdm import tqdm
 
     from vsgm_bench.bench import (
         THROUGHPUT_RUNS,
+        TRAINING_AGENTS,
         ThroughputSizes,
+        TrainingSizes,
         bench_agent,
         bench_throughput,
+        bench_training,
         report_table,
         run_benchmark,
     )
@@ -102,6 +116,10 @@ def bench(
         chosen_track, perception = track_and_perception(agent, checkpoint, track, perception)
     elif track != "oracle" or perception is not None:
         fail("--track and --perception are options of --agent")
+    if training_data is not None and not (training_data / "trajectories.json").is_file():
+        fail(f"--training-data {training_data} is not a demo folder (no trajectories.json; `vsgm-bench generate`)")
+    if not training and (training_data, training_epochs, training_rounds, training_demos_per_type) != (None,) * 4:
+        fail("--training-data, --training-epochs, --training-rounds and --training-demos-per-type go with --training")
     if out is not None:
         writable_dir(out.parent)
     configure_threads()
@@ -128,6 +146,14 @@ def bench(
         sizes = ThroughputSizes(**{name: value for name, value in given.items() if value is not None})
         with tqdm(total=THROUGHPUT_RUNS, desc="throughput", unit="run") as bar:
             report["throughput"] = bench_throughput(sizes, progress=bar.update)
+    if training:
+        given = {"epochs": training_epochs, "rounds": training_rounds, "demos_per_type": training_demos_per_type}
+        sizes = TrainingSizes(**{name: value for name, value in given.items() if value is not None})
+        with tqdm(total=sizes.rounds * len(TRAINING_AGENTS), desc="training", unit="run") as bar:
+            try:
+                report["training"] = bench_training(sizes, training_data, progress=bar.update)
+            except ValueError as err:
+                fail(str(err))
     typer.echo(report_table(report))
     if out is not None:
         write_json(out, report)
