@@ -242,7 +242,7 @@ def test_one_real_episode_per_track(track):
     import gymnasium as gym
 
     import vsgm_bench  # noqa: F401
-    from vsgm_bench.evaluation import evaluate_episode
+    from vsgm_bench.evaluation.low import evaluate_episode
     from vsgm_bench.tasks.episodes import MIXED_ENV_ID
 
     env = gym.make(MIXED_ENV_ID, split="valid_unseen", obs_mode=track.obs_mode).unwrapped
