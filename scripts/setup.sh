@@ -9,6 +9,7 @@
 #    then the project with its dev extras ($VSGM_EXTRAS: `make test-all` adds lerobot, the LeRobot
 #    export's, and lerobot itself without its dependencies, whose pins are older than ours).
 # 3. A check that SAPIEN finds a rendering device, with a clear message when it does not.
+#    VSGM_BROWSER=1 (make test-all) also installs Debian's chromium, for the leaderboard page's browser test.
 # When everything is already in place the whole script takes a few seconds.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -88,6 +89,15 @@ install_python_env() {
     fi
 }
 
+install_browser() {
+    # VSGM_BROWSER=1 (make test-all): Debian's Chromium, the headless browser the leaderboard's web page is tested in.
+    [ "${VSGM_BROWSER:-0}" = "1" ] || return 0
+    if command -v chromium >/dev/null; then log "chromium already installed"; return; fi
+    log "installing chromium (headless browser for the leaderboard page's test)"
+    $SUDO apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq chromium >/dev/null
+}
+
 check_render_device() {
     OMP_NUM_THREADS=1 "$VENV/bin/python" -m vsgm_bench.render_check || {
         echo "[setup] ERROR: SAPIEN found no Vulkan rendering device. Install mesa-vulkan-drivers >= $MIN_MESA and libvulkan1." >&2
@@ -95,6 +105,7 @@ check_render_device() {
 }
 
 install_os_packages
+install_browser
 install_python_env
 check_render_device
 log "ready: $VENV"

@@ -1,5 +1,5 @@
 """A maintainer's private test list: drawn like tests_unseen from a seed only its holder knows,
-verified by the expert, and evaluated with ``run --list`` (docs/LEADERBOARD.md)."""
+verified by the expert, and evaluated with ``run --list`` (docs/SUBMITTING.md)."""
 
 import json
 

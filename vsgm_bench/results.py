@@ -252,7 +252,7 @@ def row_title(row: str, by_split: dict[str, dict]) -> str:
     return f"{title} ({', '.join(tracks)} track)" if tracks else title
 
 
-def _cell(estimate: Sequence[float], signed: bool = False) -> str:
+def interval_cell(estimate: Sequence[float], signed: bool = False) -> str:
     """``mean [low, high]`` in %, each with its sign when ``signed`` (a difference); "-" for none."""
     point, low, high = (100 * v for v in estimate)
     form = "+.1f" if signed else ".1f"
@@ -332,7 +332,7 @@ def _episode_table(summary: dict[str, dict[str, dict]], splits: tuple[str, str],
         seeds = len((seen or unseen)["seeds"])
         counts = f"{_episode_count(seen)}, {_episode_count(unseen)}"
         cells = [
-            _cell(s[m]) if s else "-"
+            interval_cell(s[m]) if s else "-"
             for s, m in ((seen, "sr"), (seen, "gc"), (unseen, "sr"), (unseen, "gc"), (seen, "plw_sr"))
         ]
         if paper_scope:
@@ -356,7 +356,7 @@ def _subgoal_table(summary: dict[str, dict[str, dict]], paper_scope: bool) -> li
     ]
     for row, by_split in summary.items():
         cells = [
-            f"{_cell(by_split[split]['subgoals'][kind])} ({by_split[split]['subgoal_evaluations'][kind]})"
+            f"{interval_cell(by_split[split]['subgoals'][kind])} ({by_split[split]['subgoal_evaluations'][kind]})"
             if kind in by_split.get(split, {}).get("subgoals", {})
             else "-"
             for split in splits
@@ -387,7 +387,7 @@ def _per_task_table(summary: dict[str, dict[str, dict]], scope: tuple[str, ...])
             "|---" * (len(scope) + 1) + "|",
         ]
         for row, stats in rows:
-            cells = [_cell(stats["per_task"][t]) if t in stats["per_task"] else "-" for t in scope]
+            cells = [interval_cell(stats["per_task"][t]) if t in stats["per_task"] else "-" for t in scope]
             lines.append(f"| {row_title(row, summary[row])} | " + " | ".join(cells) + " |")
     return lines
 
@@ -453,7 +453,9 @@ def _paired_table(summary: dict[str, dict[str, dict]]) -> list[str]:
     for row in summary:
         if any((row, s) in cells for s in splits):
             row_cells = [
-                f"{_cell(cells[row, s]['sr'], signed=True)} ({cells[row, s]['episodes']})" if (row, s) in cells else "-"
+                f"{interval_cell(cells[row, s]['sr'], signed=True)} ({cells[row, s]['episodes']})"
+                if (row, s) in cells
+                else "-"
                 for s in splits
             ]
             lines.append(f"| {row_title(row, summary[row])} | " + " | ".join(row_cells) + " |")

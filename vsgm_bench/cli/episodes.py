@@ -29,7 +29,7 @@ def episodes_generate(
 ) -> None:
     """(Re)builds a split's episode list deterministically; resumes an interrupted run; grows a
     list when --per-type is raised or --alfred-sizes given (new episodes are appended). With
-    --split private, draws a maintainer's private test list (docs/LEADERBOARD.md)."""
+    --split private, draws a maintainer's private test list (docs/SUBMITTING.md)."""
     from tqdm import tqdm
 
     from vsgm_bench.core.runtime import configure_threads

@@ -294,3 +294,61 @@ def replay(
     except RuntimeError as err:
         fail(str(err))
     typer.echo(f"wrote {screenshot}")
+
+
+LEADERBOARD_HEADER = """# Leaderboard
+
+Rendered by `vsgm-bench leaderboard {collections}` from the committed run folders; do not edit by
+hand. Every cell is mean [95% CI] in %, the interval a hierarchical bootstrap over seeds and over
+listed episodes with all their annotations. "not run": the row has no evaluation on that list (the
+rows still to measure are said in the issue tracker). A row's checkpoint and list digests and its
+version come from its results.json manifests; files written before manifests say so, and are of
+version 0.1.0 (CHANGELOG.md). How to submit a row: [SUBMITTING.md](SUBMITTING.md). Task success per
+type: [leaderboard/per_type.md](leaderboard/per_type.md).
+
+![Task SR per row and list](leaderboard/leaderboard.png)
+
+"""
+
+
+@app.command("leaderboard")
+def leaderboard(
+    collections: list[Path] = typer.Argument(
+        ..., help="Run collections: folders of <row>-s<seed>/<split>/results.json."
+    ),
+    out: Path = typer.Option(
+        Path("docs/LEADERBOARD.md"), help="The board's markdown; per_type.md and the plot beside it."
+    ),
+    html: Path | None = typer.Option(None, "--html", help="Also write the board as a static web page in this folder."),
+    resamples: int = typer.Option(2000, min=100, help="Bootstrap resamples for the 95% intervals."),
+    replays: list[str] = typer.Option(
+        [],
+        "--replay",
+        help="With --html: a sample replay (.rrd) to link, a path from the page (repeat).",
+    ),
+) -> None:
+    """The benchmark's board: a row per agent, track, level and training, Task SR, GC and PLW SR on
+    the four lists with their 95% intervals, each row's manifest; a per-type page and a plot."""
+    from vsgm_bench.core.files import write_text
+    from vsgm_bench.leaderboard import board_markdown, load_board, per_type_markdown, plot_board, write_html
+
+    for root in collections:
+        if not root.is_dir():
+            fail(f"{root} is not a folder")
+    try:
+        rows = load_board(collections, resamples)
+    except ValueError as err:
+        fail(str(err))
+    if not rows:
+        fail("these folders hold no <row>-s<seed>/<split>/results.json runs")
+    pages = out.parent / "leaderboard"
+    writable_dir(pages)
+    named = " ".join(str(root) for root in collections)
+    per_type = per_type_markdown(rows)
+    write_text(out, LEADERBOARD_HEADER.format(collections=named) + board_markdown(rows))
+    write_text(pages / "per_type.md", "# Task success per task type\n\n" + per_type)
+    plot_board(rows, pages / "leaderboard.png")
+    typer.echo(board_markdown(rows))
+    typer.echo(f"wrote {out}, {pages / 'per_type.md'} and {pages / 'leaderboard.png'}")
+    if html is not None:
+        typer.echo(f"wrote {write_html(rows, per_type, writable_dir(html), replays)}")
