@@ -73,7 +73,8 @@ def load_checkpoint(path: str | Path, agent: str) -> dict[str, Any]:
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as err:
-        raise ValueError(f"{path} is refused: {unsafe_pickle_reason(err)}") from err
+        reason = unsafe_pickle_reason(err)
+        raise ValueError(f"{path} is not a vsgm-bench checkpoint that loads safely: {reason}") from err
     except Exception as err:  # torch raises several kinds for a file that is not a checkpoint
         raise ValueError(f"{path} is not a vsgm-bench checkpoint ({type(err).__name__})") from err
     if not isinstance(payload, dict) or "policy_config" not in payload:

@@ -6,8 +6,9 @@
 #    backports source is derived from the machine's own Debian apt source (no mirror is hard-coded).
 #    Debian 13's stock package is new enough.
 # 2. .venv with torch==2.13.0 first (the CPU build on local disk; an unpinned torch pulls CUDA),
-#    then the project with its dev extras ($VSGM_EXTRAS: `make test-all` adds lerobot, the LeRobot
-#    export's, and lerobot itself without its dependencies, whose pins are older than ours).
+#    then the project with its dev and embed extras (the modular agent embeds instructions with
+#    MiniLM; $VSGM_EXTRAS: `make test-all` adds lerobot, the LeRobot export's, and lerobot itself
+#    without its dependencies, whose pins are older than ours).
 # 3. A check that SAPIEN finds a rendering device, with a clear message when it does not.
 #    VSGM_BROWSER=1 (make test-all) also installs Debian's chromium, for the leaderboard page's browser test.
 # When everything is already in place the whole script takes a few seconds.
@@ -16,7 +17,7 @@ cd "$(dirname "$0")/.."
 
 MIN_MESA=24.3
 VENV=${VSGM_VENV:-.venv}
-EXTRAS=${VSGM_EXTRAS:-dev}
+EXTRAS=${VSGM_EXTRAS:-dev,embed}
 TORCH_VERSION=2.13.0
 SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
 

@@ -382,6 +382,7 @@ class ModularAgent:
         perception: the perception source's name (``oracle`` or ``sgg``).
         use_prior: rank frontiers by the prior graph (False: nearest frontier, the ablation).
         program_model: a trained ``ProgramModel`` (default: the shipped one).
+        checkpoint: a program model file to load instead (``vsgm-bench train-program``; ``run --checkpoint``).
         max_steps: the agent's own step budget; it stops with ``FailureCause.LIMIT`` after it.
         map_settings: the semantic map's size and thresholds.
     """
@@ -393,7 +394,10 @@ class ModularAgent:
         program_model: ProgramModel | None = None,
         max_steps: int = 1000,
         map_settings: MapSettings | None = None,
+        checkpoint: str | None = None,
     ):
+        if program_model is None and checkpoint is not None:
+            program_model = load_program_model(str(checkpoint))
         source = perception_source(perception)
         self.requirements = AgentRequirements(frozenset(source.channels))
         self.perception_name = perception

@@ -129,6 +129,17 @@ def check_agent(agent: str, checkpoint: Path | None, track: str | None = None, p
             load_skill_bc(checkpoint)
         except ValueError as err:
             fail(str(err))
+    elif perception is not None:  # an agent that perceives through a source of its choice (modular)
+        from vsgm_bench.agents import make_agent
+
+        try:
+            requirements = make_agent(agent, perception=perception).requirements
+            if perception == "sgg":
+                from vsgm_bench.agents.perception.sgg import load_shipped_predictor
+
+                load_shipped_predictor()
+        except ValueError as err:
+            fail(str(err))
     if track is not None and requirements is not None and requirements.level == ActionLevel.LOW:
         try:
             check_track(agent, requirements, Track(track), hint)
@@ -136,21 +147,32 @@ def check_agent(agent: str, checkpoint: Path | None, track: str | None = None, p
             fail(str(err))
 
 
+def takes_perception(agent: str) -> bool:
+    """Whether the registered ``agent`` is made with a perception source (``perception=``)."""
+    import inspect
+
+    from vsgm_bench.agents import AGENTS
+
+    return agent in AGENTS and "perception" in inspect.signature(AGENTS[agent]).parameters
+
+
 def track_and_perception(
     agent: str, checkpoint: Path | None, track: str, perception: str | None
 ) -> tuple[Track, str | None]:
-    """The ``--track`` and the learned agents' ``--perception`` (``sgg`` by default in the rgbd
-    track), with ``_check_agent`` passed: a one-line error before any episode otherwise."""
-    from vsgm_bench.agents.base import LEARNED_AGENTS, Track
+    """The ``--track`` and the ``--perception`` of an agent that perceives (the learned agents, the
+    modular agent: ``sgg`` by default in the rgbd track), with ``check_agent`` passed: a one-line
+    error before any episode otherwise."""
+    from vsgm_bench.agents.base import Track
     from vsgm_bench.agents.perception import SGGPerception
 
     try:
         chosen = Track(track.lower())
     except ValueError:
         fail(f"unknown track {track!r}; choose from {', '.join(Track)}")
-    if perception is not None and agent not in LEARNED_AGENTS:
-        fail(f"--perception is an option of the learned agents ({', '.join(LEARNED_AGENTS)})")
-    if agent in LEARNED_AGENTS and perception is None and chosen == Track.RGBD:
+    perceives = takes_perception(agent)
+    if perception is not None and not perceives:
+        fail(f"--perception is an option of the learned agents and the modular agent, which perceive; not of {agent}")
+    if perceives and perception is None and chosen == Track.RGBD:
         perception = SGGPerception.name
     check_agent(agent, checkpoint, chosen, perception)
     return chosen, perception
