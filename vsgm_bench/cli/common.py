@@ -8,8 +8,9 @@ line and exit 2 (``fail``); they never end in a traceback.
 from __future__ import annotations
 
 from collections.abc import Callable
+from enum import StrEnum
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING, Annotated, TypeVar
 
 import typer
 
@@ -18,6 +19,8 @@ if TYPE_CHECKING:
 
     from vsgm_bench.agents.base import ActionLevel, Track
     from vsgm_bench.evaluation.metrics import Accounting
+
+Choice = TypeVar("Choice", bound=StrEnum)
 
 Tasks = Annotated[list[str], typer.Option("--tasks", help="Task types (ALFRED names or env ids), or all.")]
 """``--tasks``: read with ``task_names``."""
@@ -147,6 +150,15 @@ def check_agent(agent: str, checkpoint: Path | None, track: str | None = None, p
             fail(str(err))
 
 
+def parse_choice(kind: type[Choice], name: str, what: str) -> Choice:
+    """The member of the string enum ``kind`` named ``name`` (in any case), else a one-line error
+    naming ``what`` and the choices."""
+    try:
+        return kind(name.lower())
+    except ValueError:
+        fail(f"unknown {what} {name!r}; choose from {', '.join(kind)}")
+
+
 def takes_perception(agent: str) -> bool:
     """Whether the registered ``agent`` is made with a perception source (``perception=``)."""
     import inspect
@@ -165,10 +177,7 @@ def track_and_perception(
     from vsgm_bench.agents.base import Track
     from vsgm_bench.agents.perception import SGGPerception
 
-    try:
-        chosen = Track(track.lower())
-    except ValueError:
-        fail(f"unknown track {track!r}; choose from {', '.join(Track)}")
+    chosen = parse_choice(Track, track, "track")
     perceives = takes_perception(agent)
     if perception is not None and not perceives:
         fail(f"--perception is an option of the learned agents and the modular agent, which perceive; not of {agent}")
@@ -193,10 +202,7 @@ def parse_accounting(name: str) -> Accounting:
     """The ``metrics.Accounting`` named ``name`` (``--accounting``)."""
     from vsgm_bench.evaluation.metrics import Accounting
 
-    try:
-        return Accounting(name.lower())
-    except ValueError:
-        fail(f"unknown accounting {name!r}; choose from {', '.join(Accounting)}")
+    return parse_choice(Accounting, name, "accounting")
 
 
 def parse_level(
@@ -213,10 +219,7 @@ def parse_level(
     from vsgm_bench.agents.base import ActionLevel, agent_level
     from vsgm_bench.evaluation.metrics import Accounting
 
-    try:
-        level = ActionLevel(name.lower())
-    except ValueError:
-        fail(f"unknown level {name!r}; choose from {', '.join(ActionLevel)}")
+    level = parse_choice(ActionLevel, name, "level")
     own = agent_level(agent)
     if own != level:
         fail(f"agent {agent} acts through the {own} level; run it with --level {own}")
