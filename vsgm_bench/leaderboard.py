@@ -23,8 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from vsgm_bench.evaluation.runner import MANIFEST_KEY, RESULTS_NAME
-from vsgm_bench.results import RUN_FOLDER, SPLITS_SHOWN, interval_cell, row_title, scope_title, summarise
+from vsgm_bench.results import SPLITS_SHOWN, interval_cell, load_runs, row_title, scope_title, summarise_runs
 
 BOARD_FILE = "board.json"
 """A run collection's notes on its rows: what each was trained on."""
@@ -54,6 +53,11 @@ class BoardRow:
     """The collection's ``board.json`` entry: what the row was trained on, frames, hours."""
 
     @property
+    def seeds(self) -> int:
+        """The most seeds any of its splits has."""
+        return max(len(stats["seeds"]) for stats in self.splits.values())
+
+    @property
     def evaluations(self) -> str:
         """Listed episodes and evaluations per seed of each split it ran: "valid_seen 46 x 3"."""
         counts = []
@@ -68,25 +72,14 @@ class BoardRow:
         return scope_title(sorted({t for split in self.splits.values() for t in split["task_types"]}))
 
 
-def _manifests(root: Path, row: str) -> dict[str, list[dict]]:
-    """split -> the manifests of the row's seeds' results (empty for files before manifests)."""
-    found: dict[str, list[dict]] = {}
-    for path in sorted(root.glob(f"*/*/{RESULTS_NAME}")):
-        match = RUN_FOLDER.match(path.parent.parent.name)
-        if match is None or match["row"] != row:
-            continue
-        report = json.loads(path.read_text())
-        found.setdefault(report["config"]["split"], []).append(report.get(MANIFEST_KEY, {}))
-    return found
-
-
 def load_board(collections: list[Path], resamples: int = 2000) -> list[BoardRow]:
     """The rows of every collection, in each collection's order (``results.summarise``'s)."""
     rows = []
     for root in collections:
         notes = json.loads((root / BOARD_FILE).read_text()) if (root / BOARD_FILE).is_file() else {}
-        for row, by_split in summarise(root, resamples).items():
-            manifests = _manifests(root, row)
+        runs = load_runs(root)
+        for row, by_split in summarise_runs(runs, resamples).items():
+            manifests = {split: list(seeds.manifests.values()) for split, seeds in runs[row].items()}
             every = [m for ms in manifests.values() for m in ms]
             tracks = {s["track"] for s in by_split.values()}
             rows.append(
@@ -123,9 +116,8 @@ def board_markdown(rows: list[BoardRow]) -> str:
     header += ["checkpoint SHA-256", "list SHA-256", "version"]
     lines = ["| " + " | ".join(header) + " |", "|---" * len(header) + "|"]
     for row in rows:
-        seeds = max(len(s["seeds"]) for s in row.splits.values())
         training = row.training.get("training", "-")
-        cells = [row.title, row.track, row.level, row.scope, str(seeds), row.evaluations, training]
+        cells = [row.title, row.track, row.level, row.scope, str(row.seeds), row.evaluations, training]
         for split in SPLITS_SHOWN:
             cells += _split_cells(row, split)
         lists = _short(sorted(set(row.lists.values()))) if row.lists else NO_MANIFEST
@@ -223,13 +215,12 @@ def _html_table(rows: list[BoardRow]) -> str:
     head = "".join(f'<th data-key="{k}">{html.escape(label)}</th>' for k, label in zip(keys, labels))
     body = []
     for row in rows:
-        seeds = max(len(s["seeds"]) for s in row.splits.values())
         text = (
             row.title,
             row.track,
             row.level,
             row.scope,
-            str(seeds),
+            str(row.seeds),
             row.evaluations,
             row.training.get("training", "-"),
         )

@@ -34,7 +34,7 @@ from vsgm_bench.evaluation.metrics import (
     aggregate,
     aggregate_subgoals,
 )
-from vsgm_bench.evaluation.runner import RESULTS_NAME, SUBGOAL_COLUMNS, is_skill_level
+from vsgm_bench.evaluation.runner import MANIFEST_KEY, RESULTS_NAME, SUBGOAL_COLUMNS, is_skill_level
 
 T = TypeVar("T")
 
@@ -89,6 +89,8 @@ class SplitRuns:
     subgoals: dict[int, list[SubgoalResult]] = field(default_factory=dict)
     tracks: dict[int, str] = field(default_factory=dict)
     """Per seed, the run's track (an oracle run when results.json predates the tracks)."""
+    manifests: dict[int, dict] = field(default_factory=dict)
+    """Per seed, results.json's manifest (``runner.Manifest``'s values; {} before manifests)."""
 
 
 def load_runs(root: Path) -> dict[str, dict[str, SplitRuns]]:
@@ -104,6 +106,7 @@ def load_runs(root: Path) -> dict[str, dict[str, SplitRuns]]:
         runs.episodes[seed] = [EpisodeResult.from_dict(row) for row in report["episodes"]]
         runs.subgoals[seed] = [SubgoalResult.from_dict(row) for row in report.get("subgoal_results", [])]
         runs.tracks[seed] = Track(report["config"].get("track", Track.ORACLE)).value
+        runs.manifests[seed] = report.get(MANIFEST_KEY, {})
     return {row: dict(splits) for row, splits in rows.items()}
 
 
@@ -221,7 +224,13 @@ def summarise(root: Path, resamples: int = 2000, paired: str | None = None) -> d
     ``paired`` (a row), every other row's split that shares episodes with it also gets
     ``"paired"``: ``paired_difference`` against it. ValueError when the runs mix accountings
     (``metrics.accounting_of``: one table counts t one way), or when ``paired`` names no row."""
-    runs = load_runs(root)
+    return summarise_runs(load_runs(root), resamples, paired)
+
+
+def summarise_runs(
+    runs: dict[str, dict[str, SplitRuns]], resamples: int = 2000, paired: str | None = None
+) -> dict[str, dict[str, dict]]:
+    """``summarise`` of runs already read (``load_runs``)."""
     accounting_of(
         [e for splits in runs.values() for split in splits.values() for g in split.episodes.values() for e in g]
     )

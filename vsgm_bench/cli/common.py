@@ -102,6 +102,7 @@ def check_agent(agent: str, checkpoint: Path | None, track: str | None = None, p
     that a bad one is a one-line error."""
     from vsgm_bench.agents import AGENTS
     from vsgm_bench.agents.base import LEARNED_AGENTS, ActionLevel, AgentRequirements, Track, check_track
+    from vsgm_bench.agents.perception import SGGPerception
     from vsgm_bench.agents.skills.bc import AGENT_NAME as SKILL_BC
 
     if agent not in AGENTS:
@@ -109,40 +110,32 @@ def check_agent(agent: str, checkpoint: Path | None, track: str | None = None, p
     if checkpoint is not None and not checkpoint.exists():
         fail(f"checkpoint {checkpoint} does not exist")
     requirements: AgentRequirements | None = getattr(AGENTS[agent], "requirements", None)
-    hint = ""
-    if agent in LEARNED_AGENTS:
-        from vsgm_bench.agents.learned import learned_requirements
+    try:
+        if agent in LEARNED_AGENTS:
+            from vsgm_bench.agents.learned import learned_requirements
 
-        try:
             requirements = learned_requirements(agent, checkpoint, perception)
-            if perception == "sgg":  # the SGG model loads here: a missing or mismatched one fails now
-                from vsgm_bench.agents.perception.sgg import load_shipped_predictor
+        elif agent == SKILL_BC:
+            from vsgm_bench.agents.skills.bc import load_skill_bc
 
-                load_shipped_predictor()
-        except ValueError as err:
-            fail(str(err))
-        from vsgm_bench.agents.perception import SGGPerception
-
-        if track is not None and perception != SGGPerception.name and SGGPerception.channels <= Track(track).channels:
-            hint = f"run it with --perception {SGGPerception.name} (the learned SGG on RGB-D)"
-    elif agent == SKILL_BC:
-        from vsgm_bench.agents.skills.bc import load_skill_bc
-
-        try:
             load_skill_bc(checkpoint)
-        except ValueError as err:
-            fail(str(err))
-    elif perception is not None:  # an agent that perceives through a source of its choice (modular)
-        from vsgm_bench.agents import make_agent
+        elif perception is not None:  # an agent that perceives through a source of its choice (modular)
+            from vsgm_bench.agents import make_agent
 
-        try:
             requirements = make_agent(agent, perception=perception).requirements
-            if perception == "sgg":
-                from vsgm_bench.agents.perception.sgg import load_shipped_predictor
+        if perception == SGGPerception.name:  # the SGG model loads here: a missing or mismatched one fails now
+            from vsgm_bench.agents.perception.sgg import load_shipped_predictor
 
-                load_shipped_predictor()
-        except ValueError as err:
-            fail(str(err))
+            load_shipped_predictor()
+    except ValueError as err:
+        fail(str(err))
+    offers_sgg = (
+        agent in LEARNED_AGENTS
+        and track is not None
+        and perception != SGGPerception.name
+        and SGGPerception.channels <= Track(track).channels
+    )
+    hint = f"run it with --perception {SGGPerception.name} (the learned SGG on RGB-D)" if offers_sgg else ""
     if track is not None and requirements is not None and requirements.level == ActionLevel.LOW:
         try:
             check_track(agent, requirements, Track(track), hint)

@@ -151,6 +151,16 @@ class RunSpec:
 
         return episodes_path(self.split) if self.episode_list is None else Path(self.episode_list)
 
+    def list_digests(self) -> tuple[str, str | None]:
+        """The SHA-256 of the episode list the run reads (``list_path``) and, for a run of a
+        capability subset, of the split's subset file (else None); FileNotFoundError when the list
+        is not there."""
+        if self.subset is None:
+            return file_sha256(self.list_path), None
+        from vsgm_bench.tasks.skills.subsets import subsets_path
+
+        return file_sha256(self.list_path), file_sha256(subsets_path(self.split))
+
 
 @dataclass(frozen=True, kw_only=True)
 class Job:
@@ -272,16 +282,12 @@ class RunSettings:
     def manifest(self) -> Manifest:
         """What the run's results are measured with (results.json's ``manifest``), the episode list
         and capability subset read now."""
-        subset = None
-        if self.spec.subset is not None:
-            from vsgm_bench.tasks.skills.subsets import subsets_path
-
-            subset = file_sha256(subsets_path(self.spec.split))
+        listed, subsets = self.spec.list_digests()
         return Manifest(
             spec=self.spec,
             checkpoint_sha256=self.checkpoint_sha256,
-            list_sha256=file_sha256(self.spec.list_path),
-            subset_sha256=subset,
+            list_sha256=listed,
+            subset_sha256=subsets,
             version=self.versions["vsgm-bench"],
         )
 

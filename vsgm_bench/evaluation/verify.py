@@ -18,7 +18,6 @@ from pathlib import Path
 from typing import Any
 
 from vsgm_bench.agents.base import ActionLevel
-from vsgm_bench.core.files import file_sha256
 from vsgm_bench.evaluation.metrics import SubgoalResult
 from vsgm_bench.evaluation.runner import EPISODE_RESULTS, MANIFEST_KEY, RESULTS_NAME, Manifest, aggregates_of
 
@@ -75,7 +74,7 @@ def _manifest_problems(report: dict[str, Any], manifest: Manifest) -> list[str]:
     if version != manifest.version:
         problems.append(f"the manifest's version {manifest.version!r} is not the versions' vsgm-bench {version!r}")
     try:
-        listed = file_sha256(spec.list_path)
+        listed, subsets = spec.list_digests()
     except FileNotFoundError:
         return [*problems, f"its episode list {spec.list_path} is not here to check it against"]
     if manifest.list_sha256 != listed:
@@ -83,12 +82,8 @@ def _manifest_problems(report: dict[str, Any], manifest: Manifest) -> list[str]:
             f"measured on another {spec.split} episode list (SHA-256 {manifest.list_sha256[:12]}...) than this "
             f"installation's ({listed[:12]}...): CHANGELOG.md says which version has which list"
         )
-    if spec.subset is not None:
-        from vsgm_bench.tasks.skills.subsets import subsets_path
-
-        subsets = file_sha256(subsets_path(spec.split))
-        if manifest.subset_sha256 != subsets:
-            problems.append(f"measured on other {spec.split} capability subsets than this installation's")
+    if manifest.subset_sha256 != subsets:
+        problems.append(f"measured on other {spec.split} capability subsets than this installation's")
     return problems
 
 
