@@ -173,7 +173,7 @@ def test_settings_of_a_skill_run_round_trip():
         (["--agent", "skill-random", "--level", "skill", "--subgoals"], "--subgoals is ALFRED's subgoal evaluation"),
         (["--agent", "skill-random", "--level", "skill", "--accounting", "alfred"], "--accounting counts low-level"),
         (["--agent", "expert", "--resolution", "64"], "--resolution is an option of the skill and text levels"),
-        (["--agent", "expert", "--llm-model", "m"], "--llm-base-url and --llm-model are options of the llm agent"),
+        (["--agent", "expert", "--llm-model", "m"], "--llm-model: options of the llm agent, not of expert"),
     ],
 )
 def test_options_of_the_wrong_level_are_one_line_errors(tmp_path, arguments, message):

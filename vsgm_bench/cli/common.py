@@ -235,15 +235,31 @@ def parse_level(
     return level
 
 
-def llm_options(agent: str, base_url: str | None, model: str | None) -> dict[str, str]:
-    """The ``llm`` agent's server options (required for it, refused for any other agent)."""
-    given = {key: value for key, value in (("base_url", base_url), ("model", model)) if value is not None}
+def llm_options(agent: str, base_url: str | None, model: str | None, api_key_env: str | None = None) -> dict[str, str]:
+    """The ``llm`` agent's server options (required for it, refused for any other agent). A named
+    ``api_key_env`` (``--llm-api-key-env``) must be set and is checked against ``base_url`` here,
+    before any episode (``agents.skills.llm.api_key_headers``: a key goes only over https or to a
+    loopback host)."""
+    import os
+
+    options = (("base_url", base_url), ("model", model), ("api_key_env", api_key_env))
+    given = {key: value for key, value in options if value is not None}
     if agent == "llm":
         missing = [f"--llm-{key.replace('_', '-')}" for key in ("base_url", "model") if key not in given]
         if missing:
             fail(f"the llm agent needs {' and '.join(missing)}")
+        if api_key_env is not None:
+            from vsgm_bench.agents.skills.llm import api_key_headers
+
+            if not os.environ.get(api_key_env):
+                fail(f"--llm-api-key-env {api_key_env}: the environment variable ${api_key_env} is not set")
+            try:
+                api_key_headers(given["base_url"], api_key_env)
+            except ValueError as err:
+                fail(str(err))
     elif given:
-        fail("--llm-base-url and --llm-model are options of the llm agent")
+        flags = ", ".join(f"--llm-{key.replace('_', '-')}" for key in given)
+        fail(f"{flags}: options of the llm agent, not of {agent}")
     return given
 
 

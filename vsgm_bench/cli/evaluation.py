@@ -87,6 +87,13 @@ def run(
         None, "--llm-base-url", help="The llm agent: an OpenAI-compatible server, e.g. http://127.0.0.1:8000/v1."
     ),
     llm_model: str | None = typer.Option(None, "--llm-model", help="The llm agent: the model name the server serves."),
+    llm_api_key_env: str | None = typer.Option(
+        None,
+        "--llm-api-key-env",
+        metavar="NAME",
+        help="The llm agent: the environment variable that holds the server's API key (default OPENAI_API_KEY, "
+        "sent only over https or to a loopback host; a named one that cannot be sent is an error).",
+    ),
     track: TrackName = "oracle",
     perception: PerceptionName = None,
     episode_list: Path | None = typer.Option(
@@ -117,7 +124,9 @@ def run(
     chosen_level = parse_level(level, agent, split, subset, subgoals, chosen_accounting, resolution)
     if chosen_level != ActionLevel.LOW and chosen_track != Track.ORACLE:
         fail(f"--track is the low level's; the {chosen_level} level has its own observation")
-    agent_options = llm_options(agent, llm_base_url, llm_model) | ({"perception": perception} if perception else {})
+    agent_options = llm_options(agent, llm_base_url, llm_model, llm_api_key_env) | (
+        {"perception": perception} if perception else {}
+    )
     if ray is not None:
         try:
             check_ray_address(ray)
