@@ -98,7 +98,7 @@ class GraphView:
 
 
 class ChatError(StrEnum):
-    """Why a language model's reply gave no plan to run (``agents/skills/llm.py``)."""
+    """Why a language model's reply gave no plan to run (``agents/skills/llm.py``, ``text_llm.py``)."""
 
     MALFORMED_JSON = "malformed_json"
     """The reply is not a JSON object (EmbodiedBench's ``json.JSONDecodeError`` in ``VLMPlanner.json_to_action``)."""
@@ -112,7 +112,9 @@ class ChatError(StrEnum):
     """The server could not be reached, answered with an HTTP error status, or sent a body that is
     not a chat completion."""
     TOO_LARGE = "too_large"
-    """The server's body is longer than the client reads (``agents/skills/llm.py``'s ``MAX_RESPONSE_BYTES``)."""
+    """The server's body is longer than the client reads (``agents/skills/chat.py``'s ``MAX_RESPONSE_BYTES``)."""
+    NO_COMMAND = "no_command"
+    """At the text level, the reply holds no command line (``agents/skills/text_llm.py``)."""
 
 
 @dataclass(frozen=True)
@@ -123,18 +125,27 @@ class ChatExchange:
     """The request's messages, images replaced by a placeholder that gives their size."""
     reply: str | None
     """The model's raw reply text; for an HTTP error the server's body or the transport error; None
-    after a timeout. At most ``agents/skills/llm.py``'s ``KEPT_REPLY_CHARS`` of it, a longer text
+    after a timeout. At most ``agents/skills/chat.py``'s ``KEPT_REPLY_CHARS`` of it, a longer text
     cut there with a note of how much was left out."""
     error: ChatError | None
     """Why the reply gave no plan; or ``UNKNOWN_ID`` with a non-empty ``plan`` when the plan was cut
     before its first unknown id (EB's rule); None when the whole plan is usable."""
     seconds: float
     """Wall-clock time of the request."""
-    plan: tuple[int, ...]
-    """The skill ids the agent runs from this reply (empty when none; with ``error`` None, the model's
-    empty plan, which ends the episode as EB's does)."""
+    plan: tuple[int | str, ...]
+    """The skill ids the agent runs from this reply, or at the text level its one command (empty when
+    none; with ``error`` None, the model's empty plan, which ends the episode as EB's does)."""
     retried: tuple[ChatExchange, ...] = ()
     """The failed exchanges that the same ``act()`` made before this one, oldest first."""
+    attempts: int = 1
+    """HTTP requests the exchange took: more than one when the client retried a connection error, an
+    HTTP 429 or 5xx, or a timeout, with exponential backoff (``agents/skills/chat.py``)."""
+
+    @property
+    def usable(self) -> bool:
+        """Whether the reply gave the agent something to run (or EB's deliberate empty plan); an
+        unusable one is EB's invalid planner output (its ``-1``)."""
+        return bool(self.plan) or self.error is None
 
 
 @dataclass

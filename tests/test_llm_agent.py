@@ -6,14 +6,12 @@ from __future__ import annotations
 import base64
 import io
 import json
-import threading
 import time
-from collections import deque
-from dataclasses import asdict, dataclass, field
-from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from dataclasses import asdict
 
 import numpy as np
 import pytest
+from llm_scripted_server import Reply, Script, scripted_server  # noqa: F401  (the fixture "server")
 from PIL import Image
 
 from vsgm_bench.agents.base import ChatError, ChatExchange, make_agent
@@ -29,8 +27,6 @@ RESOLUTION = 300
 TINY_TIMEOUT_S = 0.2
 """The agent's timeout in the timeout test; the server sleeps ``SLOW_REPLY_S`` past it."""
 SLOW_REPLY_S = 1.0
-POLL_S = 0.01
-"""The server's shutdown poll interval (http.server's default 0.5 s would dominate the tests)."""
 IMAGE_SIZE = (6, 8)
 """(height, width) of the synthetic head image."""
 EXTRA_SKILLS = ("find a Cabinet_2", "open the Cabinet_2", "close the Cabinet_2")
@@ -38,25 +34,6 @@ EXTRA_SKILLS = ("find a Cabinet_2", "open the Cabinet_2", "close the Cabinet_2")
 SKILLS = (*(skill.text for skill in EB_SKILLS), *EXTRA_SKILLS)
 GOAL = "Put a chilled apple on the counter."
 FAILED = INVALID_FEEDBACK.format(reason="Robot is currently holding Tomato")
-
-
-@dataclass(frozen=True)
-class Reply:
-    """One scripted answer: a chat completion whose message content is ``content``, or an HTTP error
-    ``status``, after ``delay_s``."""
-
-    content: str = ""
-    status: int = 200
-    delay_s: float = 0.0
-
-
-@dataclass
-class Script:
-    replies: deque[Reply] = field(default_factory=deque)
-    requests: list[tuple[dict, dict]] = field(default_factory=list)
-    """(headers, JSON body) of every request, in order."""
-    url: str = ""
-    """The server's API root (``base_url``)."""
 
 
 def plan_reply(*ids: int) -> Reply:
@@ -70,47 +47,15 @@ def plan_reply(*ids: int) -> Reply:
     return Reply(json.dumps(reply))
 
 
-@pytest.fixture
-def server():
-    script = Script()
-
-    class Handler(BaseHTTPRequestHandler):
-        def do_POST(self):
-            body = json.loads(self.rfile.read(int(self.headers["Content-Length"])))
-            script.requests.append((dict(self.headers), body))
-            reply = script.replies.popleft()
-            time.sleep(reply.delay_s)
-            completion = {"choices": [{"index": 0, "message": {"role": "assistant", "content": reply.content}}]}
-            data = json.dumps(completion).encode() if reply.status == 200 else b"scripted failure"
-            try:
-                self.send_response(reply.status)
-                self.send_header("Content-Type", "application/json")
-                self.send_header("Content-Length", str(len(data)))
-                self.end_headers()
-                self.wfile.write(data)
-            except (BrokenPipeError, ConnectionResetError):
-                pass  # the client gave up (the timeout test)
-
-        def log_message(self, *args):
-            pass
-
-    httpd = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
-    httpd.daemon_threads = True
-    thread = threading.Thread(target=httpd.serve_forever, kwargs={"poll_interval": POLL_S}, daemon=True)
-    thread.start()
-    script.url = f"http://127.0.0.1:{httpd.server_address[1]}/v1"
-    yield script
-    httpd.shutdown()
-    httpd.server_close()
-
-
 def observation(feedback: str = "", seed: int = 0) -> dict:
     rgb = np.random.default_rng(seed).integers(0, 256, (*IMAGE_SIZE, 3), dtype=np.uint8)
     return {"goal": GOAL, "skills": SKILLS, "feedback": feedback, "rgb": rgb}
 
 
 def agent_for(server: Script, **kwargs) -> LlmAgent:
-    return make_agent("llm", base_url=server.url, model=MODEL, api_key_env="VSGM_TEST_LLM_KEY", **kwargs)
+    """The agent without retries (the retry tests give their own)."""
+    options = {"retries": 0} | kwargs
+    return make_agent("llm", base_url=server.url, model=MODEL, api_key_env="VSGM_TEST_LLM_KEY", **options)
 
 
 def prompt_text(body: dict) -> str:
@@ -285,6 +230,10 @@ def test_bad_arguments_are_refused():
         LlmAgent(base_url="", model=MODEL)
     with pytest.raises(ValueError, match="timeout_s must be positive"):
         LlmAgent(base_url="http://127.0.0.1:1/v1", model=MODEL, timeout_s=0)
+    with pytest.raises(ValueError, match="the skill level's base set has 5"):
+        LlmAgent(base_url="http://127.0.0.1:1/v1", model=MODEL, examples=9)
+    with pytest.raises(TypeError):
+        LlmAgent(base_url="http://127.0.0.1:1/v1", model=MODEL, colour="blue")
 
 
 @pytest.mark.slow

@@ -18,14 +18,8 @@ import numpy as np
 import pytest
 
 from vsgm_bench.agents.base import ChatError, make_agent
-from vsgm_bench.agents.skills.llm import (
-    KEPT_REPLY_CHARS,
-    MAX_CONSECUTIVE_FAILURES,
-    MAX_RESPONSE_BYTES,
-    LlmAgent,
-    api_key_headers,
-    parse_plan,
-)
+from vsgm_bench.agents.skills.chat import KEPT_REPLY_CHARS, MAX_RESPONSE_BYTES, api_key_headers
+from vsgm_bench.agents.skills.llm import MAX_CONSECUTIVE_FAILURES, LlmAgent, parse_plan
 from vsgm_bench.tasks.skills.names import EB_SKILLS
 
 SKILLS = tuple(skill.text for skill in EB_SKILLS)
@@ -110,7 +104,9 @@ def observation() -> dict:
 
 
 def agent_for(server, **kwargs) -> LlmAgent:
-    return make_agent("llm", base_url=server.url, model="m", api_key_env=KEY_ENV, images=False, **kwargs)
+    """The agent with the bound of ``MAX_CONSECUTIVE_FAILURES`` unusable replies in a row and no retries."""
+    options = {"max_failures": MAX_CONSECUTIVE_FAILURES, "retries": 0} | kwargs
+    return make_agent("llm", base_url=server.url, model="m", api_key_env=KEY_ENV, images=False, **options)
 
 
 @pytest.mark.parametrize(
@@ -182,7 +178,7 @@ def test_a_long_usable_reply_is_run_and_kept_cut(server):
 
 
 def test_a_server_that_is_not_there_is_an_http_error():
-    agent = make_agent("llm", base_url="http://127.0.0.1:9/v1", model="m", images=False, max_failures=1)
+    agent = make_agent("llm", base_url="http://127.0.0.1:9/v1", model="m", images=False, max_failures=1, retries=0)
     assert agent.act(observation()) is None
     assert agent.debug_state().chat.error == ChatError.HTTP_ERROR
 
@@ -203,10 +199,10 @@ def test_the_default_key_is_withheld_from_plain_http_with_a_warning(monkeypatch)
     monkeypatch.setenv("OPENAI_API_KEY", "sk-default")
     with pytest.warns(UserWarning, match=r"\$OPENAI_API_KEY is not sent .*requests go without it"):
         agent = LlmAgent(base_url="http://192.168.1.20:8000/v1", model="m")
-    assert agent.headers == {}
+    assert agent.client.headers == {}
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        assert LlmAgent(base_url="https://api.example.com/v1", model="m").headers == {
+        assert LlmAgent(base_url="https://api.example.com/v1", model="m").client.headers == {
             "Authorization": "Bearer sk-default"
         }
 

@@ -21,18 +21,11 @@ from __future__ import annotations
 
 import base64
 import io
-import ipaddress
 import json
-import os
-import queue
-import threading
-import time
-import warnings
 from collections import deque
 from dataclasses import dataclass, replace
 from typing import Any
 
-import httpx
 import numpy as np
 from PIL import Image
 
@@ -45,27 +38,13 @@ from vsgm_bench.agents.base import (
     ChatExchange,
     register_agent,
 )
-from vsgm_bench.tasks.skills.env import MAX_INVALID_ACTIONS
+from vsgm_bench.agents.skills.chat import ChatClient, ExampleSet, LlmSettings, kept_reply, reply_content
 from vsgm_bench.tasks.skills.executor import SUCCESS_FEEDBACK
 from vsgm_bench.tasks.skills.names import EB_SKILLS
 
-DEFAULT_API_KEY_ENV = "OPENAI_API_KEY"
-"""The environment variable that holds the API key, unless the agent is told another."""
-DEFAULT_TIMEOUT_S = 120.0
-"""Seconds one chat completion may take, from connecting to the body's last byte."""
-DEFAULT_MAX_TOKENS = 2048
-"""The reply's token limit (EB's ``max_completion_tokens``, ``planner/remote_model.py``)."""
-MAX_RESPONSE_BYTES = 1 << 20
-"""The most of a server's HTTP body the client reads (1 MiB). A reply of ``DEFAULT_MAX_TOKENS`` tokens
-is some 10 kB of JSON, so a longer body is no model's reply but a failed exchange (``ChatError.TOO_LARGE``)."""
-KEPT_REPLY_CHARS = 8 * DEFAULT_MAX_TOKENS
-"""The most of a reply (or of an error's body) an exchange keeps for the results' trace: twice the about
-4 characters a token of a reply within ``DEFAULT_MAX_TOKENS``, so a model's reply is kept whole and a
-server's flood is cut (an act() keeps up to ``MAX_CONSECUTIVE_FAILURES`` exchanges)."""
-LOOPBACK_NAMES = frozenset({"localhost"})
-"""Host names that reach this machine without the network, besides loopback addresses."""
 MAX_CONSECUTIVE_FAILURES = 3
-"""Failed exchanges in a row (no usable plan) after which the agent gives up (returns None)."""
+"""The bound of ``--llm-max-failures`` that the agent had before EB's policy became the default:
+unusable replies in a row after which it gives up."""
 MAX_PLAN_ACTIONS = 20
 """The plan length the prompt asks for (EB's guideline 1 and schema; EB's code enforces none)."""
 SCHEMA_NAME = "embodied_planning"
@@ -222,6 +201,105 @@ EXAMPLES = (
 )
 """This module's in-context examples: look at, movable receptacle, clean, heat, slice then cool."""
 
+LONG_HORIZON_EXAMPLES = (
+    Example(
+        "Put a warm slice of apple on the counter.",
+        "Find a knife and pick it up, find the apple and slice it, put the knife down on the counter, pick "
+        "up an apple slice, find the microwave, open it, put the slice in, close it, turn it on and off, "
+        "open it, take the slice, close the microwave, find the counter and put the slice down.",
+        (
+            "find a Knife",
+            "pick up the Knife",
+            "find a Apple",
+            "slice the Apple",
+            "find a CounterTop",
+            "put down the object in hand",
+            "find a Apple",
+            "pick up the Apple",
+            "find a Microwave",
+            "open the Microwave",
+            "put down the object in hand",
+            "close the Microwave",
+            "turn on the Microwave",
+            "turn off the Microwave",
+            "open the Microwave",
+            "find a Apple",
+            "pick up the Apple",
+            "close the Microwave",
+            "find a CounterTop",
+            "put down the object in hand",
+        ),
+    ),
+    Example(
+        "Chill a slice of bread and put it on the dining table.",
+        "Find a knife and pick it up, find the bread and slice it, put the knife down on the counter, pick "
+        "up a bread slice, find the fridge, open it, put the slice in and close it, open it again, take the "
+        "cold slice, close the fridge, find the dining table and put the slice down.",
+        (
+            "find a Knife",
+            "pick up the Knife",
+            "find a Bread",
+            "slice the Bread",
+            "find a CounterTop",
+            "put down the object in hand",
+            "find a Bread",
+            "pick up the Bread",
+            "find a Fridge",
+            "open the Fridge",
+            "put down the object in hand",
+            "close the Fridge",
+            "open the Fridge",
+            "find a Bread",
+            "pick up the Bread",
+            "close the Fridge",
+            "find a DiningTable",
+            "put down the object in hand",
+        ),
+    ),
+    Example(
+        "Put two slices of tomato in the fridge.",
+        "Find a knife and pick it up, find the tomato and slice it, put the knife down on the counter, pick "
+        "up a tomato slice, find the fridge, open it, put the slice in, close it, then find another tomato "
+        "slice, pick it up, find the fridge, open it, put the second slice in and close the fridge.",
+        (
+            "find a Knife",
+            "pick up the Knife",
+            "find a Tomato",
+            "slice the Tomato",
+            "find a CounterTop",
+            "put down the object in hand",
+            "find a Tomato",
+            "pick up the Tomato",
+            "find a Fridge",
+            "open the Fridge",
+            "put down the object in hand",
+            "close the Fridge",
+            "find a Tomato",
+            "pick up the Tomato",
+            "find a Fridge",
+            "open the Fridge",
+            "put down the object in hand",
+            "close the Fridge",
+        ),
+    ),
+)
+"""The examples for long chains (EB's ``alfred_long_horizon_examples.json`` for its ``long_horizon``
+subset: sliced heat, cool and pick-two trials): 18-20 skills each, as many as those episodes need."""
+
+EXAMPLE_SETS = {ExampleSet.BASE: EXAMPLES, ExampleSet.LONG_HORIZON: LONG_HORIZON_EXAMPLES}
+
+
+def example_set(settings: LlmSettings) -> tuple[Example, ...]:
+    """The examples the settings show: the first ``examples`` of ``example_set`` (all when None);
+    ValueError when the set has fewer."""
+    chosen = EXAMPLE_SETS[settings.example_set]
+    if settings.examples is not None and settings.examples > len(chosen):
+        raise ValueError(
+            f"{settings.examples} in-context examples asked for; the skill level's {settings.example_set} set has "
+            f"{len(chosen)}"
+        )
+    return chosen[: settings.examples]
+
 
 @dataclass(frozen=True)
 class HistoryStep:
@@ -241,7 +319,14 @@ def skill_list_text(skills: tuple[str, ...]) -> str:
     return ", ".join(f"\naction id {index}: {skill}" for index, skill in enumerate(skills))
 
 
-def build_prompt(goal: str, skills: tuple[str, ...], history: list[HistoryStep], images: bool, schema: bool) -> str:
+def build_prompt(
+    goal: str,
+    skills: tuple[str, ...],
+    history: list[HistoryStep],
+    images: bool,
+    schema: bool,
+    examples: tuple[Example, ...] = EXAMPLES,
+) -> str:
     """The prompt text of one planning call (EB's ``process_prompt`` without chat history): the skill
     rules, the skill list, the examples, the guidelines and the instruction, then the history of
     skills and feedback once there is one, and the request for a JSON plan. Without ``schema`` (the
@@ -249,14 +334,12 @@ def build_prompt(goal: str, skills: tuple[str, ...], history: list[HistoryStep],
     without schema support (``planner_utils.py`` ``template``)."""
     last = len(skills) - 1
     instruction = goal.rstrip(".")
-    examples = "\n\n".join(
-        f"## Task Execution Example {i}: \n {example.render()}" for i, example in enumerate(EXAMPLES)
-    )
+    shown = "\n\n".join(f"## Task Execution Example {i}: \n {example.render()}" for i, example in enumerate(examples))
     parts = [
         "## You are a robot in a home. Given a human instruction, accomplish it with the actions below.",
         SKILL_RULES,
         f"## The available action id (0 ~ {last}) and action names are: {skill_list_text(skills)}.",
-        examples,
+        *([shown] if shown else []),
         GUIDELINES,
         f"## Now the human instruction is: {instruction}.",
     ]
@@ -306,15 +389,12 @@ def plan_schema(images: bool) -> dict[str, Any]:
 def parse_plan(reply: str, skill_count: int) -> tuple[tuple[int, ...], ChatError | None]:
     """The skill ids of a reply and why it gave none (EB's ``json_to_action``). An id outside
     ``[0, skill_count)`` cuts the plan before it (``UNKNOWN_ID``, no ids left when it is the first);
-    an empty ``executable_plan`` is the model's empty plan (no ids, no error). Unlike EB, a reply
-    wrapped in one Markdown code fence is read too. Whatever the text, the result is a plan or an
-    error, never an exception (an id of thousands of digits, nesting beyond the recursion limit:
-    ``MALFORMED_JSON``)."""
-    text = reply.strip()
-    if text.startswith(CODE_FENCE) and text.endswith(CODE_FENCE) and len(text) > 2 * len(CODE_FENCE):
-        text = text[len(CODE_FENCE) : -len(CODE_FENCE)].removeprefix("json")
+    an empty ``executable_plan`` is the model's empty plan (no ids, no error). Unlike EB, the JSON is
+    read after a reasoning model's ``<think>`` block and inside a Markdown code fence
+    (``chat.reply_content``). Whatever the text, the result is a plan or an error, never an
+    exception (an id of thousands of digits, nesting beyond the recursion limit: ``MALFORMED_JSON``)."""
     try:
-        data = json.loads(text)
+        data = json.loads(reply_content(reply))
     except (ValueError, RecursionError):  # not JSON, an integer beyond Python's digit limit, too deep
         return (), ChatError.MALFORMED_JSON
     if not isinstance(data, dict):
@@ -331,108 +411,6 @@ def parse_plan(reply: str, skill_count: int) -> tuple[tuple[int, ...], ChatError
     return tuple(ids), None
 
 
-def kept_reply(text: str) -> str:
-    """``text`` as an exchange keeps it: whole up to ``KEPT_REPLY_CHARS``, else cut there with a note
-    of how many characters were left out."""
-    if len(text) <= KEPT_REPLY_CHARS:
-        return text
-    return f"{text[:KEPT_REPLY_CHARS]} [... {len(text) - KEPT_REPLY_CHARS} more characters not kept]"
-
-
-def _is_loopback(host: str) -> bool:
-    if host.lower() in LOOPBACK_NAMES:
-        return True
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return False
-
-
-def api_key_headers(base_url: str, api_key_env: str | None) -> dict[str, str]:
-    """The requests' Authorization header: the key in the environment variable ``api_key_env``
-    (``DEFAULT_API_KEY_ENV`` when None), sent only where no one on the way can read it: over https,
-    or to a loopback host (``127.0.0.0/8``, ``::1``, ``localhost``). A key that would go over plain
-    http to another host is not sent: ValueError when ``api_key_env`` was named, a warning (and no
-    header) for the default variable's, which is often set for other tools. No header when the
-    variable is unset. ValueError for a ``base_url`` that is not an http(s) URL with a host."""
-    try:
-        url = httpx.URL(base_url)
-    except httpx.InvalidURL as err:
-        raise ValueError(f"base_url {base_url!r} is not a URL: {err}") from err
-    if url.scheme not in ("http", "https") or not url.host:
-        raise ValueError(f"base_url must be an http:// or https:// URL with a host, got {base_url!r}")
-    name = api_key_env or DEFAULT_API_KEY_ENV
-    key = os.environ.get(name)
-    if not key:
-        return {}
-    if url.scheme == "https" or _is_loopback(url.host):
-        return {"Authorization": f"Bearer {key}"}
-    refusal = (
-        f"the API key in ${name} is not sent to {base_url}: plain http to {url.host}, not a loopback address, "
-        "would carry it in the clear; use an https:// base URL or a server on 127.0.0.1"
-    )
-    if api_key_env is not None:
-        raise ValueError(refusal)
-    warnings.warn(f"{refusal} (requests go without it)", stacklevel=3)
-    return {}
-
-
-@dataclass(frozen=True)
-class HttpReply:
-    """What ``post_json`` got: the body, or why there is none to read."""
-
-    status: int | None
-    """The HTTP status; None when no response came (a timeout, a transport error)."""
-    body: bytes
-    """The body read (its first ``max_bytes`` for ``TOO_LARGE``)."""
-    error: ChatError | None
-    """``TIMEOUT``, ``TOO_LARGE``, ``HTTP_ERROR`` (transport); None when the whole body came in time."""
-    detail: str | None
-    """The transport error, for ``HTTP_ERROR``."""
-    seconds: float = 0.0
-
-
-def _read_reply(
-    url: str, payload: dict[str, Any], headers: dict[str, str], timeout_s: float, max_bytes: int, deadline: float
-) -> HttpReply:
-    body = bytearray()
-    try:
-        with httpx.stream("POST", url, json=payload, headers=headers, timeout=timeout_s) as response:
-            for chunk in response.iter_bytes():
-                body += chunk
-                if len(body) > max_bytes:
-                    return HttpReply(response.status_code, bytes(body[:max_bytes]), ChatError.TOO_LARGE, None)
-                if time.monotonic() > deadline:
-                    return HttpReply(response.status_code, b"", ChatError.TIMEOUT, None)
-            return HttpReply(response.status_code, bytes(body), None, None)
-    except httpx.TimeoutException:
-        return HttpReply(None, b"", ChatError.TIMEOUT, None)
-    except (httpx.HTTPError, httpx.StreamError) as error:
-        return HttpReply(None, b"", ChatError.HTTP_ERROR, repr(error))
-
-
-def post_json(
-    url: str, payload: dict[str, Any], headers: dict[str, str], timeout_s: float, max_bytes: int = MAX_RESPONSE_BYTES
-) -> HttpReply:
-    """POSTs ``payload`` as JSON and reads the body, the whole exchange (connecting, sending, every
-    read) within ``timeout_s``: httpx's timeout bounds each read, which a server sending a byte at a
-    time renews forever. The request runs in a daemon thread, which stops once past the deadline or
-    ``max_bytes``; the caller waits for it until the deadline and then leaves it (its socket closes
-    within one more read timeout)."""
-    start = time.monotonic()
-    outcome: queue.Queue[HttpReply] = queue.Queue(maxsize=1)
-
-    def request() -> None:
-        outcome.put(_read_reply(url, payload, headers, timeout_s, max_bytes, start + timeout_s))
-
-    threading.Thread(target=request, name="llm-request", daemon=True).start()
-    try:
-        reply = outcome.get(timeout=timeout_s)
-    except queue.Empty:
-        reply = HttpReply(None, b"", ChatError.TIMEOUT, None)
-    return replace(reply, seconds=time.monotonic() - start)
-
-
 def png_data_url(rgb: np.ndarray) -> str:
     """An (H, W, 3) uint8 image as a base64 PNG data URL (EB's ``local_image_to_data_url``)."""
     buffer = io.BytesIO()
@@ -440,65 +418,53 @@ def png_data_url(rgb: np.ndarray) -> str:
     return "data:image/png;base64," + base64.b64encode(buffer.getvalue()).decode("ascii")
 
 
+def failed_exchange(
+    record: tuple[dict[str, Any], ...], error: ChatError, text: str | None, seconds: float, attempts: int
+) -> ChatExchange:
+    """An exchange that gave nothing to run, its text (the reply, the server's body) kept capped."""
+    return ChatExchange(record, None if text is None else kept_reply(text), error, seconds, (), attempts=attempts)
+
+
+def ask_until_usable(exchange, settings: LlmSettings, invalid_so_far) -> tuple[ChatExchange, bool]:
+    """EB's re-prompting after an unusable reply (its evaluator calls the planner again after a
+    ``-1``, counting it as an invalid action): ``exchange()`` until one is usable, at most
+    ``settings.max_failures`` unusable ones in a row (no bound when None) and while
+    ``invalid_so_far()`` plus this call's unusable replies stay under ``max_invalid_actions``.
+    Returns the last exchange, the earlier unusable ones in its ``retried``, and whether it is usable."""
+    failed: list[ChatExchange] = []
+    while True:
+        last = exchange()
+        if last.usable:
+            return replace(last, retried=tuple(failed)), True
+        failed.append(last)
+        if (settings.max_failures is not None and len(failed) >= settings.max_failures) or (
+            invalid_so_far() + len(failed) >= settings.max_invalid_actions
+        ):
+            return replace(last, retried=tuple(failed[:-1])), False
+
+
 @register_agent("llm")
 class LlmAgent:
     """EB-ALFRED's planner over an OpenAI-compatible chat-completions server.
 
-    Args:
-        base_url: the API's root, e.g. ``http://127.0.0.1:8000/v1``; requests go to
-            ``{base_url}/chat/completions``.
-        model: the server's model name.
-        api_key_env: the environment variable that holds the key (read when the agent is made;
-            default ``DEFAULT_API_KEY_ENV``); when it is unset, requests carry no Authorization
-            header (local servers). The key goes only over https or to a loopback host
-            (``api_key_headers``).
-        timeout_s: seconds one exchange may take, the whole of it (``post_json``).
-        temperature: sampling temperature (EB's 0).
-        images: send the head RGB as a PNG data URL ahead of the text (OpenAI's vision format);
-            False for text-only models (the prompt then asks for no visual description).
-        max_tokens: the reply's token limit.
-        json_schema: send the reply schema as a ``json_schema`` response format (EB does so for
-            models that take one); False spells the fields out in the prompt instead.
-        max_failures: failed exchanges in a row after which the agent returns None (an empty plan).
-        max_invalid_actions: as in EB, every failed exchange counts as an invalid action with the
-            failed skills; the agent returns None when they reach this many (EB's 10).
+    Made with the keywords of ``chat.LlmSettings`` (``base_url`` and ``model`` required; the
+    ``--llm-*`` options of ``vsgm-bench run``): the server, the request (``timeout_s``,
+    ``max_tokens``, ``temperature``, ``retries``, ``backoff_s``), the prompt (``images``: the head
+    RGB as a PNG ahead of the text, False for text-only models; ``json_schema``: EB's reply schema
+    as a response format, or its fields spelled out in the prompt; ``examples``, ``example_set``),
+    and the policy on unusable replies (``max_failures``, ``max_invalid_actions``). ValueError for
+    a setting out of range, a ``base_url`` that is not http(s), a named key that cannot be sent
+    there (``chat.api_key_headers``), or more examples than the set has.
     """
 
     requirements = AgentRequirements(frozenset({"goal", "skills", "feedback", "rgb"}), level=ActionLevel.SKILL)
     """With ``images`` (the default); an agent made without them does not read ``rgb``."""
 
-    def __init__(
-        self,
-        base_url: str,
-        model: str,
-        api_key_env: str | None = None,
-        timeout_s: float = DEFAULT_TIMEOUT_S,
-        temperature: float = 0.0,
-        images: bool = True,
-        max_tokens: int = DEFAULT_MAX_TOKENS,
-        json_schema: bool = True,
-        max_failures: int = MAX_CONSECUTIVE_FAILURES,
-        max_invalid_actions: int = MAX_INVALID_ACTIONS,
-    ):
-        if not base_url or not model:
-            raise ValueError(f"the llm agent needs a base_url and a model, got {base_url!r} and {model!r}")
-        if timeout_s <= 0 or max_tokens < 1 or max_failures < 1 or max_invalid_actions < 1:
-            raise ValueError(
-                f"timeout_s must be positive and max_tokens, max_failures, max_invalid_actions at least 1, got "
-                f"timeout_s={timeout_s}, max_tokens={max_tokens}, max_failures={max_failures}, "
-                f"max_invalid_actions={max_invalid_actions}"
-            )
-        self.url = base_url.rstrip("/") + "/chat/completions"
-        self.model = model
-        self.headers = api_key_headers(base_url, api_key_env)
-        self.timeout_s = timeout_s
-        self.temperature = temperature
-        self.images = images
-        self.max_tokens = max_tokens
-        self.json_schema = json_schema
-        self.max_failures = max_failures
-        self.max_invalid_actions = max_invalid_actions
-        if not images:
+    def __init__(self, **options: Any):
+        self.settings = LlmSettings(**options)
+        self.client = ChatClient(self.settings)
+        self.examples = example_set(self.settings)
+        if not self.settings.images:
             self.requirements = replace(self.requirements, channels=self.requirements.channels - {"rgb"})
         self._start_episode()
 
@@ -533,27 +499,23 @@ class LlmAgent:
         return AgentDebug(chat=self.chat)
 
     def _new_plan(self, obs: dict[str, Any]) -> tuple[int, ...]:
-        """Asks the model until a reply gives a plan (EB re-prompts after an invalid output, with the
-        same history), at most ``max_failures`` times in a row and while the episode's invalid
-        actions stay under ``max_invalid_actions``."""
-        failed: list[ChatExchange] = []
-        while True:
-            exchange = self._exchange(obs)
-            if exchange.error is None or exchange.plan:
-                self.chat = replace(exchange, retried=tuple(failed))
-                return exchange.plan
-            failed.append(exchange)
-            self.failed_replies += 1
-            invalid = self.failed_replies + sum(step.failed for step in self.history)
-            if len(failed) >= self.max_failures or invalid >= self.max_invalid_actions:
-                self.chat = replace(exchange, retried=tuple(failed[:-1]))
-                return ()
+        """Asks the model until a reply gives a plan, with the same history each time
+        (``ask_until_usable``: EB's policy, or at most ``max_failures`` in a row); its invalid
+        actions are this episode's unusable replies and failed skills: at EB's limit it asks no more."""
+        invalid = lambda: self.failed_replies + sum(step.failed for step in self.history)  # noqa: E731
+        if invalid() >= self.settings.max_invalid_actions:
+            return ()
+        exchange, usable = ask_until_usable(lambda: self._exchange(obs), self.settings, invalid)
+        self.failed_replies += len(exchange.retried) + (not usable)
+        self.chat = exchange
+        return exchange.plan if usable else ()
 
     def _messages(self, obs: dict[str, Any]) -> tuple[list[dict[str, Any]], tuple[dict[str, Any], ...]]:
         """The request's messages and their record (images replaced by ``IMAGE_PLACEHOLDER``)."""
         skills = tuple(obs["skills"])
-        prompt = build_prompt(obs["goal"], skills, self.history, self.images, self.json_schema)
-        if not self.images:
+        images, schema = self.settings.images, self.settings.json_schema
+        prompt = build_prompt(obs["goal"], skills, self.history, images, schema, self.examples)
+        if not images:
             message = {"role": "user", "content": prompt}
             return [message], (message,)
         url = png_data_url(obs["rgb"])
@@ -569,30 +531,14 @@ class LlmAgent:
     def _exchange(self, obs: dict[str, Any]) -> ChatExchange:
         """One chat completion: the request, the reply and the plan read from it."""
         messages, record = self._messages(obs)
-        payload: dict[str, Any] = {
-            "model": self.model,
-            "messages": messages,
-            "temperature": self.temperature,
-            "max_tokens": self.max_tokens,
-        }
-        if self.json_schema:
-            schema = {"name": SCHEMA_NAME, "schema": plan_schema(self.images)}
-            payload["response_format"] = {"type": "json_schema", "json_schema": schema}
-        response = post_json(self.url, payload, self.headers, self.timeout_s)
-
-        def failed(error: ChatError, text: str | None) -> ChatExchange:
-            return ChatExchange(record, None if text is None else kept_reply(text), error, response.seconds, ())
-
-        if response.error is not None:
-            return failed(response.error, response.detail or response.body.decode("utf-8", "replace") or None)
-        body = response.body.decode("utf-8", "replace")
-        if response.status is None or response.status >= 400:
-            return failed(ChatError.HTTP_ERROR, body)
-        try:
-            reply = json.loads(body)["choices"][0]["message"]["content"]
-        except (ValueError, RecursionError, KeyError, IndexError, TypeError):
-            return failed(ChatError.HTTP_ERROR, body)
-        if not isinstance(reply, str):
-            return failed(ChatError.MISSING_PLAN, body)
-        plan, error = parse_plan(reply, len(obs["skills"]))
-        return ChatExchange(record, kept_reply(reply), error, response.seconds, plan)
+        response_format = None
+        if self.settings.json_schema:
+            schema = {"name": SCHEMA_NAME, "schema": plan_schema(self.settings.images)}
+            response_format = {"type": "json_schema", "json_schema": schema}
+        completion = self.client.complete(messages, response_format)
+        if completion.content is None:
+            return failed_exchange(record, completion.error, completion.detail, completion.seconds, completion.attempts)
+        plan, error = parse_plan(completion.content, len(obs["skills"]))
+        return ChatExchange(
+            record, kept_reply(completion.content), error, completion.seconds, plan, attempts=completion.attempts
+        )

@@ -235,32 +235,134 @@ def parse_level(
     return level
 
 
-def llm_options(agent: str, base_url: str | None, model: str | None, api_key_env: str | None = None) -> dict[str, str]:
-    """The ``llm`` agent's server options (required for it, refused for any other agent). A named
-    ``api_key_env`` (``--llm-api-key-env``) must be set and is checked against ``base_url`` here,
-    before any episode (``agents.skills.llm.api_key_headers``: a key goes only over https or to a
-    loopback host)."""
+LLM_FLAGS = {"timeout_s": "--llm-timeout", "backoff_s": "--llm-backoff"}
+"""The ``--llm-*`` flag of each ``agents.skills.chat.LlmSettings`` field whose flag is not its name's."""
+
+LlmImages = Annotated[
+    bool | None,
+    typer.Option(
+        "--llm-images/--no-llm-images",
+        help="The llm agent (skill level): send the head image (default) or not, for text-only models.",
+    ),
+]
+LlmJsonSchema = Annotated[
+    bool | None,
+    typer.Option(
+        "--llm-json-schema/--no-llm-json-schema",
+        help="The llm agents: send the reply's JSON schema as a response format (default), or spell its "
+        "fields out in the prompt (servers that reject response_format).",
+    ),
+]
+LlmTimeout = Annotated[
+    float | None,
+    typer.Option("--llm-timeout", min=0.001, metavar="SECONDS", help="The llm agents: one request's limit (120)."),
+]
+LlmMaxTokens = Annotated[
+    int | None, typer.Option("--llm-max-tokens", min=1, help="The llm agents: reply tokens (2048).")
+]
+LlmTemperature = Annotated[
+    float | None, typer.Option("--llm-temperature", min=0.0, max=2.0, help="The llm agents: sampling temperature (0).")
+]
+LlmExamples = Annotated[
+    int | None,
+    typer.Option(
+        "--llm-examples",
+        min=0,
+        metavar="N",
+        help="The llm agents: the first N in-context examples (default all; --subset long_horizon shows the "
+        "skill level's set written for long chains).",
+    ),
+]
+LlmMaxFailures = Annotated[
+    int | None,
+    typer.Option(
+        "--llm-max-failures",
+        min=1,
+        metavar="N",
+        help="The llm agents: give up after N unusable replies in a row (default: ask again until the "
+        "episode's 10 invalid actions, as EB does).",
+    ),
+]
+LlmRetries = Annotated[
+    int | None,
+    typer.Option(
+        "--llm-retries",
+        min=0,
+        help="The llm agents: retries of a request after a connection error, HTTP 429/5xx or a timeout (3).",
+    ),
+]
+LlmBackoff = Annotated[
+    float | None,
+    typer.Option(
+        "--llm-backoff", min=0.0, metavar="SECONDS", help="The llm agents: the first retry's wait, doubled after (2)."
+    ),
+]
+
+
+def llm_agent_for(agent: str, level: str) -> str:
+    """The agent that ``--agent`` names at ``--level``: ``llm`` is the skill level's planner and, at
+    the text level, ``text-llm`` (``agents.skills.chat.LLM_AGENTS``); any other name is itself."""
+    from vsgm_bench.agents.skills.chat import LLM_AGENTS
+
+    return LLM_AGENTS.get(level.lower(), agent) if agent == LLM_AGENTS["skill"] else agent
+
+
+def llm_options(
+    agent: str,
+    base_url: str | None,
+    model: str | None,
+    api_key_env: str | None = None,
+    **settings: object,
+) -> dict[str, object]:
+    """The options of a language-model agent (``llm``, ``text-llm``), as ``run.json`` keeps them:
+    those given (not None), the server's required, any of them refused for another agent.
+    ``settings``: the other ``agents.skills.chat.LlmSettings`` fields, by name, checked by making
+    the settings (a value out of range is a one-line error). A named ``api_key_env``
+    (``--llm-api-key-env``) must be set and is checked against ``base_url`` here, before any
+    episode (``agents.skills.chat.api_key_headers``: a key goes only over https or to a loopback host)."""
     import os
 
-    options = (("base_url", base_url), ("model", model), ("api_key_env", api_key_env))
-    given = {key: value for key, value in options if value is not None}
-    if agent == "llm":
-        missing = [f"--llm-{key.replace('_', '-')}" for key in ("base_url", "model") if key not in given]
-        if missing:
-            fail(f"the llm agent needs {' and '.join(missing)}")
-        if api_key_env is not None:
-            from vsgm_bench.agents.skills.llm import api_key_headers
+    from vsgm_bench.agents.skills.chat import LLM_AGENTS, LlmSettings, api_key_headers
 
-            if not os.environ.get(api_key_env):
-                fail(f"--llm-api-key-env {api_key_env}: the environment variable ${api_key_env} is not set")
-            try:
-                api_key_headers(given["base_url"], api_key_env)
-            except ValueError as err:
-                fail(str(err))
-    elif given:
-        flags = ", ".join(f"--llm-{key.replace('_', '-')}" for key in given)
-        fail(f"{flags}: options of the llm agent, not of {agent}")
+    options = {"base_url": base_url, "model": model, "api_key_env": api_key_env, **settings}
+    given = {key: value for key, value in options.items() if value is not None}
+    flags = [LLM_FLAGS.get(key, f"--llm-{key.replace('_', '-')}") for key in given]
+    if agent not in LLM_AGENTS.values():
+        if given:
+            fail(f"{', '.join(flags)}: options of the llm agent, not of {agent}")
+        return given
+    missing = [f"--llm-{key.replace('_', '-')}" for key in ("base_url", "model") if key not in given]
+    if missing:
+        fail(f"the llm agent needs {' and '.join(missing)}")
+    if agent == LLM_AGENTS["text"] and "images" in given:
+        fail("--llm-images/--no-llm-images: the text level's llm agent sends no image")
+    try:
+        LlmSettings(**given)
+    except ValueError as err:
+        fail(str(err))
+    if api_key_env is not None:
+        if not os.environ.get(api_key_env):
+            fail(f"--llm-api-key-env {api_key_env}: the environment variable ${api_key_env} is not set")
+        try:
+            api_key_headers(given["base_url"], api_key_env)
+        except ValueError as err:
+            fail(str(err))
     return given
+
+
+def check_llm_server(agent: str, options: dict[str, object]) -> None:
+    """Before a language-model agent's first episode: the agent made with ``options`` (a setting it
+    refuses is a one-line error) and one short request to its server (``ChatClient.preflight``),
+    whose failure (unreachable, an unknown model, a rejected response format) is a one-line error
+    naming the URL and the server's answer."""
+    from vsgm_bench.agents import make_agent
+
+    try:
+        problem = make_agent(agent, **options).client.preflight()
+    except ValueError as err:
+        fail(str(err))
+    if problem is not None:
+        fail(problem)
 
 
 def clocked_progress(bar: tqdm) -> Callable[[int, int], None]:

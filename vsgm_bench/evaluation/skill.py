@@ -13,7 +13,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, fields
 from typing import TYPE_CHECKING, Any
 
-from vsgm_bench.agents.base import ActionLevel, Agent, AgentTask, make_agent
+from vsgm_bench.agents.base import ActionLevel, Agent, AgentTask, ChatExchange, make_agent
 from vsgm_bench.evaluation.loop import EpisodeLoop
 from vsgm_bench.evaluation.low import agent_task
 from vsgm_bench.evaluation.metrics import groups_and_all
@@ -58,7 +58,8 @@ class SkillEpisodeResult:
     steps: int
     """Skills run (EB's ``num_steps``)."""
     invalid_actions: int
-    """Skills that failed (EB's ``num_invalid_actions``)."""
+    """Skills (text level: commands) that failed, and the agent's unusable language-model replies,
+    each one of EB's ``-1`` planner outputs (EB's ``num_invalid_actions``)."""
     low_level_steps: int
     """Low-level actions the skills executed."""
     empty_plan: bool
@@ -69,6 +70,13 @@ class SkillEpisodeResult:
     """Every decision: the skill, its feedback and the agent's language-model exchange."""
     repeat_idx: int = 0
     """The episode's annotation whose goal the agent was given (ALFRED's ``repeat_idx``)."""
+    planner_steps: int = 0
+    """A language-model agent's requests for a plan (EB's ``planner_steps``), unusable ones included;
+    0 for the other agents."""
+    planner_output_errors: int = 0
+    """Those that gave nothing to run (``ChatExchange.usable`` false: a reply that is no plan or
+    command, an unknown first id, a request that failed after its retries), each also an invalid
+    action (EB's ``planner_output_error`` counts its JSON failures; its ``-1`` adds an invalid action)."""
 
     @property
     def progress(self) -> float:
@@ -95,9 +103,24 @@ def skill_agent_task(
     return agent_task(env, agent, {**obs, "instructions": ()}, level)
 
 
-def _chat(agent: Agent) -> dict[str, Any] | None:
-    exchange = agent.debug_state().chat
-    return None if exchange is None else asdict(exchange)
+class _Exchanges:
+    """The language-model exchanges of an episode's decisions, as the trace keeps them and counted."""
+
+    def __init__(self, agent: Agent):
+        self.agent = agent
+        self.exchanges: list[ChatExchange] = []
+
+    def of_decision(self) -> dict[str, Any] | None:
+        """The last decision's exchange as a trace dict (None when it made none), counted."""
+        exchange = self.agent.debug_state().chat
+        if exchange is None:
+            return None
+        self.exchanges += [*exchange.retried, exchange]
+        return asdict(exchange)
+
+    @property
+    def unusable(self) -> int:
+        return sum(not exchange.usable for exchange in self.exchanges)
 
 
 def evaluate_skill_episode(
@@ -126,6 +149,7 @@ def evaluate_skill_episode(
         env.executor.observer = recorder.log_low_level_step
     trace = []
     executed = [info["low_level_steps"]]
+    chats = _Exchanges(agent)
 
     def on_choice(obs: dict[str, Any], skill: Any) -> None:
         if recorder is not None:
@@ -135,7 +159,11 @@ def evaluate_skill_episode(
         executed.append(info["low_level_steps"])
         trace.append(
             SkillStep(
-                info["skill"], info["feedback"], info["last_skill_success"], executed[-1] - executed[-2], _chat(agent)
+                info["skill"],
+                info["feedback"],
+                info["last_skill_success"],
+                executed[-1] - executed[-2],
+                chats.of_decision(),
             )
         )
         if recorder is not None:
@@ -143,7 +171,7 @@ def evaluate_skill_episode(
 
     played = EpisodeLoop(stops=lambda skill: skill is None).play(env, agent, obs, info, on_choice, on_step=on_step)
     if played.stopped:
-        trace.append(SkillStep(None, "", False, 0, _chat(agent)))
+        trace.append(SkillStep(None, "", False, 0, chats.of_decision()))
     obs, info = played.obs, played.info
     s, ts = info["goal_conditions"]
     return SkillEpisodeResult(
@@ -153,12 +181,14 @@ def evaluate_skill_episode(
         s,
         ts,
         info["skill_steps"],
-        info["invalid_actions"],
+        info["invalid_actions"] + chats.unusable,
         info["low_level_steps"],
         played.stopped,
         obs["goal"],
         tuple(trace),
         repeat_idx,
+        len(chats.exchanges),
+        chats.unusable,
     )
 
 
@@ -211,7 +241,9 @@ def evaluate_skill_agent(
 def aggregate_skill_results(results: list[SkillEpisodeResult]) -> dict[str, dict[str, float]]:
     """EB-ALFRED's headline figures per task type and over ``"all"``: success rate, mean progress
     (the mean of the episodes' s/ts, as EB averages ``task_progress``), mean invalid actions and
-    mean skills per episode."""
+    mean skills per episode; for a language-model agent also its requests per episode
+    (``planner_steps``), their unusable replies per episode (``planner_output_errors``) and the
+    share of its replies that were unusable (``planner_error_rate``; 0 without requests)."""
     return {
         kind: {
             "episodes": len(group),
@@ -219,6 +251,16 @@ def aggregate_skill_results(results: list[SkillEpisodeResult]) -> dict[str, dict
             "progress": sum(r.progress for r in group) / len(group),
             "invalid_actions": sum(r.invalid_actions for r in group) / len(group),
             "steps": sum(r.steps for r in group) / len(group),
+            "planner_steps": sum(r.planner_steps for r in group) / len(group),
+            "planner_output_errors": sum(r.planner_output_errors for r in group) / len(group),
+            "planner_error_rate": planner_error_rate(group),
         }
         for kind, group in groups_and_all(results, lambda r: r.task_type)
     }
+
+
+def planner_error_rate(results: Sequence[SkillEpisodeResult]) -> float:
+    """The share of a language-model agent's replies that were unusable, over ``results``; 0 when it
+    made no request (an agent without a model)."""
+    steps = sum(r.planner_steps for r in results)
+    return sum(r.planner_output_errors for r in results) / steps if steps else 0.0
