@@ -112,6 +112,8 @@ def validate_action(action, mask_shape: tuple[int, int], batched: bool = False) 
         raise ValueError(f"unknown action id {int(raw_id)}; valid ids are 0..{len(ACTIONS) - 1} ({', '.join(ACTIONS)})")
     act = Action(int(raw_id))
     mask = action.get("mask")
+    if isinstance(mask, np.ndarray) and mask.shape == () and mask.dtype == object and mask.item() is None:
+        mask = None  # ManiSkill's CPUGymWrapper (common.to_numpy) hands a None mask on as a 0-d object array
     if mask is None:
         if act.interactive:
             raise ValueError(f"{act.name} needs an interaction mask of shape {tuple(mask_shape)}")

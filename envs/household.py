@@ -224,12 +224,11 @@ class HouseholdSimEnv(BaseEnv):
             seed = [as_integer(one, "seed", SEED_LIMIT) for one in seed]
         elif seed is not None:
             seed = as_integer(seed, "seed", SEED_LIMIT)
-        if options is not None and not isinstance(options, Mapping):
-            raise ValueError(f"options must be a dict, got {type(options).__name__}")
-        if "required_objects" in (options or {}):
+        options = reset_options(options)
+        if "required_objects" in options:
             check_required_objects(options["required_objects"], self.scene_builder.catalog)
         obs, info = super().reset(seed=seed, options=options)
-        if "reset_to_env_states" not in (options or {}):
+        if "reset_to_env_states" not in options:
             self._update_visibility(obs)
         return obs, info
 
@@ -509,6 +508,18 @@ def as_integer(raw: Any, name: str, limit: int | None = None) -> int:
     return value
 
 
+def reset_options(options: Any) -> dict[str, Any]:
+    """A copy of ``reset``'s ``options`` (None: none); ValueError for anything but a mapping with
+    string keys (gymnasium's ``options: dict[str, Any] | None``)."""
+    if options is None:
+        return {}
+    if not isinstance(options, Mapping):
+        raise ValueError(f"options must be a dict, got {type(options).__name__} {options!r:.60} (or None)")
+    if not all(isinstance(key, str) for key in options):
+        raise ValueError(f"options must be a dict of names, got the keys {sorted(map(repr, options))}")
+    return dict(options)
+
+
 def check_required_objects(required: Any, catalog: Catalog) -> None:
     """The ``required_objects`` reset option: catalog object class -> integer count >= 0, else ValueError."""
     if not isinstance(required, Mapping):
@@ -636,9 +647,7 @@ class HouseholdEnv(gym.Env):
         if seed is not None:
             seed = as_integer(seed, "seed", SEED_LIMIT)
         super().reset(seed=seed)
-        if options is not None and not isinstance(options, Mapping):
-            raise ValueError(f"options must be a dict, got {type(options).__name__}")
-        options = dict(options or {})
+        options = reset_options(options)
         if "required_objects" in options:
             check_required_objects(options["required_objects"], self.world.catalog)
         if "floor_plan" in options and self.sim.set_floor_plan(as_integer(options.pop("floor_plan"), "floor_plan")):

@@ -25,10 +25,11 @@ from typing import Any, ClassVar
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from gymnasium.error import ResetNeeded
 
 from vsgm_bench.envs.actions import HORIZON_STEP, Action, NavState
 from vsgm_bench.envs.floor_plans import SPLITS, UNSEEN, FloorPlan
-from vsgm_bench.envs.household import MAX_STEPS, SEED_LIMIT, HouseholdEnv, as_integer, integer_of
+from vsgm_bench.envs.household import MAX_STEPS, SEED_LIMIT, HouseholdEnv, as_integer, integer_of, reset_options
 from vsgm_bench.envs.placement import DIRTY_PROBABILITY, INSTANCE_PROBABILITIES
 from vsgm_bench.envs.world import HouseholdWorld
 from vsgm_bench.tasks.definitions import TASK_TYPES, TaskParams, TaskType, goal_conditions_met
@@ -50,6 +51,8 @@ SAMPLE_TRIES = 50
 """Candidate episodes ``options={"sample": True}`` draws before it gives up."""
 DOC_WIDTH = 100
 """Line width of the generated env docstrings."""
+RESET_OPTIONS = ("episode", "sample", "repeat_idx")
+"""The task env's ``reset`` options; any other key is refused (a floor plan comes with the episode)."""
 
 
 SUBGOAL_ACTIONS: dict[str, frozenset[Action]] = {
@@ -154,6 +157,16 @@ def subgoal_targets(episode: Episode) -> tuple[SubgoalTarget, ...]:
     return tuple(targets)
 
 
+def episode_limit(raw: Any, name: str) -> int | None:
+    """A task env's ``max_steps`` / ``max_fails``: an integer >= 1, or None (no limit); ValueError otherwise."""
+    if raw is None:
+        return None
+    value = integer_of(raw, name, "an integer >= 1 (or None: no limit)")
+    if value < 1:
+        raise ValueError(f"{name} must be at least 1 (or None: no limit), got {value}: an episode needs a step")
+    return value
+
+
 def episode_index(raw: Any, count: int, name: str) -> int:
     """``raw`` as an index into a selection of ``count`` episodes; ValueError naming ``name`` when it
     is no integer (``integer_of``) or out of range."""
@@ -171,7 +184,9 @@ class SubgoalTracker:
     class accepts (``SUBGOAL_ACTIONS``) and the world matches the expert's own objects
     (``SubgoalTarget``); then the tracker moves on to the next subgoal, at most one per step. The
     one exception has no counterpart in ALFRED's data: a GotoLocation the expert reached without an
-    action of its own (``SubgoalTarget.empty``) is checked on the step that reaches it, and at reset.
+    action of its own (``SubgoalTarget.empty``) is passed free on the step that reaches it, and at
+    reset, so that the subgoals after it are checked from there. Subgoal evaluation takes the free
+    pass back (``rearm``): the agent's part passes it by ALFRED's rule, with a move.
     """
 
     def __init__(self, episode: Episode, world: HouseholdWorld, layout: FloorPlan, nav: NavState):
@@ -181,6 +196,8 @@ class SubgoalTracker:
         self.index = 0
         self.cold_seen = False
         """ALFRED's ``env.cooled_reward``: the CoolObject target was seen cold on an earlier step."""
+        self.passed_free: int | None = None
+        """The empty GotoLocation the last reset or update passed free (``_pass_empty_goto``), else None."""
         self._pass_empty_goto(nav)
 
     def goto_distance(self, nav: NavState, goal: NavState) -> float:
@@ -222,11 +239,23 @@ class SubgoalTracker:
         """Moves past the current subgoal if it is an empty GotoLocation (``SubgoalTarget.empty``) in reach."""
         target = self.targets[self.index] if self.index < len(self.targets) else None
         if target is not None and target.empty and self.goto_distance(nav, target.pose) < GOTO_REACHED:
+            self.passed_free = self.index
             self.index += 1
+
+    def rearm(self, index: int) -> None:
+        """ALFRED's subgoal evaluation of subgoal ``index`` hands over to the agent: when that subgoal
+        is the empty GotoLocation the tracker just passed free, the tracker goes back to it, so that
+        it is done only as ALFRED's ``GotoLocationAction`` gives it (``done``: a move, LookUp/LookDown
+        included, that ends within reach); a first action that is no move (Stop, an interaction) does
+        not pass it (issue 31, item 8)."""
+        if self.passed_free == index and self.index == index + 1:
+            self.index = index
+            self.passed_free = None
 
     def update(self, action: Action, nav: NavState) -> int:
         """Checks the current subgoal after a step with ``action`` (attempted, failed or not: ALFRED
         reads THOR's ``lastAction``) that left the robot at ``nav``; returns the subgoal index."""
+        self.passed_free = None
         if self.index < len(self.targets) and self.done(self.targets[self.index], action, nav):
             self.index += 1
             self._pass_empty_goto(nav)
@@ -275,7 +304,8 @@ class AlfredTaskEnv(gym.Env):
         floor_plan: keep only listed episodes of this floor plan.
         sliced: keep only sliced (True) or unsliced (False) episodes; None keeps both.
         obs_mode, width, height, render_mode, render_size: the household world's (``HouseholdEnv``).
-        max_steps, max_fails: ALFRED's limits (1000, 10).
+        max_steps, max_fails: ALFRED's limits (1000, 10): integers >= 1; None lifts the limit (the
+            skill and text levels, which count their own, ``tasks.skills.env.TaskEnvDriver``).
         episode_list: a list file of ``split`` to read instead of the shipped list (a maintainer's
             private test list, ``tasks.episodes.load_episodes``).
     """
@@ -315,7 +345,7 @@ class AlfredTaskEnv(gym.Env):
             )
         self.episode_index = None if episode is None else episode_index(episode, len(self.episodes), "episode")
         self.sliced = sliced
-        self.max_steps, self.max_fails = max_steps, max_fails
+        self.max_steps, self.max_fails = episode_limit(max_steps, "max_steps"), episode_limit(max_fails, "max_fails")
         self.household = HouseholdEnv(
             floor_plan=self.episodes[0].floor_plan,
             obs_mode=obs_mode,
@@ -338,6 +368,11 @@ class AlfredTaskEnv(gym.Env):
         self.tracker: SubgoalTracker | None = None
         self.steps = 0
         self.fails = 0
+        self.ended: str | None = None
+        """Why the episode ended (Stop, ``max_fails``); None while it runs. ``step`` then raises
+        gymnasium's ResetNeeded: nothing executes after ALFRED's end of an episode. A truncated one
+        (``max_steps``) may go on: ALFRED's subgoal evaluation replays an expert prefix of any length
+        before the agent's own ``max_steps`` (``restart_limits``)."""
 
     # ------------------------------------------------------------------ episodes
     def _choose(self, options: dict[str, Any]) -> Episode:
@@ -383,7 +418,15 @@ class AlfredTaskEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=None if seed is None else as_integer(seed, "seed", SEED_LIMIT))
-        options = dict(options or {})
+        options = reset_options(options)
+        unknown = sorted(set(options) - set(RESET_OPTIONS), key=str)
+        if "floor_plan" in unknown:
+            raise ValueError(
+                "floor_plan is not a reset option of a task env: each listed episode brings its floor plan; "
+                "make the env with floor_plan=N to keep that plan's episodes, or reset VSGM-Household-v0"
+            )
+        if unknown:
+            raise ValueError(f"unknown reset options {unknown}; a task env takes {', '.join(RESET_OPTIONS)}")
         self.episode = self._sample() if options.pop("sample", False) else self._choose(options)
         self.annotation = self.episode.annotation(options.get("repeat_idx", 0))
         self.repeat_idx = int(options.get("repeat_idx", 0))
@@ -393,6 +436,7 @@ class AlfredTaskEnv(gym.Env):
         )
         self.steps = 0
         self.fails = 0
+        self.ended = None
         self.tracker = SubgoalTracker(self.episode, self.world, self.sim.layout, self.sim.nav)
         return self._with_language(obs), self._task_info(info)
 
@@ -402,27 +446,42 @@ class AlfredTaskEnv(gym.Env):
 
     # ------------------------------------------------------------------ stepping
     def step(self, action):
+        """One ALFRED action. ResetNeeded (gymnasium's) before the first reset and after the
+        episode ended (``ended``), before anything moves."""
+        if self.episode is None:
+            raise ResetNeeded("the task env was stepped before reset(): call reset() first")
+        if self.ended is not None:
+            raise ResetNeeded(f"the episode has ended ({self.ended}): call reset() before stepping again")
         obs, _, terminated, truncated, info = self.household.step(action)
         self.steps += 1
         if not info["last_action_success"]:
             self.fails += 1
         self.tracker.update(Action(int(action["action"])), self.sim.nav)
         info = self._task_info(info)
-        terminated = terminated or self.fails >= self.max_fails
-        truncated = truncated or (not terminated and self.steps >= self.max_steps)
+        failed_out = self.max_fails is not None and self.fails >= self.max_fails
+        timed_out = self.max_steps is not None and self.steps >= self.max_steps
+        if terminated:
+            self.ended = "Stop"
+        elif failed_out:
+            self.ended = f"{self.fails} failed actions, max_fails={self.max_fails}"
+        terminated = terminated or failed_out
+        truncated = truncated or (not terminated and timed_out)
         reward = float(info["success"])
         return self._with_language(obs), reward, terminated, truncated, info
 
     def _with_language(self, obs: dict[str, Any]) -> dict[str, Any]:
         return {**obs, "goal": self.annotation.goal, "instructions": self.annotation.instructions}
 
-    def restart_limits(self) -> None:
+    def restart_limits(self, subgoal: int | None = None) -> None:
         """Gives the agent ``max_steps`` steps and ``max_fails`` failures of its own from here: the step
-        and failure counters restart at 0 (world and subgoal tracker unchanged). ALFRED's
-        ``eval_subgoals.py`` lets the agent act until ``t >= max_steps + len(expert_init_actions)`` and
-        counts only its failures, so subgoal evaluation calls this after the expert's prefix."""
+        and failure counters restart at 0 (the world unchanged). ALFRED's ``eval_subgoals.py`` lets the
+        agent act until ``t >= max_steps + len(expert_init_actions)`` and counts only its failures, so
+        subgoal evaluation calls this after the expert's prefix, naming the ``subgoal`` it evaluates:
+        an empty GotoLocation there waits for the agent's move (``SubgoalTracker.rearm``)."""
         self.steps = 0
         self.fails = 0
+        if subgoal is not None:
+            self.tracker.rearm(subgoal)
 
     def step_info(self) -> TaskStepInfo:
         """The task's state now: goal conditions, the subgoal the tracker is on, counters."""

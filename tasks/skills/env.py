@@ -62,7 +62,8 @@ class SkillStepInfo:
 class TaskEnvDriver(gym.Env):
     """A gymnasium env that drives a task env (``tasks.env.AlfredTaskEnv``) with its own actions:
     the skill level and ALFWorld's text view. It gives the task env's episode, world, simulation,
-    rendering and closing.
+    rendering and closing, and lifts the task env's ALFRED limits (``max_steps``, ``max_fails``):
+    the driver's own (skills, invalid skills) end its episodes.
 
     Args:
         env: a task env (a made one is unwrapped).
@@ -73,6 +74,7 @@ class TaskEnvDriver(gym.Env):
         task_env = env.unwrapped
         if not isinstance(task_env, AlfredTaskEnv):
             raise ValueError(f"the {interface} wraps a task env (AlfredTaskEnv), got {type(task_env).__name__}")
+        task_env.max_steps = task_env.max_fails = None  # the driver counts its own limits, not ALFRED's low-level ones
         self.task_env = task_env
         self.metadata = task_env.metadata
         self.render_mode = task_env.render_mode
