@@ -554,7 +554,22 @@ def skill_table(report: dict) -> str:
     for kind, row in report["aggregates"].items():
         rows = [r for r in report["episodes"] if kind == "all" or r["task_type"] == kind]
         lines.append(f"| {kind} | {_skill_cells(row, rows)} |")
+    lines += planner_lines(report)
     return "\n".join(lines)
+
+
+def planner_lines(report: dict) -> list[str]:
+    """A language-model agent's requests and unusable replies over a skill or text run (EB's
+    ``planner_steps`` and ``planner_output_error``), under its table; none for other agents."""
+    requests = sum(row.get("planner_steps", 0) for row in report["episodes"])
+    if not requests:
+        return []
+    unusable = sum(row.get("planner_output_errors", 0) for row in report["episodes"])
+    return [
+        "",
+        f"planner: {requests} requests, {unusable} unusable replies ({100 * unusable / requests:.1f}% planner "
+        "error rate), each counted as an invalid action",
+    ]
 
 
 def table(report: dict) -> str:

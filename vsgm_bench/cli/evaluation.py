@@ -10,12 +10,23 @@ import typer
 
 from vsgm_bench.cli.common import (
     Checkpoint,
+    LlmBackoff,
+    LlmExamples,
+    LlmImages,
+    LlmJsonSchema,
+    LlmMaxFailures,
+    LlmMaxTokens,
+    LlmRetries,
+    LlmTemperature,
+    LlmTimeout,
     PerceptionName,
     Tasks,
     TrackName,
     Workers,
+    check_llm_server,
     check_split,
     fail,
+    llm_agent_for,
     llm_options,
     parse_accounting,
     parse_level,
@@ -94,6 +105,15 @@ def run(
         help="The llm agent: the environment variable that holds the server's API key (default OPENAI_API_KEY, "
         "sent only over https or to a loopback host; a named one that cannot be sent is an error).",
     ),
+    llm_images: LlmImages = None,
+    llm_json_schema: LlmJsonSchema = None,
+    llm_timeout: LlmTimeout = None,
+    llm_max_tokens: LlmMaxTokens = None,
+    llm_temperature: LlmTemperature = None,
+    llm_examples: LlmExamples = None,
+    llm_max_failures: LlmMaxFailures = None,
+    llm_retries: LlmRetries = None,
+    llm_backoff: LlmBackoff = None,
     track: TrackName = "oracle",
     perception: PerceptionName = None,
     episode_list: Path | None = typer.Option(
@@ -119,20 +139,37 @@ def run(
     check_split(split)
     if episode_list is not None:
         check_list_file(episode_list, split, subset)
+    agent = llm_agent_for(agent, level)
     chosen_track, perception = track_and_perception(agent, checkpoint, track, perception)
     chosen_accounting = parse_accounting(accounting)
     chosen_level = parse_level(level, agent, split, subset, subgoals, chosen_accounting, resolution)
     if chosen_level != ActionLevel.LOW and chosen_track != Track.ORACLE:
         fail(f"--track is the low level's; the {chosen_level} level has its own observation")
-    agent_options = llm_options(agent, llm_base_url, llm_model, llm_api_key_env) | (
-        {"perception": perception} if perception else {}
-    )
+    long_chains = "long_horizon" if agent == "llm" and subset == "long_horizon" else None
+    agent_options = llm_options(
+        agent,
+        llm_base_url,
+        llm_model,
+        llm_api_key_env,
+        images=llm_images,
+        json_schema=llm_json_schema,
+        timeout_s=llm_timeout,
+        max_tokens=llm_max_tokens,
+        temperature=llm_temperature,
+        examples=llm_examples,
+        example_set=long_chains,
+        max_failures=llm_max_failures,
+        retries=llm_retries,
+        backoff_s=llm_backoff,
+    ) | ({"perception": perception} if perception else {})
     if ray is not None:
         try:
             check_ray_address(ray)
         except RayAddressError as err:
             fail(str(err))
     chosen = task_names(tasks)
+    if "base_url" in agent_options:
+        check_llm_server(agent, agent_options)
     writable_dir(out)
     if replay is not None:
         writable_dir(replay)
@@ -183,7 +220,7 @@ def _evaluate_in(out: Path, settings: RunSettings, overwrite: bool, workers: int
     from vsgm_bench.agents.base import ActionLevel
     from vsgm_bench.evaluation.metrics import aggregate
     from vsgm_bench.evaluation.runner import EPISODES_NAME, RESULTS_NAME, run_in_folder, start_run, write_results
-    from vsgm_bench.evaluation.skill import aggregate_skill_results
+    from vsgm_bench.evaluation.skill import aggregate_skill_results, unusable_replies_problem
     from vsgm_bench.results import table
 
     jobs, finished = start_run(out, settings, overwrite)
@@ -215,6 +252,10 @@ def _evaluate_in(out: Path, settings: RunSettings, overwrite: bool, workers: int
     typer.echo(f"wrote {out / RESULTS_NAME} and {out / EPISODES_NAME}")
     if settings.spec.replay is not None:
         typer.echo(f"wrote {len(jobs)} replays to {settings.spec.replay} (open one with `vsgm-bench replay FILE.rrd`)")
+    if settings.spec.level != ActionLevel.LOW:
+        problem = unusable_replies_problem([result.episode for result in results])
+        if problem is not None:
+            fail(f"{problem}; the results in {out / RESULTS_NAME} measure the server, not the planner")
 
 
 @app.command("report")

@@ -9,6 +9,7 @@ empty plan). ``evaluate_skill_agent`` runs an agent on listed episodes of a spli
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, fields
 from typing import TYPE_CHECKING, Any
@@ -257,6 +258,31 @@ def aggregate_skill_results(results: list[SkillEpisodeResult]) -> dict[str, dict
         }
         for kind, group in groups_and_all(results, lambda r: r.task_type)
     }
+
+
+MAX_UNUSABLE_SHARE = 0.5
+"""The share of a language-model agent's replies above which a run's replies were mostly unusable
+(``unusable_replies_problem``): ``vsgm-bench run`` then exits 2."""
+
+
+def unusable_replies_problem(results: Sequence[SkillEpisodeResult]) -> str | None:
+    """What is wrong when more than ``MAX_UNUSABLE_SHARE`` of the replies over ``results`` were
+    unusable, with their most common error kinds (from the traces); None otherwise."""
+    steps = sum(r.planner_steps for r in results)
+    errors = sum(r.planner_output_errors for r in results)
+    if not steps or errors / steps <= MAX_UNUSABLE_SHARE:
+        return None
+    kinds: Counter[str] = Counter()
+    for result in results:
+        for chat in (step.chat for step in result.trace if step.chat is not None):
+            for exchange in (*chat["retried"], chat):
+                if not exchange["plan"] and exchange["error"] is not None:
+                    kinds[exchange["error"]] += 1
+    common = ", ".join(f"{kind} {count}" for kind, count in kinds.most_common(3))
+    return (
+        f"{errors} of the model's {steps} replies ({errors / steps:.0%}) were unusable, more than "
+        f"{MAX_UNUSABLE_SHARE:.0%} (most: {common})"
+    )
 
 
 def planner_error_rate(results: Sequence[SkillEpisodeResult]) -> float:
