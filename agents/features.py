@@ -186,8 +186,32 @@ class TrajectoryFeatures:
         names = {f.name for f in fields(cls) if f.init}
         if not isinstance(payload, dict) or set(payload) != names:
             raise ValueError(f"{path} is not a feature cache file (expected the entries {sorted(names)}); {rebuild}")
+        problem = _payload_problem(payload)
+        if problem:
+            raise ValueError(f"{path} is not a whole feature cache file ({problem}); {rebuild}")
         graphs = {name: [Data(**graph) for graph in steps] for name, steps in payload["graphs"].items()}
         return cls(**{**payload, "graphs": graphs})
+
+
+def _payload_problem(payload: dict[str, Any]) -> str | None:
+    """What is wrong with a loaded ``TrajectoryFeatures`` payload's types and lengths (one row per
+    observation, S, in every per-step entry; graphs of ``x`` and ``edge_index``), or None."""
+    tensors = ("frames", "actions", "classes", "subgoal_progress")
+    if not all(isinstance(payload[name], torch.Tensor) and payload[name].dim() >= 1 for name in tensors):
+        return f"{', '.join(tensors)} must be tensors of one row per observation"
+    rows = payload["frames"].shape[0]
+    lengths = {name: payload[name].shape[0] for name in tensors}
+    graphs = payload["graphs"]
+    if not isinstance(graphs, dict) or not all(isinstance(steps, list) for steps in graphs.values()):
+        return "graphs must map each memory graph to a list of graphs"
+    lengths |= {f"graphs[{name!r}]": len(steps) for name, steps in graphs.items()}
+    wrong = {name: length for name, length in lengths.items() if length != rows}
+    if wrong:
+        return f"{rows} frames but " + ", ".join(f"{length} {name}" for name, length in wrong.items())
+    for name, steps in graphs.items():
+        if not all(isinstance(g, dict) and set(g) == {"x", "edge_index"} for g in steps):
+            return f"graphs[{name!r}] holds an entry that is not a graph's x and edge_index"
+    return None
 
 
 def unsafe_pickle_reason(err: pickle.UnpicklingError) -> str:
@@ -352,7 +376,14 @@ def build_feature_cache(
     cache.mkdir(parents=True, exist_ok=True)
     marker = cache / CACHE_SETTINGS
     if marker.exists():
-        if FeatureSettings(**json.loads(marker.read_text())) != settings:
+        try:
+            built = FeatureSettings(**json.loads(marker.read_text()))
+        except (ValueError, TypeError, UnicodeDecodeError) as err:
+            raise ValueError(
+                f"{marker} is not a feature cache's settings file ({err}); remove the cache folder {cache}, "
+                "or use another (--cache)"
+            ) from None
+        if built != settings:
             raise ValueError(f"{cache} holds features built with other settings ({marker}); use another cache folder")
     else:
         write_json(marker, settings.to_dict(), indent=None)

@@ -204,9 +204,13 @@ class DemoDataset(Dataset):
         ]
 
     def check(self) -> None:
-        """Opens every listed trajectory file and checks that it holds the arrays items are read
-        from, reading no data (cheap: run it before a long job); ValueError naming the first file
-        that is missing, empty, not HDF5 or incomplete. Each file is closed again."""
+        """Opens every listed trajectory file and checks what items are read from, reading only the
+        small per-step arrays (cheap: run it before a long job): the arrays are there, every frame
+        array holds one frame per step and one more (T+1), every step array and the masks T steps,
+        the action ids are in ``action_names``, the target classes in ``class_names`` (or -1) and
+        the subgoal indices in the trajectory's instructions. ValueError naming the first file that
+        is missing, empty, not HDF5, incomplete or inconsistent, and what is wrong. Each file is
+        closed again."""
         for entry in self.episodes:
             path = self.root / entry["file"]
             with _open(path) as file, _reading(path):
@@ -214,6 +218,32 @@ class DemoDataset(Dataset):
                 missing = [name for name in self._arrays() if name not in group]
                 if missing:
                     raise ValueError(f"{path} is incomplete (no {', '.join(missing)}); delete it and {REGENERATE}")
+                problem = self._inconsistency(group, entry)
+                if problem:
+                    raise ValueError(f"{path}: {problem}; delete it and {REGENERATE}")
+
+    def _inconsistency(self, group: h5py.Group, entry: dict[str, Any]) -> str | None:
+        """What is wrong with a trajectory's lengths or ids (``check``), or None."""
+        steps = group[STEP_ARRAYS["actions"]].shape[0]
+        lengths = {f"obs/{key}": steps + 1 for key in self.obs_keys}
+        lengths |= {name: steps for name in (*STEP_ARRAYS.values(), "success")}
+        if self.masks:
+            lengths["actions/mask"] = steps
+        for name, expected in lengths.items():
+            found = group[name].shape[0] if group[name].shape else None
+            if found != expected:
+                return f"{name} holds {found} entries for {steps} actions (expected {expected})"
+        ranges = {
+            "actions": (0, len(self.action_names)),
+            "target_class": (-1, len(self.class_names)),
+            "high_idx": (0, max(len(entry["instructions"]), 1)),
+        }
+        for key, (low, high) in ranges.items():
+            values = group[STEP_ARRAYS[key]][()]
+            bad = values[(values < low) | (values >= high)]
+            if bad.size:
+                return f"{STEP_ARRAYS[key]} holds {int(bad[0])}, outside [{low}, {high})"
+        return None
 
     def __getitem__(self, i: int) -> dict[str, Any]:
         entry = self.episodes[i]

@@ -65,6 +65,7 @@ def sgg_train(
     100 steps; a rerun with the same settings continues)."""
     import torch
 
+    from vsgm_bench.agents.perception.frames import FrameSet
     from vsgm_bench.agents.sgg import SGGConfig, train_sgg
     from vsgm_bench.core.runtime import configure_threads
 
@@ -73,6 +74,7 @@ def sgg_train(
     sizes = {"width": width, "stem": stem, "fused": fused, "batch": batch}
     try:
         config = SGGConfig(candidate=candidate, steps=steps, **{k: v for k, v in sizes.items() if v is not None})
+        FrameSet(frames).check()  # every PNG and mask read once: a damaged one fails now, not mid-run
         result = train_sgg(frames, out, config, seed=seed, minutes=minutes)
     except (FileNotFoundError, ValueError) as err:
         fail(str(err))
