@@ -131,7 +131,7 @@ class ChatExchange:
     """Why the reply gave no plan; or ``UNKNOWN_ID`` with a non-empty ``plan`` when the plan was cut
     before its first unknown id (EB's rule); None when the whole plan is usable."""
     seconds: float
-    """Wall-clock time of the request."""
+    """Wall-clock time of the exchange: its requests and the waits between them."""
     plan: tuple[int | str, ...]
     """The skill ids the agent runs from this reply, or at the text level its one command (empty when
     none; with ``error`` None, the model's empty plan, which ends the episode as EB's does)."""

@@ -8,11 +8,14 @@ the text) and for reading the reply (``json_to_action``: JSON with an ``executab
 ``{action_id, action_name}``, cut before its first unknown id), and
 ``embodiedbench/evaluator/eb_alfred_evaluator.py`` ``EB_AlfredEvaluator.evaluate`` for running it:
 the plan's skills in order until one fails, then a new plan with the history; a new plan too when
-every skill succeeded and the episode goes on. The reply schema is EB's
+every skill succeeded and the episode goes on; after an unusable reply the same prompt again,
+each one an invalid action, until the episode's 10 (``ask_until_usable``). The reply schema is EB's
 (``planner/planner_utils.py`` ``ActionPlan_1``; ``planner/remote_model.py`` sends it as a
 ``json_schema`` response format). The prompt's wording and the examples are this module's, in EB's
-structure; their ids are looked up in EB's global skills (``tasks.skills.names.EB_SKILLS``), which
-every episode's list begins with.
+structure, with a set for long chains (``LONG_HORIZON_EXAMPLES``) in place of EB's
+``alfred_long_horizon_examples.json``; their ids are looked up in EB's global skills
+(``tasks.skills.names.EB_SKILLS``), which every episode's list begins with. The client, its
+settings and its retries are ``agents.skills.chat``'s, shared with the text level's ``text-llm``.
 
 Not privileged: it reads only the observation (``goal``, ``skills``, ``feedback``, ``rgb``).
 """
