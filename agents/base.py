@@ -171,6 +171,26 @@ class AgentDebug:
     instances' pixels (``SceneGraph.class_map``), -1 elsewhere; None when it perceived none."""
 
 
+@dataclass(frozen=True)
+class EpisodeSummary:
+    """An agent's own account of the episode it just played: asked for once at the episode's end
+    (an agent's optional ``episode_summary()``) and written in its results.json row
+    (``EpisodeResult.agent_summary``). It holds only what the agent itself knew; the truth it is
+    judged against (the episode's parameters) is brought in at analysis time."""
+
+    program: tuple[str, ...] = ()
+    """The plan the agent followed, one step each (the modular agent: its predicted subgoal program)."""
+    cause: str | None = None
+    """Its last word on why it gave up (the modular agent: a ``FailureCause`` value); None when it did not."""
+    finished: bool = False
+    """It ran its plan to the end and stopped of its own accord (not given up, not cut off by a limit)."""
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> EpisodeSummary:
+        """Reads a results.json row's ``agent_summary`` back."""
+        return cls(tuple(data["program"]), data["cause"], bool(data["finished"]))
+
+
 ObsType = TypeVar("ObsType", contravariant=True)
 ActType = TypeVar("ActType", covariant=True)
 
@@ -202,6 +222,8 @@ class Agent(Protocol[ObsType, ActType]):
     # Optional: ``follow(obs, action)``: ``action`` was taken on ``obs`` for the agent (the
     # expert's prefix of ALFRED's subgoal evaluation, teacher forcing); agents with memory or
     # recurrent state update them as if they had chosen it.
+    # Optional: ``episode_summary() -> EpisodeSummary | None``: the agent's account of the episode,
+    # asked for by the episode loop once it ends (``evaluation.loop``).
 
 
 LowLevelAgent = Agent[dict[str, Any], LowAction]

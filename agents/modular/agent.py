@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from vsgm_bench.agents.base import AgentDebug, AgentRequirements, AgentTask, register_agent
+from vsgm_bench.agents.base import AgentDebug, AgentRequirements, AgentTask, EpisodeSummary, register_agent
 from vsgm_bench.agents.memory.prior_graph import SemanticPriorGraph
 from vsgm_bench.agents.modular.program import ProgramModel, ProgramStep, load_program_model, program_of
 from vsgm_bench.agents.modular.search import (
@@ -71,22 +71,21 @@ class FailureCause(StrEnum):
     """The episode's step or failure limit ended it (or the agent's own step budget ran out)."""
 
 
-def classify_failure(
-    success: bool, predicted: TaskParams, truth: TaskParams, agent_cause: FailureCause | None, stopped: bool
-) -> FailureCause | None:
+def classify_failure(success: bool, summary: EpisodeSummary, truth: TaskParams) -> FailureCause | None:
     """The cause of an evaluated episode's failure (None when it succeeded), for analysis where the
-    episode's true parameters are known (never by the agent): a predicted program other than the
-    true parameters' is ``WRONG_PROGRAM`` whatever happened next (FILM's open loop: nothing repairs
-    it); else the agent's own last word (``PlanTrace.cause``); without one, an episode the agent
-    ``stopped`` had its program run to the end with the goal unmet, an interaction that seemed to
-    work but did not (``INTERACTION_FAILED``), and one the env ended hit its step or failure limit."""
+    episode's true parameters are known (never by the agent), from the agent's own account of it
+    (``ModularAgent.episode_summary``, its results.json row): a predicted program other than the true
+    parameters' is ``WRONG_PROGRAM`` whatever happened next (FILM's open loop: nothing repairs it);
+    else the agent's last word (``PlanTrace.cause``); without one, an episode whose program the agent
+    ran to its end had the goal unmet, an interaction that seemed to work but did not
+    (``INTERACTION_FAILED``), and one it did not finish hit the env's step or failure limit."""
     if success:
         return None
-    if program_of(predicted) != program_of(truth):
+    if summary.program != tuple(str(s) for s in program_of(truth)):
         return FailureCause.WRONG_PROGRAM
-    if agent_cause is not None:
-        return agent_cause
-    return FailureCause.INTERACTION_FAILED if stopped else FailureCause.LIMIT
+    if summary.cause is not None:
+        return FailureCause(summary.cause)
+    return FailureCause.INTERACTION_FAILED if summary.finished else FailureCause.LIMIT
 
 
 class Recovery(StrEnum):
@@ -467,6 +466,16 @@ class ModularAgent:
 
     def debug_state(self) -> AgentDebug:
         return self._debug
+
+    def episode_summary(self) -> EpisodeSummary:
+        """Its account of the episode: the predicted program, its last word on why it gave up
+        (``FailureCause``), and whether it ran the program to its end (``classify_failure`` reads it)."""
+        progress = self.progress
+        return EpisodeSummary(
+            program=tuple(str(s) for s in self.program),
+            cause=None if progress.cause is None else progress.cause.value,
+            finished=progress.done and progress.cause is None,
+        )
 
     # ------------------------------------------------------------------ perception into memory
     def _observe(self, graph: SceneGraph, held: int) -> None:

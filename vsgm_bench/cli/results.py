@@ -1,6 +1,7 @@
 """``vsgm-bench results ...``: the paper's tables from run folders (``results tables RUNS``, also
 ``results RUNS``), and the check of a results.json that a leaderboard row is made from
-(``results verify FILE``)."""
+(``results verify FILE``), and the modular agent's failure taxonomy per track and type
+(``results failures RUNS``)."""
 
 from __future__ import annotations
 
@@ -25,7 +26,8 @@ class _TablesByDefault(TyperGroup):
 
 app = typer.Typer(
     cls=_TablesByDefault,
-    help="The paper's tables from run folders (results RUNS), and the check of a results.json (results verify).",
+    help="The paper's tables from run folders (results RUNS), the check of a results.json (results verify), "
+    "the failure taxonomy (results failures).",
     no_args_is_help=True,
 )
 
@@ -83,3 +85,37 @@ def results_verify(
             typer.echo(f"{path}: {problem}", err=True)
     if failed:
         fail(f"{len(failed)} of {len(results)} results files do not verify: {', '.join(failed)}")
+
+
+@app.command("failures")
+def results_failures(
+    results: list[Path] = typer.Argument(..., help="results.json files, or folders searched for them."),
+) -> None:
+    """The failure taxonomy per track and task type: each failed evaluation sorted by cause
+    (wrong program, target not found, navigation or interaction failed, limit) from the agent's own
+    account in its row, judged against the episode's true parameters (the modular agent's
+    ``classify_failure``)."""
+    import json
+
+    from vsgm_bench.agents.modular.failures import Evaluated, failure_table
+    from vsgm_bench.evaluation.metrics import EpisodeResult
+    from vsgm_bench.evaluation.runner import RESULTS_NAME
+    from vsgm_bench.tasks.episodes import load_episodes
+
+    files = [p for path in results for p in ([path] if path.is_file() else sorted(path.rglob(RESULTS_NAME)))]
+    if not files:
+        fail(f"no {RESULTS_NAME} in {', '.join(map(str, results))}")
+    evaluations = []
+    for path in files:
+        try:
+            report = json.loads(path.read_text())
+            config = report["config"]
+            truth = {e.id: e.params for e in load_episodes(config["split"], config.get("episode_list"))}
+            rows = [EpisodeResult.from_dict(row) for row in report["episodes"]]
+            evaluations += [
+                Evaluated(config.get("track", "oracle"), r.task_type, r.success, r.agent_summary, truth[r.episode_name])
+                for r in rows
+            ]
+        except (OSError, ValueError, KeyError, TypeError) as err:
+            fail(f"{path} is not a low-level results.json of a listed split ({err!r})")
+    typer.echo(failure_table(evaluations), nl=False)

@@ -4,7 +4,8 @@ episode, or the evaluation's own end or step limit comes.
 ALFRED's ``eval_task.py`` and ``eval_subgoals.py`` and EB-ALFRED's ``eb_alfred_evaluator.py`` share
 this loop and differ only in what a stop is (ALFRED's Stop action; EB's empty plan), what else ends
 it (ALFRED's subgoal evaluation: the subgoal done, or ``max_fails`` failures), and what is recorded
-on the way (``on_choice`` before the stop check, ``on_stop``, ``on_step`` after each step).
+on the way (``on_choice`` before the stop check, ``on_stop``, ``on_step`` after each step). Once it
+ends, an agent with an ``episode_summary()`` hook is asked for its own account of the episode.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Generic, TypeVar
 
-from vsgm_bench.agents.base import Agent
+from vsgm_bench.agents.base import Agent, EpisodeSummary
 
 ActType = TypeVar("ActType")
 
@@ -30,6 +31,8 @@ class Played:
     """The actions the env executed (a stop is not one)."""
     stopped: bool
     """The agent stopped: it chose ALFRED's Stop, or had no skill left."""
+    summary: EpisodeSummary | None = None
+    """The agent's account of the episode (its ``episode_summary()``), None for an agent without one."""
 
 
 @dataclass(frozen=True)
@@ -61,11 +64,17 @@ class EpisodeLoop(Generic[ActType]):
             if self.stops(action):
                 if on_stop is not None:
                     on_stop()
-                return Played(obs, info, steps, stopped=True)
+                return Played(obs, info, steps, stopped=True, summary=summary_of(agent))
             obs, _, terminated, truncated, info = env.step(action)
             steps += 1
             if on_step is not None:
                 on_step(obs, action, info)
             if terminated or truncated or self.ends(info):
                 break
-        return Played(obs, info, steps, stopped=False)
+        return Played(obs, info, steps, stopped=False, summary=summary_of(agent))
+
+
+def summary_of(agent) -> EpisodeSummary | None:
+    """The agent's ``episode_summary()`` of the episode it just played; None when it has no such hook."""
+    hook = getattr(agent, "episode_summary", None)
+    return None if hook is None else hook()

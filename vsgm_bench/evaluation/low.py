@@ -2,7 +2,8 @@
 
 ``evaluate_episode`` follows ``eval_task.py``: the agent acts until it stops (Stop is not
 counted as a step), 1000 steps pass or 10 actions have failed; the result is scored against the
-goal conditions. ``evaluate_subgoal`` follows ``eval_subgoals.py``: the expert's actions are
+goal conditions, and the agent's own account of the episode (``EpisodeSummary``) goes in the result.
+``evaluate_subgoal`` follows ``eval_subgoals.py``: the expert's actions are
 replayed for every subgoal before ``index`` (teacher forcing: an agent with a ``follow(obs,
 action)`` hook sees every prefix observation with the expert's action, its mask only in the
 oracle track (``privileged_channels``), so that its memory and recurrent state reach the subgoal
@@ -90,7 +91,16 @@ def evaluate_episode(
     failed_out = played.steps > 0 and not played.info["last_action_success"] and played.info["fails"] >= env.max_fails
     t = accounting.steps(played.steps, failed_out)
     return EpisodeResult(
-        env.episode.id, env.params.task_type, s == ts, s, ts, env.episode.expert_length, t, accounting, repeat_idx
+        env.episode.id,
+        env.params.task_type,
+        s == ts,
+        s,
+        ts,
+        env.episode.expert_length,
+        t,
+        accounting,
+        repeat_idx,
+        played.summary,
     )
 
 

@@ -23,6 +23,8 @@ from dataclasses import MISSING, asdict, dataclass, fields
 from enum import StrEnum
 from typing import Any, TypeVar
 
+from vsgm_bench.agents.base import EpisodeSummary
+
 R = TypeVar("R")
 
 RENAMED_KEYS = {"episode_id": "episode_name"}
@@ -82,9 +84,14 @@ class EpisodeResult:
     repeat_idx: int = 0
     """The annotation the agent was given (ALFRED's ``repeat_idx``); rows written before episodes
     had several annotations read as 0, the one they had."""
+    agent_summary: EpisodeSummary | None = None
+    """The agent's own account of the episode (``EpisodeSummary``: its plan, why it gave up), None
+    for an agent without one and in rows written before it existed."""
 
     def __post_init__(self):
         object.__setattr__(self, "accounting", Accounting(self.accounting))
+        if isinstance(self.agent_summary, dict):
+            object.__setattr__(self, "agent_summary", EpisodeSummary.from_dict(self.agent_summary))
 
     @property
     def dropped(self) -> bool:
