@@ -15,6 +15,7 @@ import vsgm_bench  # noqa: F401  (registers the envs)
 from vsgm_bench.envs.actions import Action
 from vsgm_bench.tasks.env import MAX_FAILS, PickPlaceEnv
 from vsgm_bench.tasks.skills.env import SkillEnv
+from vsgm_bench.tasks.skills.text import TextEnv
 
 ENV_ID = "VSGM-PickPlace-v0"
 SIZE = 64
@@ -93,12 +94,19 @@ def test_the_step_limit_truncates_and_leaves_the_prefix_replay_possible():
         short.close()
 
 
-def test_the_skill_level_lifts_the_low_level_limits(env):
-    skills = SkillEnv(env)
-    assert (skills.task_env.max_steps, skills.task_env.max_fails) == (None, None)
-    env.reset(seed=0, options={"episode": 0})
-    for _ in range(MAX_FAILS + 1):
-        assert not env.step(_failing_action())[2]
+def test_the_skill_level_lifts_the_low_level_limits_and_needs_a_reset_too():
+    task_env = PickPlaceEnv(split="valid_seen", width=SIZE, height=SIZE)
+    try:
+        skills, text = SkillEnv(task_env), TextEnv(task_env)
+        for driver in (skills, text):
+            with pytest.raises(ResetNeeded, match="before reset"):
+                driver.step(0)
+        assert (task_env.max_steps, task_env.max_fails) == (None, None)
+        task_env.reset(seed=0, options={"episode": 0})
+        for _ in range(MAX_FAILS + 1):
+            assert not task_env.step(_failing_action())[2]
+    finally:
+        task_env.close()
 
 
 def test_maniskills_cpu_gym_wrapper_takes_a_move_without_mask():

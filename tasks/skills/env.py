@@ -22,6 +22,7 @@ from typing import Any
 
 import gymnasium as gym
 from gymnasium import spaces
+from gymnasium.error import ResetNeeded
 
 from vsgm_bench.tasks.env import TEXT, AlfredTaskEnv
 from vsgm_bench.tasks.episodes import MIXED_ENV_ID
@@ -164,7 +165,7 @@ class SkillEnv(TaskEnvDriver):
 
     def step(self, action):
         if self.executor is None:
-            raise ValueError("reset the skill env before stepping it")
+            raise ResetNeeded("the skill env was stepped before reset(): call reset() first")
         try:
             index = operator.index(action)
         except TypeError:

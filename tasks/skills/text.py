@@ -38,6 +38,7 @@ from typing import Any
 
 import gymnasium as gym
 from gymnasium import spaces
+from gymnasium.error import ResetNeeded
 
 from vsgm_bench.envs.actions import Action
 from vsgm_bench.envs.world import HouseholdWorld, WorldObject
@@ -500,7 +501,7 @@ class TextEnv(TaskEnvDriver):
 
     def step(self, action):
         if self.executor is None:
-            raise ValueError("reset the text env before stepping it")
+            raise ResetNeeded("the text env was stepped before reset(): call reset() first")
         if not isinstance(action, str):
             raise ValueError(f"a command is a string, got {action!r} of type {type(action).__name__}")
         command = " ".join(action.lower().split())

@@ -126,7 +126,7 @@ def evaluate_subgoal(env, agent, episode: int, index: int, seed: int = 0, repeat
             return SubgoalResult(
                 env.episode.id, index, subgoal.kind, False, expert_length, 0, prefix_failed=True, repeat_idx=repeat_idx
             )
-    env.restart_limits()
+    env.restart_limits(index)
 
     def failed_out(info: dict[str, Any]) -> bool:
         return info["fails"] >= env.max_fails
