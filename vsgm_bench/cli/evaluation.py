@@ -133,6 +133,7 @@ def run(
         RunSettings,
         RunSpec,
         check_ray_address,
+        replay_folder_lock,
         run_folder_lock,
     )
 
@@ -194,7 +195,7 @@ def run(
     settings = RunSettings.create(spec)
     out.mkdir(parents=True, exist_ok=True)
     try:
-        with run_folder_lock(out):
+        with run_folder_lock(out), replay_folder_lock(replay, out):
             _evaluate_in(out, settings, overwrite, workers, ray)
     except (RunFolderError, RayAddressError) as err:
         fail(str(err))

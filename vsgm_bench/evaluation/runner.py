@@ -43,7 +43,7 @@ import os
 import platform
 import socket
 from collections.abc import Callable, Iterator
-from contextlib import AbstractContextManager
+from contextlib import AbstractContextManager, nullcontext
 from dataclasses import asdict, dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -650,6 +650,21 @@ def run_folder_lock(out: Path) -> AbstractContextManager[None]:
     ``write_results``; RunFolderError at once when another run holds it."""
     return exclusive_lock(
         out, RunFolderError(f"another vsgm-bench run is using {out}; wait for it to end, or use another --out")
+    )
+
+
+def replay_folder_lock(replay: Path | None, out: Path) -> AbstractContextManager[None]:
+    """Holds the ``--replay`` folder's lock (the folder must exist) beside ``run_folder_lock(out)``:
+    two runs writing replays into one folder would overwrite each other's replays and remove each
+    other's temp files as stale. RunFolderError at once when another run holds it; nothing to hold
+    without replays or when they go into ``out`` itself, which its own lock covers."""
+    if replay is None or Path(replay).resolve() == Path(out).resolve():
+        return nullcontext()
+    return exclusive_lock(
+        replay,
+        RunFolderError(
+            f"another vsgm-bench run writes its replays to {replay}; wait for it to end, or use another --replay"
+        ),
     )
 
 
