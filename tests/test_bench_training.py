@@ -35,31 +35,49 @@ def test_time_training_trains_each_agent_in_turn_and_reports_its_speed():
         assert first == second, f"{agent}: two runs of one configuration trained differently"
     moca, vsgm = (run["train_loss"] for run in runs[:2])
     assert moca != vsgm
-    assert report["ratio"]["moca"] == {WALL: 1.0, CPU: 1.0}
-    assert report["ratio"]["vsgm"][CPU] == report["median"]["vsgm"][CPU] / report["median"]["moca"][CPU]
+    assert all(run["batch_size"] == 4 for run in runs)  # the configurations' own
+    moca, vsgm = "moca batch 4", "vsgm batch 4"
+    assert list(report["median"]) == [moca, vsgm]
+    assert report["ratio"][moca] == {WALL: 1.0, CPU: 1.0}
+    assert report["ratio"][vsgm][CPU] == report["median"][vsgm][CPU] / report["median"][moca][CPU]
     assert len(report["load_average_before"]) == 3
     lines = _training_lines(report)
     assert lines[1].startswith("| training (3 trajectories, 18 frames per epoch, load ")
-    assert lines[-1].startswith(
-        f"| vsgm | {report['median']['vsgm'][WALL]:.2f} | {report['median']['vsgm'][CPU]:.2f} |"
-    )
+    assert lines[-1].startswith(f"| {vsgm} | {report['median'][vsgm][WALL]:.2f} | {report['median'][vsgm][CPU]:.2f} |")
+
+
+def test_time_training_times_every_agent_at_each_batch_size_in_turn():
+    config = _config("vsgm")
+    items = [_trajectory(k, 6, config) for k in range(3)]
+    sizes = TrainingSizes(epochs=1, rounds=1, batch_sizes=(1, 3))
+    report = time_training(items, _graph(7, NODE_DIMS["prior"], 0), NODE_DIMS, {}, sizes)
+    assert [(run["agent"], run["batch_size"]) for run in report["runs"]] == [
+        (agent, size) for size in (1, 3) for agent in TRAINING_AGENTS
+    ]
+    assert list(report["median"]) == ["moca batch 1", "vsgm batch 1", "moca batch 3", "vsgm batch 3"]
+    # each ratio against the reference agent at the same batch size
+    assert report["ratio"]["moca batch 3"] == {WALL: 1.0, CPU: 1.0}
+    vsgm, moca = report["median"]["vsgm batch 3"], report["median"]["moca batch 3"]
+    assert report["ratio"]["vsgm batch 3"][CPU] == vsgm[CPU] / moca[CPU]
 
 
 def test_training_summary_takes_medians_over_epochs_and_runs():
     runs = [
-        TrainingRun("moca", 100, (2.0, 4.0), 3.0, (1.0, 0.5)),
-        TrainingRun("vsgm", 100, (5.0, 7.0), 6.0, (1.0, 0.5)),
-        TrainingRun("moca", 100, (3.0, 3.0), 5.0, (1.0, 0.5)),
-        TrainingRun("vsgm", 100, (6.0, 6.0), 7.0, (1.0, 0.5)),
+        TrainingRun("moca", 4, 100, (2.0, 4.0), 3.0, (1.0, 0.5)),
+        TrainingRun("vsgm", 4, 100, (5.0, 7.0), 6.0, (1.0, 0.5)),
+        TrainingRun("moca", 4, 100, (3.0, 3.0), 5.0, (1.0, 0.5)),
+        TrainingRun("vsgm", 4, 100, (6.0, 6.0), 7.0, (1.0, 0.5)),
     ]
     summary = training_summary(runs)
-    assert summary["median"] == {"moca": {WALL: 3.0, CPU: 4.0}, "vsgm": {WALL: 6.0, CPU: 6.5}}
-    assert summary["ratio"]["vsgm"] == {WALL: 2.0, CPU: 6.5 / 4.0}
+    assert summary["median"] == {"moca batch 4": {WALL: 3.0, CPU: 4.0}, "vsgm batch 4": {WALL: 6.0, CPU: 6.5}}
+    assert summary["ratio"]["vsgm batch 4"] == {WALL: 2.0, CPU: 6.5 / 4.0}
 
 
 def test_training_sizes_must_be_positive():
     with pytest.raises(ValueError, match="rounds=0"):
         TrainingSizes(rounds=0)
+    with pytest.raises(ValueError, match=r"batch_sizes=\(4, 0\)"):
+        TrainingSizes(batch_sizes=(4, 0))
 
 
 @pytest.mark.parametrize(
@@ -67,6 +85,7 @@ def test_training_sizes_must_be_positive():
     [
         (["--training", "--training-data", "nowhere"], "--training-data nowhere is not a demo folder"),
         (["--training-epochs", "2"], "go with --training"),
+        (["--training-batch-size", "8"], "go with --training"),
     ],
 )
 def test_bench_training_options_are_checked_before_anything_runs(arguments, message):

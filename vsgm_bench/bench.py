@@ -14,6 +14,7 @@ trained in turn on the same demos (``bench_training``). Numbers are written down
 
 from __future__ import annotations
 
+import itertools
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -435,7 +436,8 @@ WALL, CPU = "wall_s_per_1k_frames", "cpu_s_per_1k_frames"
 @dataclass(frozen=True)
 class TrainingSizes:
     """How much ``bench --training`` trains: every agent of ``TRAINING_AGENTS`` with its shipped
-    configuration (batch size, sizes, one torch thread) on the same demos, in turn."""
+    configuration (sizes, one torch thread; its batch size, or each of ``batch_sizes``) on the same demos,
+    in turn."""
 
     demos_per_type: int = 3
     """train trajectories per task type recorded when no demo folder is given (21 with 3, about 740
@@ -446,11 +448,16 @@ class TrainingSizes:
     rounds: int = 2
     """Runs of each agent, alternating (moca, vsgm, moca, vsgm, ...), so that a change of the
     machine's load reaches both."""
+    batch_sizes: tuple[int, ...] = ()
+    """Trajectories per batch of each setting timed, every agent at each in turn within a round (per-step
+    costs spread over more trajectories; the batch size is part of the training, not of its speed);
+    empty: each configuration's own."""
 
     def __post_init__(self):
         for name, value in vars(self).items():
-            if value < 1:
-                raise ValueError(f"training sizes must be at least 1, got {name}={value}")
+            for number in value if isinstance(value, tuple) else (value,):
+                if number < 1:
+                    raise ValueError(f"training sizes must be at least 1, got {name}={value}")
 
 
 @dataclass(frozen=True)
@@ -458,6 +465,8 @@ class TrainingRun:
     """One timed training run of one agent."""
 
     agent: str
+    batch_size: int
+    """Trajectories per batch."""
     frames: int
     """Frames (expert steps) per epoch."""
     wall_s_per_1k_frames: tuple[float, ...]
@@ -469,6 +478,11 @@ class TrainingRun:
     train_loss: tuple[float, ...]
     """Each epoch's train loss: the same in every run of an agent, and a check that a faster
     version of the code computes what the previous one did."""
+
+    @property
+    def setting(self) -> str:
+        """What the report's medians and ratios are keyed by: the agent and its batch size (``vsgm batch 4``)."""
+        return f"{self.agent} batch {self.batch_size}"
 
 
 def time_training(
@@ -494,8 +508,8 @@ def time_training(
     load_before = os.getloadavg()
     runs: list[TrainingRun] = []
     for _ in range(sizes.rounds):
-        for agent in TRAINING_AGENTS:
-            config = TrainConfig.load(agent, epochs=sizes.epochs)
+        for batch_size, agent in itertools.product(sizes.batch_sizes or (None,), TRAINING_AGENTS):
+            config = TrainConfig.load(agent, epochs=sizes.epochs, batch_size=batch_size)
             with tempfile.TemporaryDirectory(prefix="vsgm-bench-train-") as out:
                 begin = time.process_time()
                 state = train(config, train_set, [], Path(out), prior, node_dims, feature_settings, progress=False)
@@ -504,6 +518,7 @@ def time_training(
             runs.append(
                 TrainingRun(
                     agent,
+                    config.batch_size,
                     frames,
                     tuple(h["seconds_per_1k_frames"] for h in history),
                     1000 * cpu / (frames * len(history)),
@@ -524,19 +539,26 @@ def time_training(
 
 
 def training_summary(runs: list[TrainingRun]) -> dict:
-    """Per agent the median seconds per 1,000 frames (wall over every epoch, CPU over every run), and
-    each agent's medians over those of the first of ``TRAINING_AGENTS``."""
+    """Per setting (``TrainingRun.setting``, in the order the runs first give them) the median seconds per
+    1,000 frames (wall over every epoch, CPU over every run), and its medians over those of the first of
+    ``TRAINING_AGENTS`` at the same batch size."""
+    settings = {run.setting: run for run in runs}
     medians = {}
-    for agent in TRAINING_AGENTS:
-        mine = [run for run in runs if run.agent == agent]
-        medians[agent] = {
+    for setting in settings:
+        mine = [run for run in runs if run.setting == setting]
+        medians[setting] = {
             WALL: float(np.median([seconds for run in mine for seconds in run.wall_s_per_1k_frames])),
             CPU: float(np.median([run.cpu_s_per_1k_frames for run in mine])),
         }
-    reference = medians[TRAINING_AGENTS[0]]
+    reference = {
+        run.batch_size: medians[setting] for setting, run in settings.items() if run.agent == TRAINING_AGENTS[0]
+    }
     return {
         "median": medians,
-        "ratio": {agent: {key: medians[agent][key] / reference[key] for key in (WALL, CPU)} for agent in medians},
+        "ratio": {
+            setting: {key: medians[setting][key] / reference[run.batch_size][key] for key in (WALL, CPU)}
+            for setting, run in settings.items()
+        },
         "targets": {"vsgm_s_per_1k_frames": 2.0},
     }
 

@@ -88,6 +88,9 @@ def bench(
     training_demos_per_type: int | None = typer.Option(
         None, min=1, help="--training's train demos per type recorded when no --training-data is given."
     ),
+    training_batch_size: list[int] | None = typer.Option(
+        None, min=1, help="--training's batch size; repeat it to time each in turn (default: the configurations')."
+    ),
 ) -> None:
     """Times the world's steps and resets against ManiSkill's PickCube-v1 in the same run."""
     from tqdm import tqdm
@@ -118,8 +121,12 @@ def bench(
         fail("--track and --perception are options of --agent")
     if training_data is not None and not (training_data / "trajectories.json").is_file():
         fail(f"--training-data {training_data} is not a demo folder (no trajectories.json; `vsgm-bench generate`)")
-    if not training and (training_data, training_epochs, training_rounds, training_demos_per_type) != (None,) * 4:
-        fail("--training-data, --training-epochs, --training-rounds and --training-demos-per-type go with --training")
+    given_training = (training_data, training_epochs, training_rounds, training_demos_per_type, training_batch_size)
+    if not training and any(given_training):
+        fail(
+            "--training-data, --training-epochs, --training-rounds, --training-demos-per-type and "
+            "--training-batch-size go with --training"
+        )
     if out is not None:
         writable_dir(out.parent)
     configure_threads()
@@ -147,9 +154,15 @@ def bench(
         with tqdm(total=THROUGHPUT_RUNS, desc="throughput", unit="run") as bar:
             report["throughput"] = bench_throughput(sizes, progress=bar.update)
     if training:
-        given = {"epochs": training_epochs, "rounds": training_rounds, "demos_per_type": training_demos_per_type}
+        given = {
+            "epochs": training_epochs,
+            "rounds": training_rounds,
+            "demos_per_type": training_demos_per_type,
+            "batch_sizes": tuple(training_batch_size or ()),
+        }
         sizes = TrainingSizes(**{name: value for name, value in given.items() if value is not None})
-        with tqdm(total=sizes.rounds * len(TRAINING_AGENTS), desc="training", unit="run") as bar:
+        runs = sizes.rounds * len(TRAINING_AGENTS) * max(len(sizes.batch_sizes), 1)
+        with tqdm(total=runs, desc="training", unit="run") as bar:
             try:
                 report["training"] = bench_training(sizes, training_data, progress=bar.update)
             except ValueError as err:
