@@ -69,6 +69,8 @@ FRAME_KEYS = (
 """Observation keys stored per frame, in ``obs/``."""
 STEP_ARRAYS = {"actions": "actions/action", "high_idx": "plan/high_idx", "target_class": "plan/target_class"}
 """Item key -> the per-step integer array of a trajectory's group it is read from."""
+ENTRY_KEYS = ("episode_id", "id", "file", "goal", "instructions")
+"""The entries of a trajectory's ``trajectories.json`` record that items and ``check`` read."""
 REGENERATE = "rerun the `vsgm-bench generate` that made the folder to record it again"
 """What to do about a missing trajectory file (after deleting a damaged one)."""
 
@@ -211,7 +213,12 @@ class DemoDataset(Dataset):
         the subgoal indices in the trajectory's instructions. ValueError naming the first file that
         is missing, empty, not HDF5, incomplete or inconsistent, and what is wrong. Each file is
         closed again."""
-        for entry in self.episodes:
+        for number, entry in enumerate(self.episodes):
+            lacking = [key for key in ENTRY_KEYS if key not in entry]
+            if lacking:
+                raise ValueError(
+                    f"{self.root / INDEX_NAME}: episode entry {number} has no {', '.join(lacking)}; {REGENERATE}"
+                )
             path = self.root / entry["file"]
             with _open(path) as file, _reading(path):
                 group = file[trajectory_name(entry["episode_id"])]

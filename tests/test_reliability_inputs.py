@@ -95,6 +95,15 @@ def test_check_finds_lengths_and_ids_out_of_range_and_train_says_so(demos, tmp_p
     assert not (demos / "features").exists(), "featurizing started before the check"
 
 
+def test_an_index_entry_without_its_file_is_one_line(demos, tmp_path):
+    index = demos / "trajectories.json"
+    content = json.loads(index.read_text())
+    del content["episodes"][0]["file"]
+    index.write_text(json.dumps(content))
+    message = _one_line_error(["train", "--agent", "seq2seq", "--data", str(demos), "--out", str(tmp_path / "run")])
+    assert f"{index}: episode entry 0 has no file" in message
+
+
 def test_an_intact_folder_passes_the_check(recorded):
     DemoDataset(recorded, obs_keys=("rgb", "depth", "segmentation"), masks=True).check()
 
