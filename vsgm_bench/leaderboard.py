@@ -59,12 +59,14 @@ class BoardRow:
 
     @property
     def evaluations(self) -> str:
-        """Listed episodes and evaluations per seed of each split it ran: "valid_seen 46 x 3"."""
+        """Listed episodes and evaluations per seed of each split it ran: "valid_seen 46 x 3", and
+        its error rows over all seeds when there are any (counted as failures in its cells)."""
         counts = []
         for split, stats in self.splits.items():
             per_seed = stats["evaluations"] // len(stats["seeds"])
             annotations = per_seed / stats["episodes"]
-            counts.append(f"{split} {stats['episodes']}" + (f" x {annotations:g}" if annotations != 1 else ""))
+            errors = f" ({stats['errors']} errors)" if stats.get("errors") else ""
+            counts.append(f"{split} {stats['episodes']}" + (f" x {annotations:g}" if annotations != 1 else "") + errors)
         return ", ".join(counts)
 
     @property

@@ -168,6 +168,7 @@ def summarise_split(runs: SplitRuns, resamples: int = 2000) -> dict:
         "evaluations": sum(len(g) for g in groups),
         "accounting": accounting_of([e for g in groups for e in g]).value,
         "dropped": sum(e.dropped for g in groups for e in g),
+        "errors": sum(e.error is not None for g in groups for e in g),
     }
     for metric in EPISODE_METRICS:
         summary[metric] = hierarchical_bootstrap(
@@ -423,6 +424,12 @@ def results_markdown(summary: dict[str, dict[str, dict]]) -> str:
             "evaluations dropped (first action Stop)."
             if alfred
             else ""
+        )
+        + (
+            f" {errors} (seed, episode) evaluations ended in an error (a hung or dead worker: "
+            "`run --episode-timeout`), counted as failures."
+            if (errors := sum(s.get("errors", 0) for splits in summary.values() for s in splits.values()))
+            else ""
         ),
         "",
     ]
@@ -555,7 +562,7 @@ def skill_table(report: dict) -> str:
         rows = [r for r in report["episodes"] if kind == "all" or r["task_type"] == kind]
         lines.append(f"| {kind} | {_skill_cells(row, rows)} |")
     lines += planner_lines(report)
-    return "\n".join(lines)
+    return "\n".join(lines + error_lines(report))
 
 
 def planner_lines(report: dict) -> list[str]:
@@ -570,6 +577,16 @@ def planner_lines(report: dict) -> list[str]:
         f"planner: {requests} requests, {unusable} unusable replies ({100 * unusable / requests:.1f}% planner "
         "error rate), each counted as an invalid action",
     ]
+
+
+def error_lines(report: dict) -> list[str]:
+    """A results.json's error rows (``EpisodeResult.error``), counted and each named with why,
+    under its table; none when it has none."""
+    errors = [row for row in report["episodes"] if row.get("error")]
+    if not errors:
+        return []
+    lines = ["", f"{len(errors)} evaluation(s) ended in an error, counted as failures:"]
+    return lines + [f"- {r['episode_name']} (annotation {r.get('repeat_idx', 0)}): {r['error']}" for r in errors]
 
 
 def table(report: dict) -> str:
@@ -604,7 +621,7 @@ def table(report: dict) -> str:
         failed = report["subgoals"]["all"].get("prefix_failed", 0)
         if failed:
             lines += ["", f"{failed} subgoal evaluation(s) failed in the expert's prefix (counted as failures)"]
-    return "\n".join(lines)
+    return "\n".join(lines + error_lines(report))
 
 
 def is_skill_report(report: dict) -> bool:

@@ -34,6 +34,7 @@ from vsgm_bench.cli.common import (
     track_and_perception,
     writable_dir,
 )
+from vsgm_bench.core.workers import DEFAULT_RETRIES, Limits
 
 if TYPE_CHECKING:
     from vsgm_bench.evaluation.runner import RunSettings
@@ -122,6 +123,28 @@ def run(
         help="A list file of --split to evaluate on instead of the shipped list (a private test list: "
         "`vsgm-bench episodes generate --split private`).",
     ),
+    shard: str | None = typer.Option(
+        None,
+        "--shard",
+        metavar="I/N",
+        help="Evaluate shard I (from 0) of N: a fixed share of the episodes by name and annotation; join "
+        "the N shards' results with `vsgm-bench results merge`.",
+    ),
+    episode_timeout: float | None = typer.Option(
+        None,
+        "--episode-timeout",
+        min=1,
+        metavar="SECONDS",
+        help="Wall-clock limit of an episode (a worker's first one includes building its env): its worker "
+        "process is replaced and the episode tried again; also serially, in one worker process.",
+    ),
+    episode_retries: int = typer.Option(
+        DEFAULT_RETRIES,
+        "--episode-retries",
+        min=0,
+        help="Tries after the first when an episode's worker passes --episode-timeout or dies; then the "
+        "episode is an error row (counted as a failure).",
+    ),
 ) -> None:
     """Evaluates an agent on a split's fixed episodes; writes results.json and episodes.csv. Resumes
     the interrupted run of the same command in --out, skipping the episodes already done."""
@@ -132,6 +155,7 @@ def run(
         RunFolderError,
         RunSettings,
         RunSpec,
+        Shard,
         check_ray_address,
         replay_folder_lock,
         run_folder_lock,
@@ -168,6 +192,10 @@ def run(
             check_ray_address(ray)
         except RayAddressError as err:
             fail(str(err))
+    try:
+        chosen_shard = None if shard is None else Shard.parse(shard)
+    except ValueError as err:
+        fail(f"--shard: {err}")
     chosen = task_names(tasks)
     if "base_url" in agent_options:
         check_llm_server(agent, agent_options)
@@ -191,12 +219,13 @@ def run(
         agent_options=agent_options,
         track=chosen_track,
         episode_list=str(episode_list) if episode_list is not None else None,
+        shard=chosen_shard,
     )
     settings = RunSettings.create(spec)
     out.mkdir(parents=True, exist_ok=True)
     try:
         with run_folder_lock(out), replay_folder_lock(replay, out):
-            _evaluate_in(out, settings, overwrite, workers, ray)
+            _evaluate_in(out, settings, overwrite, workers, ray, Limits(episode_timeout, episode_retries))
     except (RunFolderError, RayAddressError) as err:
         fail(str(err))
 
@@ -214,7 +243,9 @@ def check_list_file(path: Path, split: str, subset: str | None) -> None:
         fail(f"--list {path}: {err}")
 
 
-def _evaluate_in(out: Path, settings: RunSettings, overwrite: bool, workers: int, ray: str | None) -> None:
+def _evaluate_in(
+    out: Path, settings: RunSettings, overwrite: bool, workers: int, ray: str | None, limits: Limits
+) -> None:
     """``run``'s work under the folder's lock: resume or start, evaluate, write the results."""
     from tqdm import tqdm
 
@@ -247,7 +278,7 @@ def _evaluate_in(out: Path, settings: RunSettings, overwrite: bool, workers: int
 
         if done:
             show_scores()
-        results = run_in_folder(out, jobs, finished, workers, progress, ray_address=ray)
+        results = run_in_folder(out, jobs, finished, workers, progress, ray_address=ray, limits=limits)
     report = write_results(out, settings.config(workers, ray), results, settings.manifest())
     typer.echo(table(report))
     typer.echo(f"wrote {out / RESULTS_NAME} and {out / EPISODES_NAME}")

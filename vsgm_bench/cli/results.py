@@ -87,6 +87,29 @@ def results_verify(
         fail(f"{len(failed)} of {len(results)} results files do not verify: {', '.join(failed)}")
 
 
+@app.command("merge")
+def results_merge(
+    shards: list[Path] = typer.Argument(
+        ..., help="The shards' results.json files (or run folders): `run --shard I/N`."
+    ),
+    out: Path = typer.Option(..., "--out", help="Folder for the whole run's results.json and episodes.csv."),
+) -> None:
+    """Joins the N shards of one run (`run --shard I/N`) into the results.json and episodes.csv that
+    the unsharded run writes; refuses shards of other settings, digests or versions, a shard twice
+    or a shard missing."""
+    from vsgm_bench.evaluation.runner import EPISODES_NAME, RESULTS_NAME
+    from vsgm_bench.evaluation.shards import MergeError, merge_shards
+    from vsgm_bench.results import table
+
+    writable_dir(out)
+    try:
+        report = merge_shards(shards, out)
+    except MergeError as err:
+        fail(str(err))
+    typer.echo(table(report))
+    typer.echo(f"merged {len(shards)} shards: wrote {out / RESULTS_NAME} and {out / EPISODES_NAME}")
+
+
 @app.command("failures")
 def results_failures(
     results: list[Path] = typer.Argument(..., help="results.json files, or folders searched for them."),

@@ -87,6 +87,11 @@ class EpisodeResult:
     agent_summary: EpisodeSummary | None = None
     """The agent's own account of the episode (``EpisodeSummary``: its plan, why it gave up), None
     for an agent without one and in rows written before it existed."""
+    error: str | None = None
+    """Why the evaluation has no result (``runner.error_result``: its worker passed
+    ``--episode-timeout`` or died on every try); None for an evaluation that ran, and in rows written
+    before error rows existed. An error row is a failure with no goal condition met (of none
+    counted: GC pools the conditions of the evaluations that ran) and no steps."""
 
     def __post_init__(self):
         object.__setattr__(self, "accounting", Accounting(self.accounting))
@@ -95,12 +100,14 @@ class EpisodeResult:
 
     @property
     def dropped(self) -> bool:
-        """ALFRED's accounting with t = 0 (the first action was Stop): ALFRED logs no result."""
-        return self.accounting is Accounting.ALFRED and self.steps == 0
+        """ALFRED's accounting with t = 0 (the first action was Stop): ALFRED logs no result. An
+        error row is never dropped: it counts as a failure."""
+        return self.accounting is Accounting.ALFRED and self.steps == 0 and self.error is None
 
     @property
     def gc(self) -> float:
-        return self.conditions_met / self.conditions_total
+        """s / ts; 0 for an error row, which counted no condition."""
+        return self.conditions_met / self.conditions_total if self.conditions_total else 0.0
 
     @property
     def path_weight(self) -> float:
@@ -157,19 +164,21 @@ def aggregate(results: list[EpisodeResult]) -> dict[str, float]:
         PLW SR = Σ success · min(1, L*/t) · L* / Σ L*
         PLW GC = Σ (s/ts) · min(1, L*/t) · L* / Σ L*
 
-    ``dropped`` counts the others (ALFRED's accounting, t = 0). ValueError when the results mix
-    accountings (``accounting_of``)."""
+    ``dropped`` counts the others (ALFRED's accounting, t = 0). Error rows (``error``) are among
+    the N, as failures (their L* in the PLW sums, no condition in GC's), and ``errors`` counts them
+    when there are any. ValueError when the results mix accountings (``accounting_of``)."""
     accounting_of(results)
     scored = [r for r in results if not r.dropped]
     dropped = len(results) - len(scored)
+    errors = sum(r.error is not None for r in scored)
+    counts = {"episodes": len(scored), "dropped": dropped} | ({"errors": errors} if errors else {})
     if not scored:
-        return {"episodes": 0, "dropped": dropped, "sr": 0.0, "gc": 0.0, "plw_sr": 0.0, "plw_gc": 0.0}
+        return counts | {"sr": 0.0, "gc": 0.0, "plw_sr": 0.0, "plw_gc": 0.0}
     total_length = sum(r.expert_length for r in scored)
-    return {
-        "episodes": len(scored),
-        "dropped": dropped,
+    conditions = sum(r.conditions_total for r in scored)
+    return counts | {
         "sr": sum(r.success for r in scored) / len(scored),
-        "gc": sum(r.conditions_met for r in scored) / sum(r.conditions_total for r in scored),
+        "gc": sum(r.conditions_met for r in scored) / conditions if conditions else 0.0,
         "plw_sr": sum(r.plw_success for r in scored) / total_length,
         "plw_gc": sum(r.plw_gc for r in scored) / total_length,
     }

@@ -14,7 +14,11 @@ listening on 127.0.0.1. At the low level the env is made with the run's track's 
 (``agents.base.Track``: what the track forbids is absent), and an agent that needs more than the
 track gives is refused before its episode (``check_track``). ``accounting``
 (``metrics.Accounting``) is how each episode's t is counted: the benchmark's by default, or
-ALFRED's exact one, whose dropped episodes leave the aggregates. Outputs: ``results.json``
+ALFRED's exact one, whose dropped episodes leave the aggregates. A job whose worker passes
+``Limits.timeout_s`` (``--episode-timeout``) or dies is tried again in a fresh worker, in the
+process pool as on Ray, and ends as an error row (``error_result``) when every try faulted. A
+``Shard`` (``--shard I/N``) runs a fixed share of the jobs; ``evaluation.shards`` merges the shares
+into the unsharded run's results. Outputs: ``results.json``
 (config, versions, per-episode rows, aggregates), ``episodes.csv`` and the paper-style table,
 written atomically.
 
@@ -51,7 +55,7 @@ from typing import Any, NamedTuple
 
 from vsgm_bench.agents.base import ActionLevel, Track
 from vsgm_bench.core.files import exclusive_lock, file_sha256, temp_pattern, write_json, write_text
-from vsgm_bench.core.workers import init_process, map_in_processes
+from vsgm_bench.core.workers import ItemFailed, Limits, init_process, iter_in_processes
 from vsgm_bench.evaluation.metrics import (
     Accounting,
     EpisodeResult,
@@ -78,6 +82,40 @@ SUBGOAL_COLUMNS = (
     "ToggleObject",
 )
 """The paper's subgoal columns, in its order."""
+
+
+@dataclass(frozen=True)
+class Shard:
+    """Shard ``index`` of ``count`` (``run --shard I/N``, I from 0): a deterministic share of a
+    run's jobs, so that N machines (a SLURM array's tasks) evaluate a run between them and
+    ``vsgm-bench results merge`` joins their results into the unsharded run's."""
+
+    index: int
+    count: int
+
+    def __post_init__(self):
+        if not 0 <= self.index < self.count:
+            raise ValueError(f"shard {self.index}/{self.count} is not I/N with 0 <= I < N")
+
+    @classmethod
+    def parse(cls, text: str) -> Shard:
+        """``"I/N"`` -> Shard(I, N); ValueError saying what a shard is otherwise."""
+        index, slash, count = text.partition("/")
+        if not (slash and index.isdigit() and count.isdigit()):
+            raise ValueError(f"shard {text!r} is not I/N (e.g. 0/4: the first of 4 shards)")
+        return cls(int(index), int(count))
+
+    def __str__(self) -> str:
+        return f"{self.index}/{self.count}"
+
+    def select(self, jobs: list[Job]) -> list[Job]:
+        """The jobs of this shard, in their order: ranked by (episode name, annotation), every
+        ``count``-th from rank ``index``. It depends on the jobs only (not on ``--workers`` or on
+        what a resumed run has done), its shares differ in size by one at most, and the ``count``
+        shares of a run are disjoint and cover it."""
+        ranked = sorted(range(len(jobs)), key=lambda k: (jobs[k].episode_name, jobs[k].repeat_idx))
+        mine = {k for rank, k in enumerate(ranked) if rank % self.count == self.index}
+        return [job for k, job in enumerate(jobs) if k in mine]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -119,20 +157,27 @@ class RunSpec:
     episode_list: str | None = None
     """A list file of ``split`` to evaluate on instead of the shipped list (a maintainer's private
     test list, drawn with a seed only its holder knows: ``vsgm-bench episodes generate --split private``)."""
+    shard: Shard | None = None
+    """Evaluate only this shard's share of the jobs (``Shard.select``; ``run --shard I/N``); None: all."""
 
     def __post_init__(self):
         for name, kind in (("tasks", tuple), ("accounting", Accounting), ("level", ActionLevel), ("track", Track)):
             object.__setattr__(self, name, kind(getattr(self, name)))
         object.__setattr__(self, "agent_options", dict(self.agent_options))
+        if isinstance(self.shard, str):
+            object.__setattr__(self, "shard", Shard.parse(self.shard))
 
     def to_dict(self) -> dict[str, Any]:
-        """The spec as JSON values (``run.json`` and results.json's ``config`` hold it)."""
-        return asdict(self) | {
+        """The spec as JSON values (``run.json`` and results.json's ``config`` hold it); ``shard``
+        only in a shard's (an unsharded spec's values are those written before shards)."""
+        values = asdict(self) | {
             "tasks": list(self.tasks),
             "accounting": self.accounting.value,
             "level": self.level.value,
             "track": self.track.value,
         }
+        del values["shard"]
+        return values | ({} if self.shard is None else {"shard": str(self.shard)})
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> RunSpec:
@@ -141,8 +186,9 @@ class RunSpec:
         return cls(**data)
 
     def jobs(self) -> list[Job]:
-        """The run's evaluations (``select_jobs``)."""
-        return select_jobs(self)
+        """The run's evaluations (``select_jobs``), a shard's share of them (``Shard.select``)."""
+        jobs = select_jobs(self)
+        return jobs if self.shard is None else self.shard.select(jobs)
 
     @property
     def list_path(self) -> Path:
@@ -442,10 +488,30 @@ def _process_runner() -> _JobRunner:
     return _JobRunner()
 
 
-def _run_in_worker(item: tuple[int, Job]) -> tuple[int, JobResult]:
-    """``item``'s job's result, with its position (workers return them as each one ends)."""
-    position, job = item
-    return position, _process_runner()(job)
+def _run_in_process(job: Job) -> JobResult:
+    """``job``'s result in a worker process, with the envs it keeps (``_process_runner``)."""
+    return _process_runner()(job)
+
+
+def error_result(job: Job, reason: str) -> JobResult:
+    """The record of a job that faulted on every try (its worker passed ``--episode-timeout`` or
+    died): a failed episode with no goal condition met, its ``error`` saying why, no subgoal rows.
+    The aggregates count it as a failure and say how many there are (``metrics.aggregate``)."""
+    from vsgm_bench.tasks.episodes import load_episodes
+
+    episode = load_episodes(job.spec.split, job.spec.episode_list)[job.episode_index]
+    task_type, named = episode.params.task_type, {"repeat_idx": job.repeat_idx, "error": reason}
+    if job.spec.level == ActionLevel.LOW:
+        return JobResult(
+            EpisodeResult(
+                job.episode_name, task_type, False, 0, 0, episode.expert_length, 0, job.spec.accounting, **named
+            ),
+            [],
+        )
+    instruction = episode.annotation(job.repeat_idx).goal if job.instruction is None else job.instruction
+    return JobResult(
+        SkillEpisodeResult(job.episode_name, task_type, False, 0, 0, 0, 0, 0, False, instruction, **named), []
+    )
 
 
 RAY_LOCAL = "local"
@@ -536,16 +602,46 @@ def _run_in_ray_task(job: Job) -> JobResult:
     return _process_runner()(job)
 
 
-def _run_on_ray(jobs: list[Job], address: str) -> Iterator[tuple[int, JobResult]]:
-    """One Ray task per job; (position, result) as results arrive."""
+def _run_on_ray(jobs: list[Job], address: str, limits: Limits) -> Iterator[tuple[int, JobResult | ItemFailed]]:
+    """One Ray task per job, as many in flight as the cluster has CPUs (so that a task's time limit
+    runs from its start, not from its wait in Ray's queue); (position, result) as results arrive,
+    or (position, ``ItemFailed``) for a job whose every try faulted: its task passed the time limit
+    (then it is cancelled, which kills its worker process) or its worker died. Ray's own retries
+    are off: this loop makes the tries, as the process pool does."""
+    import time
+
     ray = connect_ray(address)
     try:
-        task = ray.remote(num_cpus=1)(_run_in_ray_task)
-        position_of = {task.remote(job): position for position, job in enumerate(jobs)}
-        pending = list(position_of)
-        while pending:
-            ready, pending = ray.wait(pending, num_returns=1)
-            yield position_of[ready[0]], ray.get(ready[0])
+        task = ray.remote(num_cpus=1, max_retries=0)(_run_in_ray_task)
+        slots = max(1, int(ray.cluster_resources().get("CPU", 1)))
+        waiting = [(position, 0) for position in range(len(jobs))][::-1]
+        running: dict[Any, tuple[int, int, float | None]] = {}
+        while waiting or running:
+            while waiting and len(running) < slots:
+                position, tries = waiting.pop()
+                deadline = None if limits.timeout_s is None else time.monotonic() + limits.timeout_s
+                running[task.remote(jobs[position])] = (position, tries, deadline)
+            deadlines = [deadline for _, _, deadline in running.values() if deadline is not None]
+            timeout = max(0.0, min(deadlines) - time.monotonic()) if deadlines else None
+            ready, _ = ray.wait(list(running), num_returns=1, timeout=timeout)
+            faulted = []
+            for ref in ready:
+                position, tries, _ = running.pop(ref)
+                try:
+                    yield position, ray.get(ref)
+                except (ray.exceptions.WorkerCrashedError, ray.exceptions.NodeDiedError) as err:
+                    faulted.append((position, tries, f"its Ray worker died ({type(err).__name__})"))
+            now = time.monotonic()
+            for ref, (position, tries, deadline) in list(running.items()):
+                if deadline is not None and now >= deadline:
+                    ray.cancel(ref, force=True)
+                    del running[ref]
+                    faulted.append((position, tries, f"no result within the {limits.timeout_s:g} s time limit"))
+            for position, tries, reason in faulted:
+                if tries < limits.retries:
+                    waiting.append((position, tries + 1))
+                else:
+                    yield position, ItemFailed(reason, tries + 1)
     finally:
         ray.shutdown()
 
@@ -558,15 +654,27 @@ def _run_serially(jobs: list[Job]) -> Iterator[tuple[int, JobResult]]:
         runner.close()
 
 
-def iter_jobs(jobs: list[Job], workers: int = 1, ray_address: str | None = None) -> Iterator[tuple[int, JobResult]]:
+def iter_jobs(
+    jobs: list[Job], workers: int = 1, ray_address: str | None = None, limits: Limits | None = None
+) -> Iterator[tuple[int, JobResult]]:
     """Evaluates the jobs, serially, in ``workers`` spawned processes, or as Ray tasks at
     ``ray_address`` (``"local"`` or a head's ``HOST:PORT``; the cluster's CPUs then set the
-    parallelism and ``workers`` is unused); yields (position in ``jobs``, result) as each job ends."""
+    parallelism and ``workers`` is unused); yields (position in ``jobs``, result) as each job ends.
+    In processes and on Ray, a job whose worker dies or passes ``limits.timeout_s`` is tried again
+    (``limits.retries`` times) in a fresh worker, and ends as ``error_result`` when every try
+    faulted; with a time limit, a serial run is a pool of one worker process (this process cannot
+    stop a hung agent of its own)."""
+    limits = Limits() if limits is None else limits
     if ray_address is not None:
-        return _run_on_ray(jobs, ray_address)
-    if workers <= 1:
+        outcomes = _run_on_ray(jobs, ray_address, limits)
+    elif workers <= 1 and limits.timeout_s is None:
         return _run_serially(jobs)
-    return map_in_processes(_run_in_worker, list(enumerate(jobs)), workers, ordered=False)
+    else:
+        outcomes = iter_in_processes(_run_in_process, jobs, max(workers, 1), limits)
+    return (
+        (position, error_result(jobs[position], str(outcome)) if isinstance(outcome, ItemFailed) else outcome)
+        for position, outcome in outcomes
+    )
 
 
 def run_jobs(
@@ -574,10 +682,11 @@ def run_jobs(
     workers: int = 1,
     progress: Callable[[EpisodeResult], None] | None = None,
     ray_address: str | None = None,
+    limits: Limits | None = None,
 ) -> list[JobResult]:
     """``iter_jobs``' results in job order; ``progress`` gets each episode's result as it ends."""
     results: list[JobResult | None] = [None] * len(jobs)
-    for position, result in iter_jobs(jobs, workers, ray_address):
+    for position, result in iter_jobs(jobs, workers, ray_address, limits):
         results[position] = result
         if progress is not None:
             progress(result.episode)
@@ -606,12 +715,20 @@ def aggregates_of(
     return by_type, aggregate_subgoals(subgoals) if subgoals else {}
 
 
-def write_results(out: Path, config: dict, results: list[JobResult], manifest: Manifest | None = None) -> dict:
+def write_results(
+    out: Path,
+    config: dict,
+    results: list[JobResult],
+    manifest: Manifest | None = None,
+    measured_versions: dict[str, str] | None = None,
+) -> dict:
     """Writes episodes.csv (a row per episode), then results.json, each atomically: a results.json
     means that both are complete. Returns the report. At the skill level the aggregates are
     ``aggregate_skill_results``' (EB-ALFRED's), and a row's ``trace`` (each skill, its feedback and
     the agent's exchanges with a language model) is in results.json only. ``manifest``: what the
-    run was measured with (``RunSettings.manifest``), for ``vsgm-bench results verify``."""
+    run was measured with (``RunSettings.manifest``), for ``vsgm-bench results verify``;
+    ``measured_versions``: the versions the results were measured with, when not this process's
+    (``versions()``; merged shards keep theirs)."""
     episodes = [r.episode for r in results]
     subgoals = [s for r in results for s in r.subgoals]
     rows = [r.to_dict() for r in episodes]
@@ -619,7 +736,7 @@ def write_results(out: Path, config: dict, results: list[JobResult], manifest: M
     aggregates, subgoal_aggregates = aggregates_of(level, episodes, subgoals)
     report = {
         "config": config,
-        "versions": versions(),
+        "versions": versions() if measured_versions is None else dict(measured_versions),
         "aggregates": aggregates,
         "subgoals": subgoal_aggregates,
         "episodes": rows,
@@ -733,7 +850,8 @@ def _remove_stale_temp_files(out: Path, jobs: list[Job]) -> None:
 
 def start_run(out: Path, settings: RunSettings, overwrite: bool = False) -> tuple[list[Job], dict[int, JobResult]]:
     """Prepares ``out`` for the run of ``settings``; returns its jobs and the results of those that
-    an earlier run of the same settings finished, by position in the jobs.
+    an earlier run of the same settings finished, by position in the jobs (not its error rows:
+    a rerun tries those jobs again).
 
     A folder that holds another run (other settings, or results without ``run.json``) is refused
     with RunFolderError, naming the difference, unless ``overwrite``: then the previous run's files
@@ -768,8 +886,8 @@ def start_run(out: Path, settings: RunSettings, overwrite: bool = False) -> tupl
     (out / JOBS_DIR).mkdir(exist_ok=True)
     _remove_stale_temp_files(out, jobs)
     write_json(out / RUN_NAME, settings.to_dict())
-    finished = {position: read_record(out, job) for position, job in enumerate(jobs) if record_path(out, job).exists()}
-    return jobs, finished
+    recorded = {position: read_record(out, job) for position, job in enumerate(jobs) if record_path(out, job).exists()}
+    return jobs, {position: result for position, result in recorded.items() if result.episode.error is None}
 
 
 def run_in_folder(
@@ -779,13 +897,14 @@ def run_in_folder(
     workers: int = 1,
     progress: Callable[[EpisodeResult], None] | None = None,
     ray_address: str | None = None,
+    limits: Limits | None = None,
 ) -> list[JobResult]:
-    """Runs the jobs that are not ``finished`` (``start_run``'s) as ``iter_jobs``, recording each
-    one in ``out`` as soon as it ends; returns every job's result, in job order. ``progress`` gets
-    each newly finished episode's result."""
+    """Runs the jobs that are not ``finished`` (``start_run``'s) as ``iter_jobs`` (with ``limits``),
+    recording each one in ``out`` as soon as it ends, an error row too; returns every job's result,
+    in job order. ``progress`` gets each newly finished episode's result."""
     results = [finished.get(position) for position in range(len(jobs))]
     todo = [position for position, result in enumerate(results) if result is None]
-    for k, result in iter_jobs([jobs[position] for position in todo], workers, ray_address):
+    for k, result in iter_jobs([jobs[position] for position in todo], workers, ray_address, limits):
         write_json(record_path(out, jobs[todo[k]]), result.to_dict())
         results[todo[k]] = result
         if progress is not None:

@@ -78,11 +78,14 @@ class SkillEpisodeResult:
     """Those that gave nothing to run (``ChatExchange.usable`` false: a reply that is no plan or
     command, an unknown first id, a request that failed after its retries), each also an invalid
     action (EB's ``planner_output_error`` counts its JSON failures; its ``-1`` adds an invalid action)."""
+    error: str | None = None
+    """Why the evaluation has no result (``runner.error_result``: its worker passed
+    ``--episode-timeout`` or died on every try), a failure with no progress; None for one that ran."""
 
     @property
     def progress(self) -> float:
-        """The goal-condition fraction at the end (EB's ``task_progress``)."""
-        return self.conditions_met / self.conditions_total
+        """The goal-condition fraction at the end (EB's ``task_progress``); 0 for an error row."""
+        return self.conditions_met / self.conditions_total if self.conditions_total else 0.0
 
     def to_dict(self) -> dict[str, Any]:
         return {**asdict(self), "trace": [asdict(step) for step in self.trace], "progress": self.progress}
@@ -244,10 +247,12 @@ def aggregate_skill_results(results: list[SkillEpisodeResult]) -> dict[str, dict
     (the mean of the episodes' s/ts, as EB averages ``task_progress``), mean invalid actions and
     mean skills per episode; for a language-model agent also its requests per episode
     (``planner_steps``), their unusable replies per episode (``planner_output_errors``) and the
-    share of its replies that were unusable (``planner_error_rate``; 0 without requests)."""
+    share of its replies that were unusable (``planner_error_rate``; 0 without requests). Error
+    rows are failures among the episodes, and ``errors`` counts them when there are any."""
     return {
         kind: {
             "episodes": len(group),
+            **({"errors": errors} if (errors := sum(r.error is not None for r in group)) else {}),
             "success": sum(r.success for r in group) / len(group),
             "progress": sum(r.progress for r in group) / len(group),
             "invalid_actions": sum(r.invalid_actions for r in group) / len(group),

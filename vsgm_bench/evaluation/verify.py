@@ -111,6 +111,7 @@ def _coverage_problems(rows: list[dict[str, Any]], manifest: Manifest, complete:
             "episodes_per_type": spec.episodes_per_type is not None,
             "annotations": spec.annotations is not None,
             "subset": spec.subset is not None,
+            "shard": spec.shard is not None,
         }
         problems += [
             f"not every listed evaluation: its settings restrict {name} ({spec.to_dict()[name]!r})"
