@@ -6,7 +6,10 @@ names the episode list (and capability subset) this installation has, byte for b
 when its rows are the evaluations its spec selects (``RunSpec.jobs``), each present once; and when
 every aggregate, recomputed from the rows as the runner computes it (``runner.aggregates_of``),
 equals the stored one. With ``complete``, the spec must also select every listed episode of every
-task type under every annotation, as a leaderboard row must.
+task type under every annotation, as a leaderboard row must, and not be a shard. A shard's results
+(``run --shard``) verify as the shard's share (its spec selects it); ``results merge`` joins the
+shards into the whole run's. Error rows (``EpisodeResult.error``) are rows like any, failures in
+the recomputed aggregates.
 """
 
 from __future__ import annotations
