@@ -7,10 +7,10 @@ line and exit 2 (``fail``); they never end in a traceback.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from enum import StrEnum
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, TypeVar
+from typing import TYPE_CHECKING, Annotated, Any, TypeVar
 
 import typer
 
@@ -48,6 +48,16 @@ PerceptionName = Annotated[
         "checkpoint's, sgg in the rgbd track.",
     ),
 ]
+AgentOptions = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--agent-option",
+        metavar="KEY=VALUE",
+        help="A keyword of the agent's factory (repeat), e.g. use_prior=false for modular; bool (true/false), "
+        "int, float and str keywords; recorded in the manifest.",
+    ),
+]
+"""``--agent-option``: read with ``parse_agent_options``."""
 Splits = Annotated[list[str], typer.Option("--split", help="Splits (repeat).")]
 """A repeatable ``--split``: each checked with ``check_split``."""
 
@@ -386,3 +396,61 @@ def check_split(split: str) -> None:
 
     if split not in SPLITS:
         fail(f"unknown split {split!r}; choose from {', '.join(SPLITS)}")
+
+
+OPTION_TYPES: dict[str, Callable[[str], Any]] = {
+    "bool": lambda text: {"true": True, "false": False}[text.lower()],
+    "int": int,
+    "float": float,
+    "str": str,
+}
+"""How a ``--agent-option`` value is read, by its keyword's annotation (``X | None`` read as ``X``)."""
+
+OWN_FLAG_KEYWORDS = {"perception": "--perception", "checkpoint": "--checkpoint"}
+"""Agent keywords that ``run`` sets from options of their own (checked against the track, digested)."""
+
+
+def _annotation_name(annotation: Any) -> str:
+    """A keyword annotation's type name, ``X | None`` as ``X`` (a string under postponed annotations)."""
+    text = annotation if isinstance(annotation, str) else getattr(annotation, "__name__", str(annotation))
+    parts = [part.strip() for part in text.split("|") if part.strip() != "None"]
+    return parts[0] if len(parts) == 1 else text
+
+
+def parse_agent_options(agent: str, values: list[str], taken: Mapping[str, Any]) -> dict[str, Any]:
+    """``--agent-option KEY=VALUE``s: each KEY a keyword parameter of ``agent``'s registered factory
+    whose annotation is in ``OPTION_TYPES``, its VALUE converted by it; a key set by another option
+    (``taken``, ``OWN_FLAG_KEYWORDS``) is refused. One-line error naming the bad key or value."""
+    if not values:
+        return {}
+    import inspect
+
+    from vsgm_bench.agents import AGENTS
+
+    if agent not in AGENTS:
+        fail(f"unknown agent {agent!r}; registered agents: {', '.join(sorted(AGENTS))}")
+    keyword = (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
+    parameters = {
+        name: _annotation_name(p.annotation)
+        for name, p in inspect.signature(AGENTS[agent]).parameters.items()
+        if p.kind in keyword
+    }
+    settable = sorted(n for n, kind in parameters.items() if kind in OPTION_TYPES and n not in OWN_FLAG_KEYWORDS)
+    options: dict[str, Any] = {}
+    for value in values:
+        key, equals, text = value.partition("=")
+        if not equals or not key:
+            fail(f"--agent-option {value!r} is not KEY=VALUE")
+        if key in OWN_FLAG_KEYWORDS or key in taken:
+            fail(f"--agent-option {key}: set by its own option ({OWN_FLAG_KEYWORDS.get(key, 'an --llm-* option')})")
+        if key not in parameters:
+            fail(f"--agent-option {key}: agent {agent!r} has no such keyword; it takes {', '.join(settable) or 'none'}")
+        kind = parameters[key]
+        if kind not in OPTION_TYPES:
+            fail(f"--agent-option {key}: a {kind} cannot be given on the command line; it takes {', '.join(settable)}")
+        try:
+            options[key] = OPTION_TYPES[kind](text)
+        except (KeyError, ValueError):
+            article = "an" if kind == "int" else "a"
+            fail(f"--agent-option {key}={text}: not {article} {kind}{' (true or false)' if kind == 'bool' else ''}")
+    return options

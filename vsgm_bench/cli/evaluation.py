@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING
 import typer
 
 from vsgm_bench.cli.common import (
+    AgentOptions,
     Checkpoint,
     LlmBackoff,
     LlmExamples,
@@ -29,6 +30,7 @@ from vsgm_bench.cli.common import (
     llm_agent_for,
     llm_options,
     parse_accounting,
+    parse_agent_options,
     parse_level,
     task_names,
     track_and_perception,
@@ -117,6 +119,7 @@ def run(
     llm_backoff: LlmBackoff = None,
     track: TrackName = "oracle",
     perception: PerceptionName = None,
+    agent_option: AgentOptions = None,
     episode_list: Path | None = typer.Option(
         None,
         "--list",
@@ -187,6 +190,7 @@ def run(
         retries=llm_retries,
         backoff_s=llm_backoff,
     ) | ({"perception": perception} if perception else {})
+    agent_options |= parse_agent_options(agent, agent_option or [], agent_options)
     if ray is not None:
         try:
             check_ray_address(ray)
