@@ -261,3 +261,40 @@ def test_attention_sums_the_tokens_with_their_weights():
     attended, weights = attention.attend(attention.prepare(tokens, mask), torch.randn(3, 4))
     assert not weights[~mask].any()
     torch.testing.assert_close(attended, (weights.unsqueeze(-1) * tokens).sum(1), rtol=RTOL, atol=ATOL)
+
+
+def _with_padded_language(batch: PolicyBatch) -> PolicyBatch:
+    """``batch`` with its language padded as ``collate`` pads it: the later trajectories' goals and
+    instructions shorter, zeros after them."""
+    goal, instructions = batch.goal.clone(), batch.instructions.clone()
+    goal[1:, 3:] = 0
+    instructions[1, 4:] = 0
+    instructions[2, 7:] = 0
+    return replace(batch, goal=goal, instructions=instructions)
+
+
+def test_filter_heads_of_real_tokens_only_equal_every_token_s_heads_there_and_zeros_at_padding():
+    from vsgm_bench.agents.policy import DynamicFilters
+
+    filters = DynamicFilters(6, 4)
+    tokens, mask = torch.randn(3, 5, 6), torch.tensor([[1, 1, 1, 1, 1], [1, 1, 0, 0, 0], [1, 1, 1, 1, 0]]).bool()
+    heads = filters.token_heads(tokens, mask)
+    torch.testing.assert_close(heads[mask], filters.heads(tokens)[mask], rtol=RTOL, atol=ATOL)
+    assert not heads[~mask].any()
+
+
+@pytest.mark.parametrize("kind", [kind for kind in sorted(CONFIGS) if kind != "seq2seq"])
+def test_batched_forward_with_padded_language_equals_the_per_step_computation(kind):
+    torch.manual_seed(0)
+    config = _config(kind)
+    policy = build_policy(config).train()
+    batch, targets = _batch(config)
+    batch = _with_padded_language(batch)
+    output, loss, grads = _loss_and_grads(policy, batch, targets, lambda p, b: p(b))
+    reference, reference_loss, reference_grads = _loss_and_grads(policy, batch, targets, _per_step)
+    real = torch.arange(max(LENGTHS))[:, None] < torch.tensor(LENGTHS)[None, :]
+    for name in ("action_logits", "class_logits"):
+        torch.testing.assert_close(getattr(output, name)[real], getattr(reference, name)[real], rtol=RTOL, atol=ATOL)
+    torch.testing.assert_close(loss, reference_loss, rtol=RTOL, atol=ATOL)
+    for name, grad in grads.items():
+        torch.testing.assert_close(grad, reference_grads[name], rtol=RTOL, atol=ATOL, msg=f"gradient of {name}")
