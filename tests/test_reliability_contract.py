@@ -80,33 +80,27 @@ def test_nothing_executes_after_the_last_failure(env):
     assert env.step({"action": int(Action.RotateLeft), "mask": None})[-1]["last_action_success"]
 
 
-def test_the_step_limit_truncates_and_leaves_the_prefix_replay_possible():
-    short = PickPlaceEnv(split="valid_seen", width=SIZE, height=SIZE, max_steps=2)
-    try:
-        short.reset(seed=0, options={"episode": 0})
-        rotate = {"action": int(Action.RotateLeft), "mask": None}
-        assert short.step(rotate)[3] is False
-        assert short.step(rotate)[3] is True
-        assert short.step(rotate)[-1]["steps"] == 3, "subgoal evaluation's expert prefix may be longer"
-        short.restart_limits()
-        assert short.step(rotate)[3] is False
-    finally:
-        short.close()
+def test_the_step_limit_truncates_and_leaves_the_prefix_replay_possible(env, monkeypatch):
+    monkeypatch.setattr(env, "max_steps", 2)
+    env.reset(seed=0, options={"episode": 0})
+    rotate = {"action": int(Action.RotateLeft), "mask": None}
+    assert env.step(rotate)[3] is False
+    assert env.step(rotate)[3] is True
+    assert env.step(rotate)[-1]["steps"] == 3, "subgoal evaluation's expert prefix may be longer"
+    env.restart_limits()
+    assert env.step(rotate)[3] is False
 
 
-def test_the_skill_level_lifts_the_low_level_limits_and_needs_a_reset_too():
-    task_env = PickPlaceEnv(split="valid_seen", width=SIZE, height=SIZE)
-    try:
-        skills, text = SkillEnv(task_env), TextEnv(task_env)
-        for driver in (skills, text):
-            with pytest.raises(ResetNeeded, match="before reset"):
-                driver.step(0)
-        assert (task_env.max_steps, task_env.max_fails) == (None, None)
-        task_env.reset(seed=0, options={"episode": 0})
-        for _ in range(MAX_FAILS + 1):
-            assert not task_env.step(_failing_action())[2]
-    finally:
-        task_env.close()
+def test_the_skill_level_lifts_the_low_level_limits_and_needs_a_reset_too(env, monkeypatch):
+    for limit in ("max_steps", "max_fails"):
+        monkeypatch.setattr(env, limit, getattr(env, limit))  # the drivers lift them: put them back after
+    for driver in (SkillEnv(env), TextEnv(env)):
+        with pytest.raises(ResetNeeded, match="before reset"):
+            driver.step(0)
+    assert (env.max_steps, env.max_fails) == (None, None)
+    env.reset(seed=0, options={"episode": 0})
+    for _ in range(MAX_FAILS + 1):
+        assert not env.step(_failing_action())[2]
 
 
 def test_maniskills_cpu_gym_wrapper_takes_a_move_without_mask():
