@@ -97,6 +97,8 @@ def test_the_skill_level_lifts_the_low_level_limits_and_needs_a_reset_too(env, m
     for driver in (SkillEnv(env), TextEnv(env)):
         with pytest.raises(ResetNeeded, match="before reset"):
             driver.step(0)
+        with pytest.raises(ValueError, match="options must be a dict"):
+            driver.reset(seed=0, options="notadict")
     assert (env.max_steps, env.max_fails) == (None, None)
     env.reset(seed=0, options={"episode": 0})
     for _ in range(MAX_FAILS + 1):

@@ -24,6 +24,7 @@ import gymnasium as gym
 from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
+from vsgm_bench.envs.household import reset_options
 from vsgm_bench.tasks.env import TEXT, AlfredTaskEnv
 from vsgm_bench.tasks.episodes import MIXED_ENV_ID
 from vsgm_bench.tasks.skills.executor import SkillExecutor
@@ -144,7 +145,7 @@ class SkillEnv(TaskEnvDriver):
         next reset, as EB-ALFRED's ``EBAlfEnv._reset_controller`` replaces a trial's ``task_desc``
         with a subset's instruction (``tasks.skills.subsets``): the task and its goal conditions
         stay the episode's. ValueError for an instruction that is not a non-empty string."""
-        options = dict(options or {})
+        options = reset_options(options)
         instruction = options.pop("instruction", None)
         if instruction is not None and (not isinstance(instruction, str) or not instruction.strip()):
             raise ValueError(f"options['instruction'] must be a non-empty string, got {instruction!r}")

@@ -41,6 +41,7 @@ from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
 from vsgm_bench.envs.actions import Action
+from vsgm_bench.envs.household import reset_options
 from vsgm_bench.envs.world import HouseholdWorld, WorldObject
 from vsgm_bench.tasks.env import TEXT
 from vsgm_bench.tasks.episodes import MIXED_ENV_ID
@@ -480,7 +481,7 @@ class TextEnv(TaskEnvDriver):
         """Resets the task env (``options`` as the skill env's: ``episode``, ``sample``, and
         ``instruction``, a task line in place of the listed goal)."""
         super().reset(seed=seed)
-        options = dict(options or {})
+        options = reset_options(options)
         instruction = options.pop("instruction", None)
         obs, info = self.task_env.reset(seed=seed, options=options)
         self.goal = obs["goal"] if instruction is None else instruction
