@@ -210,14 +210,6 @@ class DynamicFilters(nn.Module):
     def forward(self, frame: torch.Tensor, lang: torch.Tensor) -> torch.Tensor:
         return self.respond(frame, self.heads(lang))
 
-    def token_heads(self, tokens: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        """``heads`` of every real token of (B, L, lang) ``tokens`` (``mask`` (B, L): True at real ones) ->
-        (B, L, filters·C), zeros at padding: attention gives a padded token weight 0, so its row counts
-        0 · row = 0 either way, and padding is a quarter to two fifths of a batch's tokens (batch 4 to 32)."""
-        heads = tokens.new_zeros(*mask.shape, self.heads.out_features)
-        heads[mask] = self.heads(tokens[mask])
-        return heads
-
     def respond(self, frame: torch.Tensor, heads: torch.Tensor) -> torch.Tensor:
         """The features from ``heads`` = ``self.heads(lang)``, the filters before tanh."""
         kernels = nn.functional.normalize(torch.tanh(heads).view(-1, self.filters, self.channels), dim=-1)
@@ -249,7 +241,7 @@ class EncodedLanguage:
     keys: torch.Tensor
     """(B, L, inner) ``ScaledDotAttention.key`` of the tokens."""
     filter_heads: torch.Tensor | None = None
-    """(B, L, filters·C) ``DynamicFilters.heads`` of every token (``token_heads``), when teacher forcing: the heads
+    """(B, L, filters·C) ``DynamicFilters.heads`` of every token, when teacher forcing: the heads
     are affine and the attention weights sum to 1, so the heads of the attended language are the
     attention-weighted sum of these rows (a (B, L)·(B, L, 3·C) product per step instead of a
     (B, 2·dhid)·(2·dhid, 3·C) one)."""
@@ -618,7 +610,7 @@ class MocaPolicy(_PolicyBase):
         """Also the dynamic filters' heads of every token (``EncodedLanguage.filter_heads``)."""
         super().prepare_training(state)
         for stream, language in state.language.items():
-            language.filter_heads = self.filters[stream].token_heads(language.tokens, language.mask)
+            language.filter_heads = self.filters[stream].heads(language.tokens)
 
     def encode_graphs(self, graphs: dict[str, Batch]) -> dict[str, EncodedGraphs]:
         missing = [g for g in self.config.graphs if g not in graphs]
