@@ -1,4 +1,4 @@
-"""Damaged input to ``train``, ``sgg train`` and ``sgg eval`` (issue 31, item 6): a demo folder whose
+"""Damaged input to ``train``, ``export-demos``, ``sgg train`` and ``sgg eval`` (issue 31, item 6): a demo folder whose
 arrays disagree in length or hold ids out of range, a feature cache of the wrong shapes or a
 ``settings.json`` that is not JSON, and frame sets with a mask of another size, a missing, truncated
 or textual PNG, a truncated ``coco.json`` or ``meta.json``, or an empty folder: each is one
@@ -93,6 +93,14 @@ def test_check_finds_lengths_and_ids_out_of_range_and_train_says_so(demos, tmp_p
     message = _one_line_error(["train", "--agent", "seq2seq", "--data", str(demos), "--out", str(tmp_path / "run")])
     assert str(path) in message and expected in message
     assert not (demos / "features").exists(), "featurizing started before the check"
+
+
+def test_export_demos_refuses_a_damaged_folder_before_writing_anything(demos, tmp_path):
+    path = _rewrite(demos, "actions/action", lambda a: np.where(np.arange(len(a)) == 0, 99, a))
+    out = tmp_path / "lerobot"
+    message = _one_line_error(["export-demos", "--demos", str(demos), "--out", str(out)])
+    assert str(path) in message and "actions/action holds 99, outside [0, 13)" in message
+    assert not out.exists(), "the export started before the check"
 
 
 def test_an_index_entry_without_its_file_is_one_line(demos, tmp_path):
