@@ -15,6 +15,7 @@ from enum import StrEnum
 from pathlib import Path
 
 import pytest
+from test_ray import ray_head  # noqa: F401  (the fixture)
 
 from vsgm_bench.agents.base import AGENTS, AgentTask, ExpertAgent
 from vsgm_bench.core.files import write_json
@@ -157,3 +158,29 @@ def test_an_error_row_is_counted_shown_verified_and_tried_again_on_resume(tmp_pa
     with (tmp_path / "episodes.csv").open() as rows:
         assert [row["error"] for row in csv.DictReader(rows)] == [reason] * 3
     assert start_run(tmp_path, settings)[1] == {}
+
+
+RAY_TIMEOUT_S = 300.0
+"""On Ray a task's limit runs from its start in Ray's queue: it includes starting a Ray worker
+process, which imports this module and builds the env (120 s were not enough at load 9 on 2 cores)."""
+
+
+@pytest.fixture
+def ray_head_importing_this_module(monkeypatch, request):
+    """``test_ray``'s loopback head, whose workers import this module (they unpickle its ``Fault``)."""
+    tests = str(Path(__file__).parent)
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(filter(None, [tests, os.environ.get("PYTHONPATH")])))
+    return request.getfixturevalue("ray_head")
+
+
+@pytest.mark.slow
+def test_on_ray_a_hung_and_a_dead_episode_are_error_rows_and_the_others_undisturbed(
+    undisturbed, ray_head_importing_this_module
+):
+    port, _ = ray_head_importing_this_module
+    names = [job.episode_name for job in EXPERT.jobs()]
+    spec = replace(EXPERT, agent=FAULTY, agent_options={"faults": {names[0]: Fault.DIE, names[2]: Fault.HANG}})
+    faulty = run_jobs(spec.jobs(), ray_address=f"127.0.0.1:{port}", limits=Limits(RAY_TIMEOUT_S, retries=0))
+    assert faulty[1] == undisturbed[1]
+    assert faulty[0].episode.error == "its Ray worker died (WorkerCrashedError) (1 try)"
+    assert faulty[2].episode.error == f"no result within the {RAY_TIMEOUT_S:g} s time limit (1 try)"

@@ -604,7 +604,8 @@ def _run_in_ray_task(job: Job) -> JobResult:
 
 def _run_on_ray(jobs: list[Job], address: str, limits: Limits) -> Iterator[tuple[int, JobResult | ItemFailed]]:
     """One Ray task per job, as many in flight as the cluster has CPUs (so that a task's time limit
-    runs from its start, not from its wait in Ray's queue); (position, result) as results arrive,
+    runs from its start, not from its wait in Ray's queue; the start includes a Ray worker process's
+    when Ray starts one for it); (position, result) as results arrive,
     or (position, ``ItemFailed``) for a job whose every try faulted: its task passed the time limit
     (then it is cancelled, which kills its worker process) or its worker died. Ray's own retries
     are off: this loop makes the tries, as the process pool does."""
