@@ -28,7 +28,7 @@ reads only its perception source's channels (``requirements``), through the sour
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import StrEnum
 from typing import Any
 
@@ -52,6 +52,7 @@ from vsgm_bench.agents.perception import PerceivedObject, SceneGraph, make_perce
 from vsgm_bench.agents.perception.classes import class_vocabulary
 from vsgm_bench.envs.actions import HEADINGS, HORIZON_STEP, INTERACTION_DISTANCE, Action
 from vsgm_bench.envs.catalog import load_catalog
+from vsgm_bench.envs.objects import load_manifest
 from vsgm_bench.envs.robot import EYE_HEIGHT, HORIZON_LIMITS
 from vsgm_bench.tasks.definitions import TaskParams
 
@@ -105,6 +106,9 @@ RECOVERY_LADDER = tuple(Recovery)
 OPENABLE = frozenset(n for n in class_vocabulary() if "openable" in load_catalog()[n].affordances)
 """Classes a put into is wrapped in Open ... Close (FILM's ``add_target``)."""
 
+TRANSFORMS = frozenset({"HeatObject", "CoolObject", "CleanObject"})
+"""Subgoals that put their object into a receptacle and pick it up there again."""
+
 FAUCET = "Faucet"
 """What CleanObject switches on and off (ALFRED's sink faucet)."""
 
@@ -118,6 +122,9 @@ LOOK_AROUND = 4
 CHANGED_FRACTION = 0.002
 """Share of pixels that must change for an Open/Close/Toggle/Slice without exact state flags to
 count as done (FILM's pixel-change rule, ``approx_last_action_success``)."""
+
+PIXEL_CHANGE = 8
+"""Change of an RGB channel (of 255) beyond which a pixel counts as changed between two frames."""
 
 STATE_FLAG = {
     Action.OpenObject: ("isOpen", True),
@@ -278,14 +285,69 @@ MOVED_DISTANCE = 0.5
 """Metres a re-identified object's points may move before they replace its remembered ones."""
 
 
+MIN_SIGHTINGS = 2
+"""Frames a learned source must perceive an object in before its class counts as found there (FILM's
+``cat_pred_threshold``, raised from 5 to 10 points with learned perception: evidence accumulated
+over views, so that a one-frame false detection is never a target)."""
+
+SIZE_SLACK = 1.25
+"""How much larger than its class's meshes a detection's robust extent may be (a learned mask bleeds)."""
+
+SIZE_MARGIN = 0.05
+"""Metres added to the slack bound (depth steps at a mask's edge)."""
+
+SIZE_PERCENTILES = (10.0, 90.0)
+"""The percentiles of a detection's points whose spread is its robust extent (outliers of a bled mask cut)."""
+
+
+def class_sizes(classes: list[str]) -> np.ndarray:
+    """(C, 2): each class's horizontal diagonal and height, from the bounds of its meshes as built
+    (``envs.objects.load_manifest``; rotation about the vertical cannot widen the diagonal); inf for
+    an articulated class (an open door widens it) or one without meshes."""
+    manifest, catalog = load_manifest(), load_catalog()
+    sizes = np.full((len(classes), 2), np.inf)
+    for k, name in enumerate(classes):
+        if name in manifest and not catalog[name].articulated:
+            low, high = np.asarray(manifest[name]["bounds"], dtype=np.float64)
+            extent = high - low
+            sizes[k] = math.hypot(extent[0], extent[1]), extent[2]
+    return sizes
+
+
+@dataclass(frozen=True)
+class Evidence:
+    """What a learned source's detection must show before the memory trusts it (FILM's and Prompter's
+    thresholds for learned segmentation, ``modular-agents.md`` §2, §6b): a size its class can have,
+    and ``min_sightings`` frames before it is a target."""
+
+    sizes: np.ndarray
+    """``class_sizes``."""
+    min_sightings: int = MIN_SIGHTINGS
+
+    def plausible(self, class_index: int, points: np.ndarray) -> bool:
+        """Whether world ``points`` of a detection of ``class_index`` fit the class's size: their
+        robust horizontal spread and height within ``SIZE_SLACK`` (plus ``SIZE_MARGIN``) of its meshes'
+        (a "Cup" mask over a spatula, a "Tomato" over a toaster fail)."""
+        low, high = np.percentile(points, SIZE_PERCENTILES, axis=0)
+        extent = high - low
+        diagonal, height = self.sizes[class_index]
+        return bool(
+            math.hypot(extent[0], extent[1]) <= SIZE_SLACK * diagonal + SIZE_MARGIN
+            and extent[2] <= SIZE_SLACK * height + SIZE_MARGIN
+        )
+
+
 class ObjectMemory:
     """The perceived instances of the episode, by class: a perceived object is a remembered one of
     its class with the same source id when the source's ids name objects (the oracle's segmentation
     ids, ``by_id``), else the one whose horizontal footprint it overlaps most, by at least
-    ``MATCH_OVERLAP`` of the smaller one (adjacent cabinets stay apart)."""
+    ``MATCH_OVERLAP`` of the smaller one (adjacent cabinets stay apart). With ``evidence`` (a
+    learned source), a detection of a size its class cannot have is not remembered, and an object
+    is a target (``of_class``) once seen in ``evidence.min_sightings`` frames."""
 
-    def __init__(self, by_id: bool):
+    def __init__(self, by_id: bool, evidence: Evidence | None = None):
         self.by_id = by_id
+        self.evidence = evidence
         self.objects: list[Remembered] = []
 
     def update(self, objects: list[PerceivedObject], step: int, camera: np.ndarray, holding: bool) -> None:
@@ -294,6 +356,8 @@ class ObjectMemory:
             if holding:
                 points = points[np.linalg.norm(points - camera, axis=1) > HELD_CLEARANCE]
             if len(points) < 3:
+                continue
+            if self.evidence is not None and not self.evidence.plausible(seen.class_index, points):
                 continue
             points = points[:: max(1, len(points) // MEMORY_POINTS)]
             match = self._match(seen, points)
@@ -322,7 +386,9 @@ class ObjectMemory:
         return best
 
     def of_class(self, class_index: int) -> list[Remembered]:
-        return [o for o in self.objects if o.class_index == class_index and not o.excluded]
+        """The class's remembered objects that may be targets: not excluded, seen often enough."""
+        enough = 1 if self.evidence is None else self.evidence.min_sightings
+        return [o for o in self.objects if o.class_index == class_index and not o.excluded and o.sightings >= enough]
 
     def forget(self, obj: Remembered) -> None:
         self.objects = [o for o in self.objects if o is not obj]
@@ -344,6 +410,21 @@ class _Pending:
     """World point under the mask's centroid (where a put lands)."""
     inspection: bool = False
     """An OpenObject of the search (looking inside a receptacle), not of the program."""
+    held_pixels: np.ndarray | None = None
+    """(H, W) bool: the pixels within ``HELD_CLEARANCE`` of the camera when it was sent (the held object)."""
+
+
+@dataclass(frozen=True)
+class PutView:
+    """Where the last put object appeared in view (a learned source): the pickup out of the
+    receptacle takes it there when made from the same pose."""
+
+    mask: np.ndarray
+    """(H, W) bool: ``ModularAgent._put_mask``."""
+    pose: tuple[float, float, float, float]
+    """The agent pose the put was made from."""
+    receptacle: PerceivedObject
+    """The instance put into."""
 
 
 @dataclass
@@ -409,6 +490,8 @@ class ModularAgent:
         self.classes = class_vocabulary()
         self.index = {name: k for k, name in enumerate(self.classes)}
         self.catalog = load_catalog()
+        exact = perception in EXACT_MASK_SOURCES
+        self.evidence = None if exact else Evidence(class_sizes(self.classes))
         self.program: tuple[ProgramStep, ...] = ()
         self._debug = AgentDebug()
 
@@ -428,7 +511,9 @@ class ModularAgent:
     def reset(self, task: AgentTask) -> None:
         self.params = self.program_model.predict(task.goal, task.instructions)
         self.program = program_of(self.params)
-        self.memory = ObjectMemory(by_id=self.perception_name in EXACT_MASK_SOURCES)
+        self.memory = ObjectMemory(by_id=self.perception_name in EXACT_MASK_SOURCES, evidence=self.evidence)
+        self.last_done: dict[int, tuple[PerceivedObject, tuple[float, ...]]] = {}
+        self.put_view: PutView | None = None
         self.progress = _Progress()
         self.steps = 0
         self.pending: _Pending | None = None
@@ -460,7 +545,9 @@ class ModularAgent:
             if target is not None:
                 row, col = (int(v) for v in target.pixel_centroid)
                 aim = graph.points[row, col].astype(np.float64) if graph.valid[row, col] else target.centroid
-            self.pending = _Pending(action, pose, held, np.asarray(obs["rgb"]), target, aim, self._inspecting)
+            camera = np.asarray(graph.camera_pose, dtype=np.float64)[:3, 3]
+            near = graph.valid & (np.linalg.norm(graph.points - camera, axis=-1) <= HELD_CLEARANCE)
+            self.pending = _Pending(action, pose, held, np.asarray(obs["rgb"]), target, aim, self._inspecting, near)
         self._record(graph, action, mask, recovery)
         return {"action": int(action), "mask": mask}
 
@@ -506,9 +593,21 @@ class ModularAgent:
         if last.inspection:
             return
         if self._succeeded(last, obs, graph, held):
+            if last.action == Action.PutObject and last.target is not None and self.evidence is not None:
+                self.put_view = PutView(self._put_mask(last, obs, graph), last.pose, last.target)
             self._interaction_done(last, pose)
         else:
             self._interaction_failed(last)
+
+    @staticmethod
+    def _put_mask(last: _Pending, obs: dict[str, Any], graph: SceneGraph) -> np.ndarray:
+        """(H, W) bool: where the put object appeared (FILM's retry of a Pickup with the mask of the
+        last Put, from the frames' difference): the pixels that changed, beyond the held object's
+        ``HELD_CLEARANCE`` in both frames (not where the held object was)."""
+        camera = np.asarray(graph.camera_pose, dtype=np.float64)[:3, 3]
+        changed = np.any(np.abs(np.asarray(obs["rgb"], dtype=np.int16) - last.rgb) > PIXEL_CHANGE, axis=-1)
+        far = graph.valid & (np.linalg.norm(graph.points - camera, axis=-1) > HELD_CLEARANCE)
+        return changed & far & ~last.held_pixels
 
     def _succeeded(self, last: _Pending, obs: dict[str, Any], graph: SceneGraph, held: int) -> bool:
         if last.action == Action.PickupObject:
@@ -522,8 +621,17 @@ class ModularAgent:
                 return state == flag[1]
         if last.rgb is None:
             return True
-        changed = np.any(np.abs(np.asarray(obs["rgb"], dtype=np.int16) - last.rgb) > 8, axis=-1).mean()
-        return bool(changed >= CHANGED_FRACTION)
+        changed = np.any(np.abs(np.asarray(obs["rgb"], dtype=np.int16) - last.rgb) > PIXEL_CHANGE, axis=-1).mean()
+        if changed >= CHANGED_FRACTION:
+            return True
+        if self.evidence is None or last.target is None:
+            return False
+        # a learned source's witnesses when few pixels change (a microwave's light, a faucet): its
+        # predicted state, or a toggle from a pose where an interaction of the subgoal succeeded
+        verified = any(np.allclose(done_pose, last.pose, atol=1e-3) for _, done_pose in self.last_done.values())
+        if verified and last.action in (Action.ToggleObjectOn, Action.ToggleObjectOff):
+            return True
+        return flag is not None and self._state_of(graph, last.target, flag[0]) == flag[1]
 
     def _state_of(self, graph: SceneGraph, target: PerceivedObject, flag: str) -> bool | None:
         """The perceived state flag of the object that ``target`` was (the same instance id, else the
@@ -537,6 +645,10 @@ class ModularAgent:
 
     def _interaction_done(self, last: _Pending, pose) -> None:
         progress = self.progress
+        if last.target is not None and last.action == Action.PickupObject:
+            self.last_done.pop(last.target.class_index, None)  # the object left: its mask names nothing now
+        elif last.target is not None:
+            self.last_done[last.target.class_index] = (last.target, last.pose)
         if last.action == Action.PickupObject and self.target is not None:
             self.memory.forget(self.target)
             self.target = None
@@ -672,8 +784,45 @@ class ModularAgent:
             and not (another and any(np.linalg.norm(obj.centroid - p) < PLACED_RADIUS for p in self.progress.placed))
             and not any(_inside(obj.centroid, o.bounds) for o in excluded)
         ]
+        if self.evidence is not None:
+            return self._verified_instance(candidates, index, pose)
         if not candidates:
             return None
+        if self.target is not None and self.target.class_index == index:
+            return min(candidates, key=lambda o: float(np.linalg.norm(o.centroid - self.target.centre)))
+        return max(candidates, key=lambda o: o.pixels)
+
+    def _verified_instance(self, candidates: list[PerceivedObject], index: int, pose) -> PerceivedObject | None:
+        """A learned source's instance to act on, re-verified where it is approached (CAPEAM's and
+        FILM's same-object interactions): the one acted on last, when the agent has not moved since a
+        success on its class (the mask that opened the fridge is where the put goes; ``last_done``):
+        the candidate most overlapping that mask, else that mask itself; otherwise the candidates of
+        a size the class can have (``Evidence.plausible``); for the pickup out of a heating, cooling or
+        cleaning receptacle, from the pose of the put, the one overlapping where the object appeared
+        (``PutView``), else that mask itself, and from elsewhere the one nearest where it was put;
+        else the one nearest the target, else the largest."""
+        done = self.last_done.get(index)
+        if done is not None and np.allclose(done[1], pose, atol=1e-3):
+            overlaps = [(int((o.mask & done[0].mask).sum()), o) for o in candidates]
+            best = max(overlaps, key=lambda item: item[0], default=(0, None))
+            return best[1] if best[0] > 0 else done[0]
+        step = self.program[self.progress.step]
+        taking_back = step.kind in TRANSFORMS and step.target == self.classes[index] and bool(self.progress.placed)
+        if taking_back and self.put_view is not None and np.allclose(self.put_view.pose, pose, atol=1e-3):
+            overlaps = [(int((o.mask & self.put_view.mask).sum()), o) for o in candidates]
+            best = max(overlaps, key=lambda item: item[0], default=(0, None))
+            if best[0] > 0:
+                return best[1]
+            if self.put_view.mask.any():
+                return replace(
+                    self.put_view.receptacle, class_index=index, class_name=self.classes[index], mask=self.put_view.mask
+                )
+        candidates = [o for o in candidates if self.evidence.plausible(index, o.points)]
+        if not candidates:
+            return None
+        if taking_back:
+            put = self.progress.placed[-1]
+            return min(candidates, key=lambda o: float(np.linalg.norm(o.centroid - put)))
         if self.target is not None and self.target.class_index == index:
             return min(candidates, key=lambda o: float(np.linalg.norm(o.centroid - self.target.centre)))
         return max(candidates, key=lambda o: o.pixels)
@@ -728,8 +877,15 @@ class ModularAgent:
 
     def _approach(self, obj: Remembered, free: np.ndarray, pose) -> Action | None | bool:
         """The next move toward a pose within reach of ``obj`` that frames it; None when at one;
-        False when none can be reached."""
-        goals = interaction_poses(self.map, obj.points, free) - self.progress.avoid_poses
+        False when none can be reached. With a learned source, the receptacle a heating, cooling or
+        cleaning puts into is approached until its centre is in reach, where one is reachable: the
+        object put inside lands deeper than the receptacle's nearest point and must be taken back."""
+        goals = set()
+        if self.evidence is not None and self._transform_receptacle(obj):
+            goals = interaction_poses(self.map, obj.centre, free) - self.progress.avoid_poses
+            if not plan_path(free, self._pose_now, goals) and self._pose_now not in goals:
+                goals = set()
+        goals = goals or interaction_poses(self.map, obj.points, free) - self.progress.avoid_poses
         if self._pose_now in goals:
             centre = obj.centre
             forward = float(np.linalg.norm(centre[:2] - np.asarray(pose[:2])))
@@ -816,6 +972,14 @@ class ModularAgent:
             return -prior, float(np.linalg.norm(obj.centre[:2] - here))
 
         return min(candidates, key=rank)
+
+    def _transform_receptacle(self, obj: Remembered) -> bool:
+        """Whether ``obj`` is of the receptacle that the next heating, cooling or cleaning step puts
+        into, before that step's first interaction (not while it runs: the pose of its put is kept)."""
+        step = self.progress.step
+        upcoming = self.program[step + 1 : step + 2] if self.progress.interaction == 0 else ()
+        steps = (*self.program[step : step + 1], *upcoming) if self.progress.interaction == 0 else ()
+        return any(s.kind in TRANSFORMS and self.index[s.receptacle] == obj.class_index for s in steps)
 
     def _look_for(self, pose) -> Action:
         """At an interaction pose but the instance is not in the frame within reach: another pose
