@@ -19,7 +19,11 @@ Entities (every frame is logged on ``step``; ``static`` data once):
   one in bold), ``progress/goal_conditions`` and ``progress/subgoals`` (fractions done);
 * when the agent provides them: ``agent/graphs/<prior|current|global>`` (graph nodes and edges,
   node radius growing with attention), ``agent/attention/<name>`` (bar charts: figure 6(d)) and
-  ``agent/spatial_map`` (class-id image: figure 6(e)).
+  ``agent/spatial_map`` (class-id image: figure 6(e));
+* for the modular agent (its ``ModularDebug.plan``): ``agent/plan/map`` (its own pose grid, free /
+  unknown / blocked, with the planned path, its cell, the frontier and the target's cell:
+  ``plan_image``) and ``agent/plan/program`` (the subgoal program, the current subgoal in bold, the
+  target, the recovery rung and why it gave up: ``program_markdown``).
 
 The default blueprint puts the camera views and the map on top, the agent's graphs and map (only
 when it provides them) in the middle, and language, logs and progress at the bottom.
@@ -30,9 +34,10 @@ from __future__ import annotations
 import colorsys
 import contextlib
 import re
+from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import rerun as rr
@@ -41,6 +46,9 @@ import rerun.blueprint as rrb
 from vsgm_bench.agents.base import AgentDebug
 from vsgm_bench.core.files import atomic_path
 from vsgm_bench.envs.actions import Action
+
+if TYPE_CHECKING:
+    from vsgm_bench.agents.modular.agent import PlanTrace
 
 APPLICATION_ID = "vsgm-bench"
 TIMELINE = "step"
@@ -54,6 +62,17 @@ GRAPH_COLORS = {"global": (31, 119, 180), "current": (255, 127, 14), "prior": (4
 
 BAR_WIDTH = 0.28
 """Width of one attention bar; a node's three bars (one per graph) sit side by side."""
+
+PLAN_COLORS = {
+    "free": (205, 205, 205),
+    "unknown": (45, 45, 45),
+    "blocked": (190, 60, 60),
+    "path": (60, 180, 75),
+    "frontier": (240, 200, 40),
+    "target": (230, 40, 230),
+    "agent": (30, 120, 230),
+}
+"""Colours of ``plan_image``'s cells (later entries drawn over earlier ones)."""
 
 JPEG_QUALITY = 90
 MASK_ID = 1
@@ -140,6 +159,9 @@ def base_blueprint(
         internals.append(rrb.BarChartView(name="Attention per node", origin="/agent/attention"))
     if agent_views and agent_views.get("spatial_map"):
         internals.append(rrb.Spatial2DView(name="Spatial semantic map", origin="/agent/spatial_map"))
+    if agent_views and agent_views.get("plan"):
+        internals.append(rrb.Spatial2DView(name="Agent's map and path", origin="/agent/plan/map"))
+        internals.append(rrb.TextDocumentView(name="Program", origin="/agent/plan/program"))
     if internals:
         rows.append(rrb.Horizontal(*internals))
     rows.append(text)
@@ -156,7 +178,35 @@ def _agent_views(debug: AgentDebug) -> dict[str, Any]:
     views["attention"] = any(g.attention is not None for g in debug.graphs.values())
     views["spatial_map"] = debug.spatial_map is not None
     views["perceived"] = debug.perceived is not None
+    views["plan"] = getattr(debug, "plan", None) is not None
     return views
+
+
+def plan_image(plan: PlanTrace) -> np.ndarray:
+    """(n, n, 3) uint8 of the modular agent's pose grid (row i, column j of ``PlanTrace.pose_grid``):
+    free, unknown and blocked cells, then its planned path, the frontier it explores toward, the
+    target's cell and its own cell (``PLAN_COLORS``; a cell off the grid is not drawn)."""
+    grid = np.asarray(plan.pose_grid)
+    image = np.empty((*grid.shape, 3), dtype=np.uint8)
+    image[grid > 0], image[grid == 0], image[grid < 0] = (
+        PLAN_COLORS["free"],
+        PLAN_COLORS["unknown"],
+        PLAN_COLORS["blocked"],
+    )
+    marks = [("path", cell) for cell in plan.path]
+    marks += [("frontier", plan.frontier), ("target", plan.target_cell), ("agent", plan.pose)]
+    for name, cell in marks:
+        if cell is not None and 0 <= cell[0] < grid.shape[0] and 0 <= cell[1] < grid.shape[1]:
+            image[cell] = PLAN_COLORS[name]
+    return image
+
+
+def program_markdown(plan: PlanTrace) -> str:
+    """The modular agent's program, its current subgoal in bold, then its target, recovery rung and cause."""
+    lines = _numbered(plan.program, plan.position)
+    details = (("Target", plan.target), ("Recovery", plan.recovery), ("Gave up", plan.cause))
+    lines += ["", *(f"**{label}:** {value}" for label, value in details if value is not None)]
+    return "\n".join(lines) + "\n"
 
 
 class EpisodeRecorder:
@@ -434,6 +484,11 @@ class EpisodeRecorder:
                 )
         if debug.spatial_map is not None:
             self.rec.log("agent/spatial_map", rr.SegmentationImage(self._class_ids(debug.spatial_map)))
+        plan = getattr(debug, "plan", None)
+        if plan is not None:
+            self.rec.log("agent/plan/map", rr.Image(plan_image(plan)))
+            program = rr.TextDocument(program_markdown(plan), media_type=rr.MediaType.MARKDOWN)
+            self.rec.log("agent/plan/program", program)
 
     def _class_ids(self, classes: np.ndarray) -> np.ndarray:
         """Class indices as a segmentation image of the recording's classes (-1: ``none_class``)."""
@@ -557,11 +612,13 @@ def _chat_markdown(chat: Any) -> str:
     return f"**Prompt (last user message)**\n\n```\n{content}\n```\n\n**Reply**\n\n```\n{reply}\n```\n"
 
 
+def _numbered(items: Sequence[str], current: int | None) -> list[str]:
+    """Markdown list lines of ``items``, the ``current`` one in bold with an arrow."""
+    return [f"{k + 1}. **→ {item}**" if k == current else f"{k + 1}. {item}" for k, item in enumerate(items)]
+
+
 def _language_markdown(goal: str, instructions: list[str], current: int) -> str:
-    lines = [f"**Goal:** {goal}", ""]
-    for k, step in enumerate(instructions):
-        lines.append(f"{k + 1}. **→ {step}**" if k == current else f"{k + 1}. {step}")
-    return "\n".join(lines) + "\n"
+    return "\n".join([f"**Goal:** {goal}", "", *_numbered(instructions, current)]) + "\n"
 
 
 def recording_error(path: Path) -> str | None:

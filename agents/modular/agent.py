@@ -44,6 +44,7 @@ from vsgm_bench.agents.modular.search import (
     class_affinity,
     framing_horizon,
     interaction_poses,
+    path_cells,
     plan_path,
     rank_frontiers,
 )
@@ -229,6 +230,10 @@ class PlanTrace:
     """The recovery rung it is on after a failed interaction (``Recovery``), if any."""
     cause: str | None
     """On the final Stop of a program given up: why (``FailureCause``)."""
+    path: tuple[tuple[int, int], ...] = ()
+    """The pose-grid cells of the path this decision planned, the agent's first (``search.path_cells``)."""
+    target_cell: tuple[int, int] | None = None
+    """The pose-grid cell of ``target_point``."""
 
 
 @dataclass
@@ -707,6 +712,7 @@ class ModularAgent:
     _inspecting = False
     _acted_on: PerceivedObject | None = None
     _pose_now: Pose = Pose(0, 0, 0)
+    _path: tuple[tuple[int, int], ...] = ()
 
     def _decide(self, graph: SceneGraph, pose, held: int) -> tuple[Action, np.ndarray | None, str | None]:
         progress = self.progress
@@ -714,6 +720,7 @@ class ModularAgent:
         self._pose_now = Pose(cell[0], cell[1], int(round(pose[2] / 90.0)) % len(HEADINGS))
         self._acted_on = None
         self._inspecting = False
+        self._path = ()
         recovery = (
             RECOVERY_LADDER[min(progress.recovery, len(RECOVERY_LADDER)) - 1].value if progress.recovery else None
         )
@@ -894,6 +901,8 @@ class ModularAgent:
                 return Action.LookDown if wanted > pose[3] else Action.LookUp
             return None
         path = plan_path(free, self._pose_now, goals)
+        if path:
+            self._path = path_cells(self._pose_now, path)
         return path[0] if path else False
 
     def _explore(self, graph: SceneGraph, free: np.ndarray, cls: str, pose) -> tuple[Action, np.ndarray | None]:
@@ -925,6 +934,7 @@ class ModularAgent:
             goals = {Pose(*progress.frontier, h) for h in range(len(HEADINGS))}
             path = plan_path(free, self._pose_now, goals)
             if path:
+                self._path = path_cells(self._pose_now, path)
                 return path[0], None
             progress.tried_frontiers.add(progress.frontier)
             progress.frontier = None
@@ -1008,6 +1018,8 @@ class ModularAgent:
                 frontier=progress.frontier,
                 recovery=recovery,
                 cause=progress.cause.value if progress.cause and action == Action.Stop else None,
+                path=self._path,
+                target_cell=None if target is None else self.map.pose_cell(float(target[0]), float(target[1])),
             ),
         )
 

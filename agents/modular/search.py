@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import heapq
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -110,6 +111,17 @@ def plan_path(
 REACH_MARGIN = 0.15
 """Metres kept inside ``INTERACTION_DISTANCE`` when choosing where to stand (Prompter gates at
 1.45 m of ALFRED's 1.5 m "to account for depth errors"; here the map cells add 5 cm more)."""
+
+
+def path_cells(start: Pose, actions: Sequence[Action]) -> tuple[tuple[int, int], ...]:
+    """The cells a ``plan_path`` action sequence passes through, ``start``'s first (what a replay
+    draws as the planned path)."""
+    pose, cells = start, [start.cell]
+    for action in actions:
+        pose = dict(_neighbours(pose))[action]
+        if pose.cell != cells[-1]:
+            cells.append(pose.cell)
+    return tuple(cells)
 
 
 def framing_horizon(forward: float, height: float) -> float:
