@@ -28,6 +28,16 @@ def test_a_program_model_file_is_the_modular_agent_s_checkpoint():
     assert agent.program_model is load_program_model(str(PROGRAM_MODEL))
 
 
+def test_the_manifest_names_the_program_model_the_agent_acts_with(tmp_path):
+    from vsgm_bench.core.files import file_sha256
+    from vsgm_bench.evaluation.runner import checkpoint_sha256
+
+    assert checkpoint_sha256("modular", None) == file_sha256(PROGRAM_MODEL), "the shipped program model"
+    other = tmp_path / "program.npz"
+    other.write_bytes(PROGRAM_MODEL.read_bytes() + b"\0")
+    assert checkpoint_sha256("modular", str(other)) == file_sha256(other) != file_sha256(PROGRAM_MODEL)
+
+
 def test_train_program_checks_its_output_before_training(tmp_path):
     result = CliRunner().invoke(app, ["train-program", "--out", str(tmp_path / "model.txt")])
     assert result.exit_code == 2 and "must end in .npz" in result.output

@@ -30,14 +30,15 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 from enum import StrEnum
-from typing import Any
+from pathlib import Path
+from typing import Any, ClassVar
 
 import numpy as np
 import torch
 
 from vsgm_bench.agents.base import AgentDebug, AgentRequirements, AgentTask, EpisodeSummary, register_agent
 from vsgm_bench.agents.memory.prior_graph import SemanticPriorGraph
-from vsgm_bench.agents.modular.program import ProgramModel, ProgramStep, load_program_model, program_of
+from vsgm_bench.agents.modular.program import PROGRAM_MODEL, ProgramModel, ProgramStep, load_program_model, program_of
 from vsgm_bench.agents.modular.search import (
     Pose,
     SearchSettings,
@@ -471,6 +472,9 @@ class ModularAgent:
         max_steps: the agent's own step budget; it stops with ``FailureCause.LIMIT`` after it.
         map_settings: the semantic map's size and thresholds.
     """
+
+    SHIPPED_FILE: ClassVar[Path] = PROGRAM_MODEL
+    """The program model it loads without ``checkpoint``: its SHA-256 is the run manifest's checkpoint."""
 
     def __init__(
         self,

@@ -285,12 +285,14 @@ def select_jobs(spec: RunSpec) -> list[Job]:
 
 
 def checkpoint_sha256(agent: str, checkpoint: str | None) -> str | None:
-    """The SHA-256 of the checkpoint file ``agent`` acts with: ``checkpoint``, else the one shipped
-    for a learned agent (``skill-bc`` included); None for an agent that has none."""
+    """The SHA-256 of the checkpoint file ``agent`` acts with: ``checkpoint``, else the file its class
+    declares it loads without one (``SHIPPED_FILE``: the modular agent's program model), else the one
+    shipped for a learned agent (``skill-bc`` included); None for an agent that has none."""
     if checkpoint is None:
+        from vsgm_bench.agents import AGENTS
         from vsgm_bench.agents.learned import shipped_checkpoint
 
-        path = shipped_checkpoint(agent)
+        path = getattr(AGENTS.get(agent), "SHIPPED_FILE", None) or shipped_checkpoint(agent)
         if path is None:
             return None
     else:
