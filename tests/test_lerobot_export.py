@@ -61,7 +61,15 @@ def test_a_corrupt_index_or_a_missing_trajectory_is_refused(tmp_path):
     (tmp_path / INDEX_NAME).write_text(json.dumps(index))
     with pytest.raises(LeRobotExportError, match="lists no trajectories"):
         export_lerobot(tmp_path, tmp_path / "out", progress=False)
-    entry = {"episode_id": 3, "file": "traj_3.h5", "id": "x", "task_type": "t", "success": True}
+    entry = {
+        "episode_id": 3,
+        "file": "traj_3.h5",
+        "id": "x",
+        "task_type": "t",
+        "success": True,
+        "goal": "g",
+        "instructions": ["i"],
+    }
     (tmp_path / INDEX_NAME).write_text(json.dumps(index | {"episodes": [entry]}))
     with pytest.raises(LeRobotExportError, match="traj_3.h5 is listed in trajectories.json but does not exist"):
         export_lerobot(tmp_path, tmp_path / "out", progress=False)

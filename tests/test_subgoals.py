@@ -197,7 +197,7 @@ def test_prefix_failures_are_counted_and_old_rows_still_load():
     ]
     report = aggregate_subgoals(rows)
     assert report["PutObject"]["prefix_failed"] == report["all"]["prefix_failed"] == 1
-    text = table({"config": {"split": "valid_seen"}, "aggregates": {}, "subgoals": report})
+    text = table({"config": {"split": "valid_seen"}, "aggregates": {}, "subgoals": report, "episodes": []})
     assert "1 subgoal evaluation(s) failed in the expert's prefix" in text
     old = {"episode_id": "e/0", "index": 1, "kind": "PickupObject", "success": True, "expert_length": 1, "steps": 1}
     assert SubgoalResult.from_dict(old) == rows[1]
