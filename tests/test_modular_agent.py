@@ -19,11 +19,11 @@ from vsgm_bench.agents.modular.agent import (
 )
 from vsgm_bench.agents.modular.program import ProgramStep
 from vsgm_bench.agents.perception import OraclePerception, PerceivedObject, SceneGraph, SGGPerception
-from vsgm_bench.agents.perception.classes import class_vocabulary
+from vsgm_bench.agents.perception.classes import WORD_DIM, class_vocabulary
 from vsgm_bench.agents.perception.instances import Instances
 from vsgm_bench.envs.actions import Action
 from vsgm_bench.envs.camera import back_project
-from vsgm_bench.envs.catalog import STATE_FLAGS
+from vsgm_bench.envs.catalog import ATTRIBUTE_DIM, STATE_FLAGS
 from vsgm_bench.tasks.definitions import TaskParams
 
 MODULAR = Path(__file__).parents[1] / "agents" / "modular"
@@ -103,24 +103,28 @@ def _floor_frame() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return intrinsics, pose, back_project(depth.astype(np.float32), intrinsics, pose)
 
 
-def _apple(instance_id: int, y: float, columns: slice) -> PerceivedObject:
-    mask = np.zeros((SIZE, SIZE), dtype=bool)
-    mask[140:160, columns] = True
-    points = np.array([[0.9, y + dy, 0.8 + dz] for dy in (-0.04, 0.0, 0.04) for dz in (0.0, 0.05)])
-    index = class_vocabulary().index("Apple")
+def detection(name: str, mask: np.ndarray, points: np.ndarray, instance_id: int = 1) -> PerceivedObject:
+    """A perceived ``name`` at world ``points`` with ``mask``; its features zero (the modular agent reads none)."""
     return PerceivedObject(
         instance_id=instance_id,
-        class_index=index,
-        class_name="Apple",
+        class_index=class_vocabulary().index(name),
+        class_name=name,
         mask=mask,
         pixels=int(mask.sum()),
         visual=np.zeros(1, dtype=np.float32),
-        attributes=np.zeros(23, dtype=np.float32),
-        word=np.zeros(384, dtype=np.float32),
+        attributes=np.zeros(ATTRIBUTE_DIM, dtype=np.float32),
+        word=np.zeros(WORD_DIM, dtype=np.float32),
         points=points,
         centroid=points.mean(axis=0),
         bounds=np.stack([points.min(axis=0), points.max(axis=0)]),
     )
+
+
+def _apple(instance_id: int, y: float, columns: slice) -> PerceivedObject:
+    mask = np.zeros((SIZE, SIZE), dtype=bool)
+    mask[140:160, columns] = True
+    points = np.array([[0.9, y + dy, 0.8 + dz] for dy in (-0.04, 0.0, 0.04) for dz in (0.0, 0.05)])
+    return detection("Apple", mask, points, instance_id)
 
 
 class _StillPerception:

@@ -5,6 +5,7 @@ same pose), and the pickup out of a heating / cooling / cleaning receptacle take
 put made it appear."""
 
 import numpy as np
+from test_modular_agent import detection
 
 from vsgm_bench.agents.base import AgentTask
 from vsgm_bench.agents.modular.agent import (
@@ -33,19 +34,7 @@ def _seen(name: str, half: float, columns: slice = slice(10, 20), x: float = 0.9
     mask[10:20, columns] = True
     grid = np.linspace(-half, half, 9)
     points = np.array([[x + dx, dy, 0.8 + dz] for dx in grid for dy in grid for dz in (0.0, 0.05)])
-    return PerceivedObject(
-        instance_id=1,
-        class_index=CLASSES.index(name),
-        class_name=name,
-        mask=mask,
-        pixels=int(mask.sum()),
-        visual=np.zeros(1, dtype=np.float32),
-        attributes=np.zeros(23, dtype=np.float32),
-        word=np.zeros(384, dtype=np.float32),
-        points=points,
-        centroid=points.mean(axis=0),
-        bounds=np.stack([points.min(axis=0), points.max(axis=0)]),
-    )
+    return detection(name, mask, points)
 
 
 def test_class_sizes_come_from_the_built_meshes():
