@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import subprocess
 import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
@@ -76,3 +78,20 @@ def kill_9(tmp_path):
         assert process.returncode == -signal.SIGKILL
 
     return run
+
+
+@pytest.fixture(scope="session")
+def recorded_demos(tmp_path_factory) -> Path:
+    """One demo folder holding valid_seen's first pick & place episode (11 steps), 32x32, recorded
+    once for the tests that damage demo folders (each damages its own copy: ``demos``)."""
+    from vsgm_bench.data.demos import generate_demos
+
+    folder = tmp_path_factory.mktemp("demos") / "demos"
+    generate_demos("valid_seen", folder, ["pick_and_place_simple"], 1, progress=False, width=32, height=32)
+    return folder
+
+
+@pytest.fixture
+def demos(recorded_demos, tmp_path) -> Path:
+    """A copy of ``recorded_demos`` to damage."""
+    return Path(shutil.copytree(recorded_demos, tmp_path / "demos"))

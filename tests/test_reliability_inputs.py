@@ -7,7 +7,6 @@ or textual PNG, a truncated ``coco.json`` or ``meta.json``, or an empty folder: 
 from __future__ import annotations
 
 import json
-import shutil
 from collections.abc import Callable
 from pathlib import Path
 
@@ -22,12 +21,8 @@ from typer.testing import CliRunner
 from vsgm_bench.agents.features import CACHE_SETTINGS, TrajectoryFeatures
 from vsgm_bench.agents.perception.frames import COCO_NAME, FRAMES_NAME, META_NAME, FrameSet, FrameSetError
 from vsgm_bench.cli import app
-from vsgm_bench.data.demos import generate_demos
 from vsgm_bench.tasks.demos import DemoDataset, trajectory_name
 
-SPLIT = "valid_seen"
-SIZE = 32
-TASK = "pick_and_place_simple"
 runner = CliRunner()
 
 
@@ -41,19 +36,6 @@ def _one_line_error(arguments: list[str]) -> str:
 
 
 # ---------------------------------------------------------------------------------------------- demos
-
-
-@pytest.fixture(scope="module")
-def recorded(tmp_path_factory) -> Path:
-    """One demo folder holding the split's first pick & place episode, 32x32."""
-    folder = tmp_path_factory.mktemp("demos") / "demos"
-    generate_demos(SPLIT, folder, [TASK], 1, progress=False, width=SIZE, height=SIZE)
-    return folder
-
-
-@pytest.fixture
-def demos(recorded, tmp_path) -> Path:
-    return Path(shutil.copytree(recorded, tmp_path / "demos"))
 
 
 def _rewrite(folder: Path, name: str, change: Callable[[np.ndarray], np.ndarray]) -> Path:
@@ -112,8 +94,8 @@ def test_an_index_entry_without_its_file_is_one_line(demos, tmp_path):
     assert f"{index}: episode entry 0 has no file" in message
 
 
-def test_an_intact_folder_passes_the_check(recorded):
-    DemoDataset(recorded, obs_keys=("rgb", "depth", "segmentation"), masks=True).check()
+def test_an_intact_folder_passes_the_check(recorded_demos):
+    DemoDataset(recorded_demos, obs_keys=("rgb", "depth", "segmentation"), masks=True).check()
 
 
 def test_a_feature_cache_settings_file_that_is_not_json_names_it(demos, tmp_path):

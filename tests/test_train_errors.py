@@ -5,7 +5,6 @@ found before any featurizing, and nothing in the run folder is written. One shor
 
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 
 import h5py
@@ -15,27 +14,9 @@ from typer.testing import CliRunner
 
 from vsgm_bench.agents.training import LAST_CHECKPOINT
 from vsgm_bench.cli import app
-from vsgm_bench.data.demos import generate_demos
 from vsgm_bench.tasks.demos import INDEX_NAME, DemoDataset, trajectory_name
 
-SPLIT = "valid_seen"
-SIZE = 32
-TASK = "pick_and_place_simple"
 runner = CliRunner()
-
-
-@pytest.fixture(scope="module")
-def recorded(tmp_path_factory) -> Path:
-    """One demo folder holding the split's first pick & place episode (11 steps)."""
-    folder = tmp_path_factory.mktemp("demos") / "demos"
-    generate_demos(SPLIT, folder, [TASK], 1, progress=False, width=SIZE, height=SIZE)
-    return folder
-
-
-@pytest.fixture
-def demos(recorded, tmp_path) -> Path:
-    """A copy of the recorded folder to damage."""
-    return Path(shutil.copytree(recorded, tmp_path / "demos"))
 
 
 def _trajectory(folder: Path) -> tuple[Path, str]:
