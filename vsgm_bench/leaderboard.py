@@ -23,7 +23,15 @@ from typing import Any
 
 import numpy as np
 
-from vsgm_bench.results import SPLITS_SHOWN, interval_cell, load_runs, row_title, scope_title, summarise_runs
+from vsgm_bench.results import (
+    SPLITS_SHOWN,
+    interval_cell,
+    load_runs,
+    row_title,
+    save_percent_bars,
+    scope_title,
+    summarise_runs,
+)
 
 BOARD_FILE = "board.json"
 """A run collection's notes on its rows: what each was trained on."""
@@ -164,14 +172,7 @@ def plot_board(rows: list[BoardRow], out: Path) -> Path:
         errors = np.array([[100 * (s[0] - s[1]), 100 * (s[2] - s[0])] if s else [0, 0] for s in stats]).T
         ax.barh(y + k * width, point, width, xerr=errors, capsize=2, label=split)
     ax.set_yticks(y + width * (len(SPLITS_SHOWN) - 1) / 2, [row.title for row in rows], fontsize=7)
-    ax.invert_yaxis()
-    ax.set_xlim(0, 105)
-    ax.set_xlabel("Task SR, % (95% CI)")
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(out, dpi=120)
-    plt.close(fig)
-    return out
+    return save_percent_bars(fig, ax, "Task SR, % (95% CI)", out)
 
 
 _SORT_SCRIPT = """

@@ -667,9 +667,17 @@ def plot_skill_reports(reports: list[dict], labels: list[str], out: Path) -> Pat
     ax.barh(y - 0.2, estimates[:, 0], 0.4, xerr=errors, capsize=2, label="success (95% CI)")
     ax.barh(y + 0.2, progress, 0.4, label="progress")
     ax.set_yticks(y, labels, fontsize=7)
+    return save_percent_bars(fig, ax, "%", out)
+
+
+def save_percent_bars(fig, ax, xlabel: str, out: Path) -> Path:
+    """Finishes a horizontal bar chart of percentages (rows top to bottom, 0-105 on the x axis,
+    ``xlabel``, the legend), writes it to ``out`` (PNG) and closes it."""
+    import matplotlib.pyplot as plt
+
     ax.invert_yaxis()
     ax.set_xlim(0, 105)
-    ax.set_xlabel("%")
+    ax.set_xlabel(xlabel)
     ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(out, dpi=120)
