@@ -14,10 +14,8 @@ from vsgm_bench.cli import app
 from vsgm_bench.evaluation.metrics import Accounting, EpisodeResult, SubgoalResult
 from vsgm_bench.evaluation.runner import JobResult, write_results
 from vsgm_bench.results import (
-    SplitRuns,
     hierarchical_bootstrap,
     load_runs,
-    paired_difference,
     results_markdown,
     summarise,
     trajectory,
@@ -129,32 +127,6 @@ def test_annotations_count_as_evaluations_of_the_listed_episodes(tmp_path):
     seen = summarise(tmp_path, resamples=200)["moca"]["valid_seen"]
     assert seen["episodes"] == 2 and seen["evaluations"] == 6 and seen["sr"][0] == pytest.approx(2 / 6)
     assert "| MOCA | 1 | 2 (6 evaluations), 0 | 33.3 [" in results_markdown(summarise(tmp_path, resamples=200))
-
-
-def _split_runs(outcomes: dict[int, dict[int, list[bool]]]) -> SplitRuns:
-    """seed -> episode -> its outcomes (one per annotation)."""
-    return SplitRuns(
-        episodes={
-            seed: [
-                replace(_episode(i, s), repeat_idx=k) for i, values in per_episode.items() for k, s in enumerate(values)
-            ]
-            for seed, per_episode in outcomes.items()
-        }
-    )
-
-
-def test_the_paired_difference_is_worked_by_hand():
-    """Per episode, each row's rate over its seeds and annotations; the difference of the means,
-    on the episodes both rows evaluated (episode 2 is the other row's alone)."""
-    baseline = _split_runs({1: {0: [True], 1: [False]}, 2: {0: [False], 1: [False]}})
-    other = _split_runs({1: {0: [True, True], 1: [False, True], 2: [True, True]}})
-    each_gains_half = ((0.5, 0.5, 0.5), 2)
-    assert paired_difference(baseline, other, resamples=200) == each_gains_half, "no spread: no interval width"
-    mixed = _split_runs({1: {0: [True, True], 1: [False, False]}})
-    none = _split_runs({1: {0: [False], 1: [False]}})
-    assert paired_difference(none, mixed, resamples=1000) == ((0.5, 0.0, 1.0), 2), "two episodes: +1 and 0"
-    with pytest.raises(ValueError, match="share no evaluated episode"):
-        paired_difference(none, _split_runs({1: {5: [True]}}))
 
 
 def test_paired_rows_get_a_difference_table_that_renders_again(runs, tmp_path):

@@ -197,27 +197,83 @@ def summarise_split(runs: SplitRuns, resamples: int = 2000) -> dict:
     return summary
 
 
-def paired_difference(
-    baseline: SplitRuns, other: SplitRuns, resamples: int = 2000, seed: int = 0
-) -> tuple[tuple[float, float, float], int]:
-    """Task success of ``other`` minus ``baseline`` on the episodes both evaluated, with its 95%
-    bootstrap interval, and the number of those episodes. Each episode's success rate pools its
-    evaluations (every seed and annotation) per row; the difference of the mean rates is resampled
-    over episodes. The rows ran the same episodes, so the difference is paired: an episode's
-    difficulty, which both rows share, drops out of it, and the interval is narrower than the two
-    rows' own intervals suggest (seeds are pooled, not resampled: ``hierarchical_bootstrap`` with
-    one group). ValueError when they share no episode."""
+@dataclass(frozen=True)
+class PairedDifference:
+    """Task success of one row minus another's on the episodes both evaluated (``paired_difference``)."""
 
-    def rates(runs: SplitRuns) -> dict[str, float]:
-        pooled = [result for results in runs.episodes.values() for result in results]
-        return {trajectory(c[0]): float(np.mean([r.success for r in c])) for c in _clusters(pooled, trajectory)}
+    sr: tuple[float, float, float]
+    """(point estimate, 2.5th and 97.5th percentiles) of the difference, as fractions."""
+    episodes: int
+    """Listed episodes that every seed of both rows evaluated: the ones compared."""
+    seeds: tuple[int, int]
+    """Seeds of the baseline row and of the other row."""
 
-    base, new = rates(baseline), rates(other)
-    shared = sorted(set(base) & set(new))
+    @property
+    def seeds_resampled(self) -> bool:
+        """Whether the interval resampled seeds: a row had several (with one each, only episodes)."""
+        return max(self.seeds) > 1
+
+    def to_dict(self, against: str) -> dict[str, Any]:
+        """The summary's ``"paired"`` entry (results.json)."""
+        return {"against": against, "sr": list(self.sr), "episodes": self.episodes, "seeds": list(self.seeds)}
+
+
+def _success_table(runs: SplitRuns, names: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
+    """(successes, evaluations), each (seeds, episodes): per seed of ``runs`` (in seed order) and
+    listed episode of ``names``, its successful evaluations and its evaluations (one per annotation)."""
+    column = {name: j for j, name in enumerate(names)}
+    shape = (len(runs.episodes), len(names))
+    successes, evaluations = np.zeros(shape), np.zeros(shape)
+    for i, seed in enumerate(sorted(runs.episodes)):
+        for result in runs.episodes[seed]:
+            j = column.get(trajectory(result))
+            if j is not None:
+                successes[i, j] += result.success
+                evaluations[i, j] += 1
+    return successes, evaluations
+
+
+def paired_difference(baseline: SplitRuns, other: SplitRuns, resamples: int = 2000, seed: int = 0) -> PairedDifference:
+    """Task success of ``other`` minus ``baseline`` on the listed episodes that every seed of both
+    rows evaluated, with a 95% two-level bootstrap interval (issue 34, item 4). Each resample draws,
+    with replacement, the episodes once for both rows (an episode with all its evaluations, one per
+    annotation: the pairing), and each row's seeds independently (the rows were trained apart); a
+    row's task success on the draw is SR as ``metrics.aggregate`` computes it, its successes over its
+    evaluations in the drawn seeds × drawn episodes, each drawn as often as it was drawn:
+
+        SR_row = (w_row · S_row · c) / (w_row · N_row · c)
+
+    with ``S_row``, ``N_row`` the (seeds, episodes) successes and evaluations, ``w_row`` the seeds'
+    draw counts and ``c`` the episodes'. Resampling the seeds is what lets seed-to-seed variation
+    (two MOCA seeds solving 34 and 19 of the same 138 evaluations) widen the interval; pooled seeds
+    would treat each row's seeds as the only ones it could have had. With one seed per row it is
+    the episode-clustered bootstrap of the difference. ValueError when the rows share no episode."""
+    seeds = [sorted(runs.episodes) for runs in (baseline, other)]
+    names_of = [{trajectory(r) for r in runs.episodes[s]} for runs, row in zip((baseline, other), seeds) for s in row]
+    shared = sorted(set.intersection(*names_of)) if names_of else []
     if not shared:
-        raise ValueError("the two rows share no evaluated episode")
-    differences = [new[name] - base[name] for name in shared]
-    return hierarchical_bootstrap([differences], lambda d: float(np.mean(d)), resamples, seed), len(shared)
+        raise ValueError("the two rows share no episode that every seed of both evaluated")
+    tables = [_success_table(runs, shared) for runs in (baseline, other)]
+
+    def rate(table: tuple[np.ndarray, np.ndarray], w: np.ndarray, c: np.ndarray) -> np.ndarray:
+        successes, evaluations = table
+        return np.einsum("rs,se,re->r", w, successes, c) / np.einsum("rs,se,re->r", w, evaluations, c)
+
+    rng = np.random.default_rng(seed)
+
+    def counts(size: int) -> np.ndarray:
+        """(resamples, size): how often each of ``size`` items is drawn in each resample."""
+        drawn = rng.integers(size, size=(resamples, size)) + size * np.arange(resamples)[:, None]
+        return np.bincount(drawn.ravel(), minlength=resamples * size).reshape(resamples, size).astype(float)
+
+    episodes = counts(len(shared))
+    draws = [counts(len(row)) for row in seeds]
+    values = rate(tables[1], draws[1], episodes) - rate(tables[0], draws[0], episodes)
+    ones = [np.ones((1, len(row))) for row in seeds]
+    everything = np.ones((1, len(shared)))
+    estimate = float((rate(tables[1], ones[1], everything) - rate(tables[0], ones[0], everything))[0])
+    low, high = np.percentile(values, [2.5, 97.5])
+    return PairedDifference((estimate, float(low), float(high)), len(shared), (len(seeds[0]), len(seeds[1])))
 
 
 def summarise(root: Path, resamples: int = 2000, paired: str | None = None) -> dict[str, dict[str, dict]]:
@@ -247,10 +303,10 @@ def summarise_runs(
             if split not in runs[paired]:
                 continue
             try:
-                difference, episodes = paired_difference(runs[paired][split], runs[row][split], resamples)
+                difference = paired_difference(runs[paired][split], runs[row][split], resamples)
             except ValueError:
                 continue
-            stats["paired"] = {"against": paired, "sr": difference, "episodes": episodes}
+            stats["paired"] = difference.to_dict(paired)
     return summary
 
 
@@ -458,10 +514,17 @@ def _paired_table(summary: dict[str, dict[str, dict]]) -> list[str]:
         return []
     against = next(iter(cells.values()))["against"]
     splits = [s for s in SPLITS_SHOWN if any(split == s for _, split in cells)]
+    several = any(max(cell["seeds"]) > 1 for cell in cells.values())
+    method = (
+        "two-level bootstrap: each row's seeds resampled independently, the episodes jointly for both rows, "
+        "each with all its annotations"
+        if several
+        else "one seed per row: the episodes resampled, each with all its annotations"
+    )
     lines = [
         "",
-        f"Task success minus {ROW_TITLES.get(against, against)}'s, paired on the episodes both evaluated "
-        "(episodes resampled, seeds and annotations pooled per episode):",
+        f"Task success minus {ROW_TITLES.get(against, against)}'s, paired on the episodes every seed of both "
+        f"evaluated ({method}):",
         "",
         "| model | " + " | ".join(splits) + " |",
         "|---" * (len(splits) + 1) + "|",
