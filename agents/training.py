@@ -11,6 +11,11 @@ training reads only the cache. The loop is ``agents/trainer.py``'s, shared with 
 SGG: seeded, a progress bar with the loss, the validation loss each epoch, ``last.pt`` every epoch
 and ``best.pt`` by validation loss (as MOCA picks its checkpoints), written atomically with
 ``history.json``, and resuming from ``last.pt``.
+
+A training sample is a ``Demonstration``: a trajectory's cached features under one of its
+annotations. ALFRED trains on every annotation of a trajectory as its own sample (the frames and
+graphs are the same, only the language differs); ``TrainConfig.annotations`` says how many of each
+trajectory's annotations are trained on (None: all, as ALFRED; 1: the first, as the first rounds here).
 """
 
 from __future__ import annotations
@@ -66,6 +71,13 @@ class TrainConfig:
     aux_weight: float = 0.2
     seed: int = 123
     threads: int = 1
+    annotations: int | None = 1
+    """Annotations of each trajectory trained (and validated) on, each its own sample: the first N, or
+    None for every one (ALFRED's training)."""
+
+    def __post_init__(self):
+        if self.annotations is not None and self.annotations < 1:
+            raise ValueError(f"annotations must be at least 1 (or None: every one), got {self.annotations}")
 
     @classmethod
     def load(cls, name_or_path: str, **overrides: Any) -> TrainConfig:
@@ -114,15 +126,66 @@ def behaviour_cloning_loss(
     return loss, parts
 
 
+@dataclass(frozen=True)
+class Demonstration:
+    """One training sample: a trajectory's cached features read under one of its annotations."""
+
+    features: TrajectoryFeatures
+    """Shared by every annotation of the trajectory."""
+    goal: str
+    instructions: tuple[str, ...]
+    """One per subgoal, as the cached ``features.subgoal_progress`` counts them."""
+    repeat_idx: int = 0
+    """The annotation's index in the episode's list."""
+
+    @classmethod
+    def first(cls, features: TrajectoryFeatures) -> Demonstration:
+        """The trajectory under the annotation its cache file holds (the first)."""
+        return cls(features, features.goal, tuple(features.instructions))
+
+    @property
+    def steps(self) -> int:
+        return len(self.features.actions)
+
+
+def demonstrations(
+    features: list[TrajectoryFeatures], annotations: list[list[dict[str, Any]]], count: int | None
+) -> list[Demonstration]:
+    """Each trajectory under the first ``count`` of its annotations (None: all), trajectory by
+    trajectory; ``annotations[i]``: trajectory ``i``'s (``DemoDataset``'s ``annotations`` entries:
+    ``repeat_idx``, ``goal``, ``instructions``), empty for a folder recorded before episodes had several
+    (then the cached one). ValueError naming the trajectory where an annotation gives another number
+    of instructions than the cached subgoal progress was computed with."""
+    samples = []
+    for trajectory, listed in zip(features, annotations, strict=True):
+        if not listed:
+            samples.append(Demonstration.first(trajectory))
+            continue
+        for annotation in listed[:count]:
+            if len(annotation["instructions"]) != len(trajectory.instructions):
+                raise ValueError(
+                    f"trajectory {trajectory.trajectory_id}: annotation {annotation['repeat_idx']} has "
+                    f"{len(annotation['instructions'])} instructions, its cached features "
+                    f"{len(trajectory.instructions)}"
+                )
+            samples.append(
+                Demonstration(
+                    trajectory, annotation["goal"], tuple(annotation["instructions"]), annotation["repeat_idx"]
+                )
+            )
+    return samples
+
+
 def collate(
-    trajectories: list[TrajectoryFeatures], vocab: Vocabulary, config: PolicyConfig, prior: Data | None
+    samples: list[Demonstration], vocab: Vocabulary, config: PolicyConfig, prior: Data | None
 ) -> tuple[PolicyBatch, dict[str, torch.Tensor]]:
-    """Pads trajectories into a time-major ``PolicyBatch`` and its targets."""
+    """Pads demonstrations into a time-major ``PolicyBatch`` and its targets."""
+    trajectories = [sample.features for sample in samples]
     steps = max(len(t.actions) for t in trajectories)
     batch = len(trajectories)
     pad = torch.nn.utils.rnn.pad_sequence
-    goal = pad([vocab.goal(t.goal) for t in trajectories], batch_first=True)
-    instructions = pad([vocab.instructions(t.instructions) for t in trajectories], batch_first=True)
+    goal = pad([vocab.goal(sample.goal) for sample in samples], batch_first=True)
+    instructions = pad([vocab.instructions(list(sample.instructions)) for sample in samples], batch_first=True)
     frames = torch.empty(steps, batch, *trajectories[0].frames.shape[1:], dtype=trajectories[0].frames.dtype)
     targets = {
         "actions": torch.full((steps, batch), IGNORE),
@@ -150,9 +213,7 @@ def collate(
     return PolicyBatch(goal, instructions, frames, prev_actions, graphs, lengths), targets
 
 
-def _batches(
-    items: list[TrajectoryFeatures], size: int, rng: random.Random | None
-) -> Iterator[list[TrajectoryFeatures]]:
+def _batches(items: list[Demonstration], size: int, rng: random.Random | None) -> Iterator[list[Demonstration]]:
     order = list(range(len(items)))
     if rng is not None:
         rng.shuffle(order)
@@ -179,13 +240,13 @@ def resume_checkpoint(out: Path, config: TrainConfig) -> dict[str, Any] | None:
 
 class _PolicyTraining:
     """Behaviour cloning of a policy as ``trainer.fit``'s ``Training``: batches of ``batch_size``
-    trajectories (shuffled each epoch), Eq. 3's loss, MOCA's step decay of the learning rate."""
+    demonstrations (shuffled each epoch), Eq. 3's loss, MOCA's step decay of the learning rate."""
 
     def __init__(
         self,
         config: TrainConfig,
-        train_set: list[TrajectoryFeatures],
-        valid_set: list[TrajectoryFeatures],
+        train_set: list[Demonstration],
+        valid_set: list[Demonstration],
         prior: Data | None,
         node_dims: dict[str, int],
         feature_settings: dict[str, Any],
@@ -196,9 +257,9 @@ class _PolicyTraining:
         self.vocab = (
             Vocabulary(tuple(saved["vocab"]))
             if saved is not None
-            else Vocabulary.build([t.goal for t in train_set] + [s for t in train_set for s in t.instructions])
+            else Vocabulary.build([d.goal for d in train_set] + [s for d in train_set for s in d.instructions])
         )
-        frame_shape = tuple(train_set[0].frames.shape[1:])
+        frame_shape = tuple(train_set[0].features.frames.shape[1:])
         self.policy_config = PolicyConfig(
             **{
                 **config.policy,
@@ -212,13 +273,13 @@ class _PolicyTraining:
         self.optimizer = torch.optim.Adam(self.model.parameters(), lr=config.lr)
         self.steps_per_epoch = math.ceil(len(train_set) / config.batch_size)
 
-    def batches(self, epoch: int, rng: random.Random | None) -> list[list[TrajectoryFeatures]]:
+    def batches(self, epoch: int, rng: random.Random | None) -> list[list[Demonstration]]:
         return list(_batches(self.train_set, self.config.batch_size, rng))
 
-    def loss(self, batch: list[TrajectoryFeatures]) -> StepLoss:
+    def loss(self, batch: list[Demonstration]) -> StepLoss:
         inputs, targets = collate(batch, self.vocab, self.policy_config, self.prior)
         loss, parts = behaviour_cloning_loss(self.model(inputs), targets, self.config.aux_weight)
-        return StepLoss(loss, parts, sum(len(t.actions) for t in batch))
+        return StepLoss(loss, parts, sum(d.steps for d in batch))
 
     def learning_rate(self, epoch: int) -> float:
         return self.config.lr * 0.1 ** (epoch // self.config.lr_decay_epoch)
@@ -233,6 +294,7 @@ class _PolicyTraining:
             "epoch": result.epoch,
             "train_loss": result.train_loss,
             "seconds": result.seconds,
+            "frames": result.items,
             "seconds_per_1k_frames": 1000 * result.seconds / max(result.items, 1),
             **{f"valid_{k}": v for k, v in result.valid.items()},
         }
@@ -262,8 +324,8 @@ def _policy_state(state: TrainerState) -> dict[str, Any]:
 
 def train(
     config: TrainConfig,
-    train_set: list[TrajectoryFeatures],
-    valid_set: list[TrajectoryFeatures],
+    train_set: list[Demonstration],
+    valid_set: list[Demonstration],
     out: Path,
     prior: Data | None,
     node_dims: dict[str, int],
@@ -289,7 +351,7 @@ def train(
 @torch.no_grad()
 def evaluate_loss(
     policy,
-    items: list[TrajectoryFeatures],
+    items: list[Demonstration],
     vocab: Vocabulary,
     policy_config: PolicyConfig,
     prior: Data | None,
@@ -337,8 +399,10 @@ def train_from_demos(
             sets.append([])
             continue
         paths = build_feature_cache(folder, cache / folder.name if cache else folder / "features", settings, progress)
-        sets.append([TrajectoryFeatures.load(p) for p in paths])
+        listed = [entry.get("annotations", []) for entry in DemoDataset(folder, masks=False).episodes]
+        sets.append(demonstrations([TrajectoryFeatures.load(p) for p in paths], listed, config.annotations))
     if not sets[0]:
         raise ValueError(f"{data} holds no trajectories")
     prior = prior_graph_data()
-    return train(config, sets[0], sets[1], out, prior, node_dims(prior, sets[0][0]), settings.to_dict(), progress)
+    dims = node_dims(prior, sets[0][0].features)
+    return train(config, sets[0], sets[1], out, prior, dims, settings.to_dict(), progress)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 
 import pytest
-from test_gnn_policy import NODE_DIMS, _config, _graph, _trajectory  # the same tiny trajectories
+from test_gnn_policy import NODE_DIMS, _config, _demonstrations, _graph  # the same tiny trajectories
 
 from vsgm_bench.bench import (
     CPU,
@@ -22,7 +22,7 @@ from vsgm_bench.bench import (
 
 def test_time_training_trains_each_agent_in_turn_and_reports_its_speed():
     config = _config("vsgm")
-    items = [_trajectory(k, 6, config) for k in range(3)]
+    items = _demonstrations(3, 6, config)
     report = time_training(items, _graph(7, NODE_DIMS["prior"], 0), NODE_DIMS, {}, TrainingSizes(epochs=1, rounds=2))
     runs = report["runs"]
     assert [run["agent"] for run in runs] == list(TRAINING_AGENTS) * 2
@@ -48,7 +48,7 @@ def test_time_training_trains_each_agent_in_turn_and_reports_its_speed():
 
 def test_time_training_times_every_agent_at_each_batch_size_in_turn():
     config = _config("vsgm")
-    items = [_trajectory(k, 6, config) for k in range(3)]
+    items = _demonstrations(3, 6, config)
     sizes = TrainingSizes(epochs=1, rounds=1, batch_sizes=(1, 3))
     report = time_training(items, _graph(7, NODE_DIMS["prior"], 0), NODE_DIMS, {}, sizes)
     assert [(run["agent"], run["batch_size"]) for run in report["runs"]] == [

@@ -13,7 +13,15 @@ from torch_geometric.data import Batch, Data
 from vsgm_bench.agents.features import FeatureSettings, TrajectoryFeatures
 from vsgm_bench.agents.gnn import GraphEmbed, GraphEncoder, GraphReader
 from vsgm_bench.agents.policy import PolicyBatch, PolicyConfig, PolicyOutput, build_policy
-from vsgm_bench.agents.training import IGNORE, TrainConfig, behaviour_cloning_loss, collate, train
+from vsgm_bench.agents.training import (
+    IGNORE,
+    Demonstration,
+    TrainConfig,
+    behaviour_cloning_loss,
+    collate,
+    demonstrations,
+    train,
+)
 from vsgm_bench.agents.vocabulary import Vocabulary
 
 NODE_DIMS = {"prior": 6, "current": 5, "global": 5, "map": 4}
@@ -210,10 +218,15 @@ def _trajectory(k: int, steps: int, config: PolicyConfig) -> TrajectoryFeatures:
     )
 
 
+def _demonstrations(count: int, steps: int, config: PolicyConfig) -> list[Demonstration]:
+    """``_trajectory`` 0 to ``count - 1``, each under its cached (first) annotation."""
+    return [Demonstration.first(_trajectory(k, steps, config)) for k in range(count)]
+
+
 def test_collate_pads_time_major_and_ignores_padding():
     config = _config("vsgm")
-    items = [_trajectory(0, 6, config), _trajectory(1, 4, config)]
-    vocab = Vocabulary.build([t.goal for t in items])
+    items = [Demonstration.first(_trajectory(0, 6, config)), Demonstration.first(_trajectory(1, 4, config))]
+    vocab = Vocabulary.build([d.goal for d in items])
     batch, targets = collate(items, vocab, config, _graph(7, NODE_DIMS["prior"], 0))
     assert batch.frames.shape == (6, 2, 8, 2, 2)
     assert (targets["actions"][4:, 1] == IGNORE).all() and targets["actions"][3, 1] == 0
@@ -221,13 +234,40 @@ def test_collate_pads_time_major_and_ignores_padding():
     assert batch.lengths.tolist() == [6, 4]
     nodes = {name: batch.graphs[name].ptr.diff() for name in ("current", "map")}
     assert nodes["current"].numel() == 12
-    assert nodes["current"][1 * 2 + 1] == items[1].graphs["current"][1].num_nodes
+    assert nodes["current"][1 * 2 + 1] == items[1].features.graphs["current"][1].num_nodes
     assert nodes["map"][5 * 2 + 1] == 0
+
+
+def _annotation(k: int, goal: str, steps: int = 3) -> dict:
+    return {"repeat_idx": k, "goal": goal, "instructions": [f"step {i} of {goal}" for i in range(steps)]}
+
+
+def test_every_annotation_of_a_trajectory_is_its_own_sample_sharing_the_features():
+    config = _config("vsgm")
+    first, second = _trajectory(0, 6, config), _trajectory(1, 4, config)
+    listed = [[_annotation(0, "Chill a mug."), _annotation(1, "Cool a cup."), _annotation(2, "Fridge the mug.")], []]
+    samples = demonstrations([first, second], listed, None)
+    assert [(d.features.trajectory_id, d.repeat_idx, d.goal) for d in samples] == [
+        ("t0", 0, "Chill a mug."),
+        ("t0", 1, "Cool a cup."),
+        ("t0", 2, "Fridge the mug."),
+        ("t1", 0, second.goal),  # a folder recorded before episodes had several: the cached annotation
+    ]
+    assert samples[0].features is samples[2].features and samples[1].instructions[0] == "step 0 of Cool a cup."
+    assert [d.repeat_idx for d in demonstrations([first, second], listed, 2)] == [0, 1, 0]
+    vocab = Vocabulary.build([d.goal for d in samples])
+    batch, targets = collate(samples[:2], vocab, config, _graph(7, NODE_DIMS["prior"], 0))
+    assert torch.equal(batch.frames[:, 0], batch.frames[:, 1]) and torch.equal(targets["actions"][:, 0], first.actions)
+    assert batch.goal[0].tolist() == vocab.goal("Chill a mug.").tolist() != batch.goal[1].tolist()
+    with pytest.raises(ValueError, match="trajectory t0: annotation 1 has 2 instructions, its cached features 3"):
+        demonstrations([first], [[_annotation(0, "a"), _annotation(1, "b", steps=2)]], None)
+    with pytest.raises(ValueError, match="annotations must be at least 1"):
+        TrainConfig(annotations=0)
 
 
 def test_behaviour_cloning_lowers_the_loss_saves_and_resumes(tmp_path):
     config = _config("vsgm")
-    items = [_trajectory(k, 6, config) for k in range(4)]
+    items = _demonstrations(4, 6, config)
     prior = _graph(7, NODE_DIMS["prior"], 0)
     policy = {
         k: v
@@ -254,7 +294,7 @@ def test_behaviour_cloning_lowers_the_loss_saves_and_resumes(tmp_path):
 
 def test_an_interrupted_training_resumes_to_the_same_weights(tmp_path):
     config = _config("moca")
-    items = [_trajectory(k, 5, config) for k in range(3)]
+    items = _demonstrations(3, 5, config)
     policy = {"arch": "moca", "demb": 8, "dhid": 8, "num_classes": 11}
     straight = TrainConfig(agent="moca", policy=policy, epochs=4, batch_size=2, lr_decay_epoch=2)
     train(straight, items, [], tmp_path / "straight", None, NODE_DIMS, {}, progress=False)

@@ -144,8 +144,26 @@ def test_train_cli_rejects_bad_input_in_one_line(demos, tmp_path):
         (["--agent", "nope", "--data", str(demos / "train")], "unknown learned agent"),
         (["--agent", "moca", "--data", str(tmp_path)], "not a demo folder"),
         (["--agent", "moca", "--data", str(demos / "train"), "--config", "seq2seq"], "trains agent 'seq2seq'"),
+        (["--agent", "moca", "--data", str(demos / "train"), "--annotations", "0"], "annotations must be at least 1"),
+        (["--agent", "moca", "--data", str(demos / "train"), "--annotations", "two"], "not 'two'"),
     ]
     for args, message in cases:
         result = runner.invoke(app, ["train", *args, "--out", str(tmp_path / "run")])
         assert result.exit_code != 0 and message in result.output, result.output
         assert "Traceback" not in result.output
+
+
+def test_training_on_every_annotation_trains_each_as_its_own_sample(demos, tmp_path):
+    """``--annotations all``: ALFRED's training, each trajectory once per annotation (the cached frames
+    shared), so an epoch trains on every annotation's frames (the default, the first only)."""
+    index = json.loads((demos / "train" / "trajectories.json").read_text())
+    frames = [entry["elapsed_steps"] + 1 for entry in index["episodes"]]
+    counts = [len(entry["annotations"]) for entry in index["episodes"]]
+    assert min(counts) == 3
+    args = ["train", "--agent", "moca", "--data", str(demos / "train"), "--cache", str(demos / "cache")]
+    result = CliRunner().invoke(app, [*args, "--out", str(tmp_path), "--epochs", "1", "--annotations", "all"])
+    assert result.exit_code == 0, result.output
+    assert json.loads((tmp_path / "history.json").read_text())[0]["frames"] == sum(
+        f * c for f, c in zip(frames, counts)
+    )
+    assert torch.load(tmp_path / "last.pt", weights_only=False)["train_config"]["annotations"] is None

@@ -28,7 +28,7 @@ from vsgm_bench.envs.actions import Action
 if TYPE_CHECKING:
     from torch_geometric.data import Data
 
-    from vsgm_bench.agents.features import TrajectoryFeatures
+    from vsgm_bench.agents.training import Demonstration
 
 NAVIGATION = (Action.MoveAhead, Action.RotateLeft, Action.RotateRight, Action.LookUp, Action.LookDown)
 
@@ -486,7 +486,7 @@ class TrainingRun:
 
 
 def time_training(
-    train_set: list[TrajectoryFeatures],
+    train_set: list[Demonstration],
     prior: Data,
     node_dims: dict[str, int],
     feature_settings: dict,
@@ -504,7 +504,7 @@ def time_training(
 
     from vsgm_bench.agents.training import TrainConfig, train
 
-    frames = sum(len(t.actions) for t in train_set)
+    frames = sum(d.steps for d in train_set)
     load_before = os.getloadavg()
     runs: list[TrainingRun] = []
     for _ in range(sizes.rounds):
@@ -575,7 +575,7 @@ def bench_training(sizes: TrainingSizes = TrainingSizes(), data: Path | None = N
     import tempfile
 
     from vsgm_bench.agents.features import TrajectoryFeatures, build_feature_cache, node_dims, prior_graph_data
-    from vsgm_bench.agents.training import TrainConfig
+    from vsgm_bench.agents.training import Demonstration, TrainConfig
     from vsgm_bench.data.demos import generate_demos
 
     settings = {TrainConfig.load(agent).feature_settings() for agent in TRAINING_AGENTS}
@@ -587,9 +587,9 @@ def bench_training(sizes: TrainingSizes = TrainingSizes(), data: Path | None = N
             data = Path(folder) / "train"
             generate_demos("train", data, None, sizes.demos_per_type, progress=False)
         paths = build_feature_cache(data, data / "features", feature_settings, progress=False)
-        train_set = [TrajectoryFeatures.load(path) for path in paths]
+        train_set = [Demonstration.first(TrajectoryFeatures.load(path)) for path in paths]
     prior = prior_graph_data()
-    dims = node_dims(prior, train_set[0])
+    dims = node_dims(prior, train_set[0].features)
     report = time_training(train_set, prior, dims, feature_settings.to_dict(), sizes, progress)
     report["data"] = None if data.is_relative_to(folder) else str(data)
     return report

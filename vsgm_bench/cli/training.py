@@ -3,6 +3,7 @@ learned agents trained on them."""
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import typer
@@ -94,6 +95,11 @@ def train(
     epochs: int | None = typer.Option(None, min=1, help="Override the config's epochs."),
     seed: int | None = typer.Option(None, help="Override the config's seed."),
     cache: Path | None = typer.Option(None, help="Feature cache folder (default: DATA/features)."),
+    annotations: str | None = typer.Option(
+        None,
+        help="Annotations of each trajectory trained on, each its own sample: N (the first N) or all "
+        "(ALFRED's training); default: the config's.",
+    ),
 ) -> None:
     """Behaviour cloning on expert demos (resumes from OUT/last.pt)."""
     from vsgm_bench.agents.base import LEARNED_AGENTS
@@ -107,6 +113,8 @@ def train(
 
     try:
         run_config = TrainConfig.load(config or agent, epochs=epochs, seed=seed)
+        if annotations is not None:
+            run_config = replace(run_config, annotations=_annotation_count(annotations))
     except ValueError as err:
         fail(str(err))
     if run_config.agent != agent:
@@ -123,6 +131,16 @@ def train(
         + (f", valid loss {last['valid_loss']:.3f}" if "valid_loss" in last else "")
         + f"; checkpoints in {out}"
     )
+
+
+def _annotation_count(text: str) -> int | None:
+    """``--annotations``: ``all`` -> None (every annotation), else a whole number."""
+    if text == "all":
+        return None
+    try:
+        return int(text)
+    except ValueError:
+        raise ValueError(f"--annotations must be a whole number of at least 1 or 'all', not {text!r}") from None
 
 
 @app.command("train-program")
