@@ -8,6 +8,7 @@ Baselines: MOCA (Singh et al., ICCV 2021, arXiv:2012.03208) and ALFRED's Seq2Seq
 al., CVPR 2020, arXiv:1912.01734).
 """
 
+from vsgm_bench.agents import remote as _remote  # noqa: F401  (registers remote: an agent served over the network)
 from vsgm_bench.agents import skills  # noqa: F401  (registers the skill and text levels' agents)
 from vsgm_bench.agents.base import AGENTS, LEARNED_AGENTS, Agent, make_agent, register_agent  # noqa: F401
 from vsgm_bench.agents.modular import agent as _modular  # noqa: F401  (registers modular)

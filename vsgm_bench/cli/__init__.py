@@ -6,6 +6,7 @@
 | ``results`` | ``results tables`` (also ``results RUNS``), ``results verify`` |
 | ``training`` | ``generate``, ``export-demos``, ``train``, ``export`` |
 | ``tools`` | ``list``, ``bench``, ``tour`` |
+| ``serving`` | ``serve-agent`` (and ``run --agent remote``'s checks) |
 | ``episodes`` | ``episodes generate / strips / verify / repair / annotate / list`` |
 | ``skills`` | ``skills record / train / subsets`` |
 | ``sgg`` | ``sgg data / train / export / eval`` |
@@ -21,7 +22,7 @@ from __future__ import annotations
 import typer
 from typer.core import TyperGroup
 
-from vsgm_bench.cli import assets, episodes, evaluation, results, sgg, skills, tools, training
+from vsgm_bench.cli import assets, episodes, evaluation, results, serving, sgg, skills, tools, training
 from vsgm_bench.cli.common import fail
 
 
@@ -42,7 +43,7 @@ app = typer.Typer(
     no_args_is_help=True,
     pretty_exceptions_enable=False,
 )
-for commands in (evaluation, training, tools):
+for commands in (evaluation, training, tools, serving):
     app.add_typer(commands.app)
 for group in (results, episodes, skills, sgg, assets):
     app.add_typer(group.app, name=group.__name__.rpartition(".")[2])
