@@ -21,14 +21,8 @@ import pytest
 from typer.testing import CliRunner
 
 from vsgm_bench.cli import app
-from vsgm_bench.evaluation.runner import (
-    RayAddressError,
-    RunSpec,
-    check_ray_address,
-    is_loopback,
-    parse_ray_address,
-    run_jobs,
-)
+from vsgm_bench.core.workers import RayAddressError, check_ray_address, is_loopback, parse_ray_address
+from vsgm_bench.evaluation.runner import RunSpec, run_jobs
 
 RAY = Path(sys.executable).parent / "ray"
 

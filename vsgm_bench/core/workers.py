@@ -12,13 +12,22 @@ the item is tried again, ``Limits.retries`` times at most; an item whose every t
 ``ItemFailed`` saying why. (``multiprocessing.Pool`` replaces a dead worker but loses its task: its
 ``imap`` then waits forever, which a run once did.) An exception the function raises is not a fault
 of the worker: it is raised in the parent, as ``Pool`` does.
+
+The same items run as Ray tasks on a cluster (``iter_on_ray``, ``--ray ADDRESS`` of ``run``,
+``generate``, ``episodes verify``, ``sgg data`` and ``train``'s feature cache), under the same
+``Limits`` and with the same results: a task whose node or worker dies, or that passes the time
+limit, is tried again and finally an ``ItemFailed``. ``map_in_processes`` and ``iter_items`` pick
+the process pool or Ray, so that every long job has one engine. Ray is imported only there.
 """
 
 from __future__ import annotations
 
+import ipaddress
+import logging
 import multiprocessing
 import os
 import signal
+import socket
 import threading
 import time
 from collections import deque
@@ -256,23 +265,195 @@ def iter_in_processes(
         feed.close()
 
 
+RAY_LOCAL = "local"
+"""``--ray local``: start a one-machine Ray inside this process instead of joining a cluster."""
+
+LOOPBACK = "127.0.0.1"
+
+_RAY_SINGLE_MACHINE = {"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0", "RAY_USAGE_STATS_ENABLED": "0"}
+"""Read by Ray when it is imported. The first keeps 127.0.0.1 as the node address: otherwise Ray
+replaces a loopback ``--node-ip-address`` / ``_node_ip_address`` / bootstrap host by the machine's
+network address (``services.resolve_ip_for_localhost``) and its servers listen there. The second
+stops usage-stats reports."""
+
+
+class RayAddressError(RuntimeError):
+    """A ``--ray`` address that is malformed or where no Ray head answers: a user error."""
+
+
+def parse_ray_address(address: str) -> tuple[str, int] | None:
+    """``"local"`` -> None; ``"HOST:PORT"`` (IPv6 as ``[::1]:PORT``) -> (host, port)."""
+    if address == RAY_LOCAL:
+        return None
+    host, colon, port = address.rpartition(":")
+    host = host.removeprefix("[").removesuffix("]")
+    if not colon or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise RayAddressError(f"Ray address {address!r} is neither HOST:PORT nor {RAY_LOCAL!r}")
+    return host, int(port)
+
+
+def is_loopback(host: str) -> bool:
+    """``localhost`` or a loopback address, IPv4-mapped IPv6 included (``::ffff:127.0.0.1``, how
+    Ray's gRPC servers report theirs, which ``is_loopback`` rejects before Python 3.13)."""
+    if host == "localhost":
+        return True
+    try:
+        address = ipaddress.ip_address(host)
+    except ValueError:
+        return False
+    return (getattr(address, "ipv4_mapped", None) or address).is_loopback
+
+
+def check_ray_address(address: str, timeout_s: float = 3.0) -> tuple[str, int] | None:
+    """Parses ``address`` and checks that a head accepts connections there: given an unreachable
+    head, ``ray.init`` retries for minutes before it fails."""
+    endpoint = parse_ray_address(address)
+    if endpoint is not None:
+        try:
+            with socket.create_connection(endpoint, timeout=timeout_s):
+                pass
+        except OSError as err:
+            raise RayAddressError(f"no Ray head answers at {address} ({err.strerror or err})") from None
+    return endpoint
+
+
+def connect_ray(address: str):
+    """Starts (``local``) or joins a Ray cluster; returns the ``ray`` module, initialised.
+
+    ``local`` and loopback heads run with node address 127.0.0.1 and no dashboard, so nothing
+    listens on the network. Any other address is a real cluster that this machine has joined
+    (``ray start --address``); there the node address is the one that ``ray start`` chose.
+    """
+    endpoint = check_ray_address(address)
+    single_machine = endpoint is None or is_loopback(endpoint[0])
+    if single_machine:
+        for name, value in _RAY_SINGLE_MACHINE.items():
+            os.environ.setdefault(name, value)
+    import ray
+
+    if single_machine and not is_loopback(ray.util.get_node_ip_address()):
+        raise RayAddressError(
+            f"Ray would listen on {ray.util.get_node_ip_address()}, not {LOOPBACK}: import ray "
+            f"only after RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0 is set"
+        )
+    quiet = {"logging_level": logging.WARNING, "log_to_driver": False}
+    if endpoint is None:
+        ray.init(address=RAY_LOCAL, include_dashboard=False, _node_ip_address=LOOPBACK, **quiet)
+    else:
+        try:
+            ray.init(address=address, **({"_node_ip_address": LOOPBACK} if single_machine else {}), **quiet)
+        except (ConnectionError, RuntimeError, ValueError) as err:
+            raise RayAddressError(f"cannot join the Ray cluster at {address}: {str(err).splitlines()[0]}") from None
+    return ray
+
+
+def ray_node() -> str:
+    """Where this Ray task runs, as a user reads it: ``hostname/node id`` (the id that
+    ``ray list nodes`` shows; two nodes of one machine share the hostname)."""
+    import ray
+
+    return f"{socket.gethostname()}/{ray.get_runtime_context().get_node_id()}"
+
+
+def _ray_task(function: Callable[[T], R], item: T) -> R:
+    """A Ray task: ``function`` of ``item`` in a Ray worker process, set up as a pool worker
+    (``init_process``); the process keeps what ``function`` caches across the tasks it runs."""
+    init_process()
+    return function(item)
+
+
+def iter_on_ray(
+    function: Callable[[T], R], items: Iterable[T], address: str, limits: Limits = Limits()
+) -> Iterator[tuple[int, R | ItemFailed]]:
+    """``iter_in_processes`` on the Ray cluster at ``address`` (``connect_ray``): one task per
+    item, as many in flight as the live nodes have CPUs (read again before each submission, so a
+    node that dies or joins changes it, and a task's time limit runs from its start, not from a wait
+    in Ray's queue; the start includes a Ray worker process's when Ray starts one for it). Yields
+    (index, result) as results arrive, or (index, ``ItemFailed``) for an item whose every try
+    faulted: its task passed the time limit (it is then cancelled, which kills its worker process),
+    its worker or its node died, or its result was lost with its node. Ray's own retries are off:
+    this loop makes the tries, as the process pool does. An exception ``function`` raises is raised
+    here (Ray's error is also an instance of the exception's class)."""
+    items = list(items)
+    if not items:
+        return
+    ray = connect_ray(address)
+    faults = (ray.exceptions.WorkerCrashedError, ray.exceptions.NodeDiedError, ray.exceptions.ObjectLostError)
+    try:
+        task = ray.remote(num_cpus=1, max_retries=0)(_ray_task)
+        waiting = deque((index, 0) for index in range(len(items)))
+        running: dict[Any, tuple[int, int, float | None]] = {}
+        while waiting or running:
+            slots = max(1, int(ray.cluster_resources().get("CPU", 1))) if waiting else 0
+            while waiting and len(running) < slots:
+                index, tries = waiting.popleft()
+                deadline = None if limits.timeout_s is None else time.monotonic() + limits.timeout_s
+                running[task.remote(function, items[index])] = (index, tries, deadline)
+            deadlines = [deadline for _, _, deadline in running.values() if deadline is not None]
+            timeout = max(0.0, min(deadlines) - time.monotonic()) if deadlines else None
+            ready, _ = ray.wait(list(running), num_returns=1, timeout=timeout)
+            faulted = []
+            for ref in ready:
+                index, tries, _ = running.pop(ref)
+                try:
+                    yield index, ray.get(ref)
+                except faults as err:
+                    faulted.append((index, tries, f"its Ray worker or node died ({type(err).__name__})"))
+            now = time.monotonic()
+            for ref, (index, tries, deadline) in list(running.items()):
+                if deadline is not None and now >= deadline:
+                    ray.cancel(ref, force=True)
+                    del running[ref]
+                    faulted.append((index, tries, f"no result within the {limits.timeout_s:g} s time limit"))
+            for index, tries, reason in faulted:
+                if tries < limits.retries:
+                    waiting.appendleft((index, tries + 1))
+                else:
+                    yield index, ItemFailed(reason, tries + 1)
+    finally:
+        ray.shutdown()
+
+
+def iter_items(
+    function: Callable[[T], R],
+    items: Iterable[T],
+    workers: int = 1,
+    limits: Limits = Limits(),
+    ray_address: str | None = None,
+) -> Iterator[tuple[int, R | ItemFailed]]:
+    """(index, ``function`` of item ``index``, or ``ItemFailed``) as each ends: as Ray tasks at
+    ``ray_address`` (``iter_on_ray``; the cluster's CPUs set the parallelism and ``workers`` is
+    unused; items that are an iterator are read to their end first), else in ``workers`` spawned
+    processes (``iter_in_processes``)."""
+    if ray_address is not None:
+        return iter_on_ray(function, items, ray_address, limits)
+    return iter_in_processes(function, items, max(workers, 1), limits)
+
+
 def map_in_processes(
-    function: Callable[[T], R], items: Iterable[T], workers: int, ordered: bool = True, limits: Limits = Limits()
+    function: Callable[[T], R],
+    items: Iterable[T],
+    workers: int,
+    ordered: bool = True,
+    limits: Limits = Limits(),
+    ray_address: str | None = None,
 ) -> Iterator[R]:
-    """``function`` of each item, computed in ``workers`` spawned processes at most
-    (``iter_in_processes``: a worker that dies is replaced and its item tried again).
+    """``function`` of each item, computed in ``workers`` spawned processes at most, or as Ray
+    tasks at ``ray_address`` (``iter_items``: a worker that dies is replaced and its item tried
+    again).
 
     Args:
         function: a module-level function (workers import it by name).
-        items: its arguments, each picklable.
-        workers: processes at most.
+        items: its arguments, each picklable (on Ray, read to their end before the first task).
+        workers: processes at most (unused with ``ray_address``).
         ordered: yield the results in the items' order; otherwise as each one ends.
         limits: the time limit of an item and the tries after a fault; an item whose every try
             faulted raises ``WorkerFailed``.
+        ray_address: a Ray head's ``HOST:PORT``, or ``"local"`` (``connect_ray``); None: processes.
     """
     pending: dict[int, R] = {}
     next_index = 0
-    for index, result in iter_in_processes(function, items, workers, limits):
+    for index, result in iter_items(function, items, workers, limits, ray_address):
         if isinstance(result, ItemFailed):
             raise WorkerFailed(f"item {index} of {getattr(function, '__name__', function)} failed: {result}")
         if not ordered:

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from collections import defaultdict
 from collections.abc import Callable
-from dataclasses import MISSING, asdict, dataclass, fields
+from dataclasses import MISSING, asdict, dataclass, field, fields
 from enum import StrEnum
 from typing import Any, TypeVar
 
@@ -31,6 +31,12 @@ RENAMED_KEYS = {"episode_id": "episode_name"}
 """Row keys of results.json files written by earlier versions, and their names now: the runs behind
 ``docs/RESULTS.md`` are such files, and ``scripts/results.sh`` re-reads a run's results.json
 instead of evaluating it again."""
+
+
+def row_fields(result: Any) -> dict[str, Any]:
+    """A result dataclass's fields as a results.json row's first keys; ``node`` only when set (a run
+    on Ray), so that a serial or process-pool run writes the rows it always wrote."""
+    return {key: value for key, value in asdict(result).items() if key != "node" or value is not None}
 
 
 def _from_row(cls: type[R], row: dict[str, Any]) -> R:
@@ -92,6 +98,10 @@ class EpisodeResult:
     ``--episode-timeout`` or died on every try); None for an evaluation that ran, and in rows written
     before error rows existed. An error row is a failure with no goal condition met (of none
     counted: GC pools the conditions of the evaluations that ran) and no steps."""
+    node: str | None = field(default=None, compare=False)
+    """The Ray node that evaluated it (``core.workers.ray_node``: ``hostname/node id``) in a run on
+    Ray; None in a serial or process-pool run, whose rows leave the key out. Not compared: where an
+    evaluation ran is not part of its result."""
 
     def __post_init__(self):
         object.__setattr__(self, "accounting", Accounting(self.accounting))
@@ -132,7 +142,7 @@ class EpisodeResult:
         (None for a dropped episode, which has none)."""
         scores = (None, None) if self.dropped else (self.plw_success, self.plw_gc)
         return {
-            **asdict(self),
+            **row_fields(self),
             "accounting": self.accounting.value,
             "dropped": self.dropped,
             "gc": self.gc,
