@@ -2,7 +2,10 @@
 
 ``AgentMemory`` is the VSGM agent's per-episode pipeline — perception (the paper's SGG), the
 Semantic Current Graph (Algorithm 1), the Semantic Global Graph (Algorithm 2) and the Spatial
-Semantic Map (Algorithm 3); the Semantic Prior Graph is static. The same code runs while acting
+Semantic Map (Algorithm 3), or in its place the SLAM baseline's occupancy map
+(``FeatureSettings.spatial_map``); the Semantic Prior Graph is static. The policy's frame input is
+the RGB backbone's map or the paper's • stream of perception's class map and depth
+(``FeatureSettings.frame_input``, ``perception.frame_stream``). The same code runs while acting
 and while turning demonstrations into the training feature cache, so that a policy is trained on
 exactly the inputs it will see.
 
@@ -23,6 +26,7 @@ from torch_geometric.data import Batch, Data
 
 from vsgm_bench.agents.memory.current_graph import build_current_graph
 from vsgm_bench.agents.memory.global_graph import SemanticGlobalGraph, check_method
+from vsgm_bench.agents.memory.occupancy_map import OccupancyMap
 from vsgm_bench.agents.memory.prior_graph import SemanticPriorGraph
 from vsgm_bench.agents.memory.spatial_map import SpatialSemanticMap
 from vsgm_bench.agents.perception import (
@@ -35,6 +39,8 @@ from vsgm_bench.agents.perception import (
     perception_source,
     word_vectors,
 )
+from vsgm_bench.agents.perception.backbone import feature_map_size
+from vsgm_bench.agents.perception.frame_stream import check_frame_input, seg_depth_stream
 from vsgm_bench.core.files import atomic_path, write_json
 from vsgm_bench.envs.actions import Action
 
@@ -43,6 +49,9 @@ IGNORE = -100
 
 MEMORY_GRAPHS = ("current", "global", "map")
 """The graphs built along an episode (the prior graph is fixed)."""
+
+SPATIAL_MAPS = {"semantic": SpatialSemanticMap, "occupancy": OccupancyMap}
+"""What the ``map`` graph can be built from (``FeatureSettings.spatial_map``)."""
 
 
 @dataclass(frozen=True)
@@ -61,19 +70,44 @@ class FeatureSettings:
     2), ``spatial`` or ``oracle``."""
     map_size: int = 10
     """s, the spatial semantic map's side in cells (Algorithm 3)."""
+    frame_input: str = "rgb"
+    """The policy's frame input (``FRAME_INPUTS``): ``rgb``, the backbone's map of the RGB frame, or
+    ``seg_depth``, the paper's • (``seg_depth_stream`` of perception's class map and depth)."""
+    spatial_map: str = "semantic"
+    """The ``map`` graph's source (``SPATIAL_MAPS``): ``semantic``, the Spatial Semantic Map
+    (Algorithm 3), or ``occupancy``, the SLAM baseline's obstacle and explored-area map."""
 
     def __post_init__(self):
         perception_source(self.perception)
         check_method(self.global_method)
+        check_frame_input(self.frame_input)
+        if self.spatial_map not in SPATIAL_MAPS:
+            raise ValueError(f"unknown spatial map {self.spatial_map!r}; choose from {', '.join(SPATIAL_MAPS)}")
 
     def to_dict(self) -> dict[str, Any]:
         return dict(self.__dict__)
+
+    @property
+    def cache_name(self) -> str:
+        """The feature cache folder's name for these settings (a cache never mixes settings):
+        ``features`` for the defaults, else ``features_`` and every setting that differs from its
+        default, in field order, a text value as itself and any other as name and value
+        (``features_sgg``, ``features_seg_depth``, ``features_sgg_seg_depth_occupancy``,
+        ``features_backbone_size224``)."""
+        default = FeatureSettings()
+        parts = [
+            value if isinstance(value, str) else f"{f.name}{value}"
+            for f in fields(self)
+            if (value := getattr(self, f.name)) != getattr(default, f.name)
+        ]
+        return "_".join(["features", *parts])
 
 
 @dataclass
 class StepFeatures:
     frame: torch.Tensor
-    """(C, h, w) backbone feature map of the RGB frame."""
+    """(C, h, w) the policy's frame input: the backbone's map of the RGB frame, or the • stream
+    (``FeatureSettings.frame_input``)."""
     graphs: dict[str, Data]
     """The requested memory graphs (current, global, map) after this observation."""
     scene: SceneGraph | None
@@ -94,7 +128,7 @@ class AgentMemory:
             settings.perception, Backbone(input_size=settings.backbone_size)
         )
         self.global_graph = SemanticGlobalGraph(threshold=settings.global_threshold, method=settings.global_method)
-        self.spatial_map = SpatialSemanticMap(size=settings.map_size)
+        self.spatial_map = SPATIAL_MAPS[settings.spatial_map](size=settings.map_size)
 
     def reset(self) -> None:
         self.global_graph.reset()
@@ -102,19 +136,29 @@ class AgentMemory:
 
     def observe(self, obs: dict[str, Any], graphs: Iterable[str] = MEMORY_GRAPHS) -> StepFeatures:
         """Perceives ``obs`` and updates the memory; ``graphs`` names the graphs to return (a
-        policy without graphs needs only the frame features, and the memory is then skipped)."""
+        policy without graphs on RGB needs only the frame features, and perception's scene graph and
+        the memory are then skipped; on the • stream it needs the scene graph, not the memory)."""
         wanted = [g for g in graphs if g in MEMORY_GRAPHS]
-        if not wanted:
+        if not wanted and self.settings.frame_input == "rgb":
             return StepFeatures(self.perception.frame_features(obs), {}, None)
         scene = self.perception.perceive(obs)
-        self.global_graph.update(scene)
-        self.spatial_map.update(scene)
+        if wanted:
+            self.global_graph.update(scene)
+            self.spatial_map.update(scene)
         built = {
             "current": lambda: build_current_graph(scene),
             "global": self.global_graph.as_data,
             "map": self.spatial_map.as_data,
         }
-        return StepFeatures(scene.frame_features, {g: built[g]() for g in wanted}, scene)
+        return StepFeatures(self.frame_input(scene), {g: built[g]() for g in wanted}, scene)
+
+    def frame_input(self, scene: SceneGraph) -> torch.Tensor:
+        """The policy's frame input of a perceived frame (``FeatureSettings.frame_input``): the
+        scene graph's backbone map, or the • stream of its class map and depth, of the backbone
+        map's side."""
+        if self.settings.frame_input == "rgb":
+            return scene.frame_features
+        return seg_depth_stream(scene, feature_map_size(self.settings.backbone_size), len(class_vocabulary()))
 
 
 def prior_graph_data() -> Data:

@@ -266,7 +266,8 @@ class LearnedAgent:
                 [tuple(e) for e in graph.edge_index.t().tolist()],
                 attention[name].reshape(-1).tolist(),
             )
-        spatial_map = self.memory.spatial_map.class_grid() if "map" in self.config.graphs else None
+        semantic = "map" in self.config.graphs and self.memory.settings.spatial_map == "semantic"
+        spatial_map = self.memory.spatial_map.class_grid() if semantic else None  # classes, not occupancy
         return AgentDebug(
             predicted_action=action.name,
             predicted_class=self.class_names[predicted],

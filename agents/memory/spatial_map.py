@@ -90,10 +90,7 @@ class SpatialSemanticMap:
     def update(self, scene: SceneGraph) -> None:
         """Adds one frame: the perceived objects' points to the memory, and moves the map to the
         agent's pose."""
-        self.pose = scene.agent_pose
-        if self.origin is None:
-            half = self.world_cells * self.world_cell / 2
-            self.origin = np.floor((np.array(self.pose[:2]) - half) / self.world_cell) * self.world_cell
+        self.move_to(scene.agent_pose)
         step = self.pixel_stride
         points, valid, classes = (
             scene.points[::step, ::step],
@@ -102,6 +99,14 @@ class SpatialSemanticMap:
         )
         keep = valid & (classes >= 0) & (classes < self.num_classes)
         self.add_points(points[keep], classes[keep])
+
+    def move_to(self, pose: tuple[float, float, float]) -> None:
+        """Moves the egocentric map to the agent's ``pose`` (x, y, yaw); the first pose of an episode
+        fixes the world memory's origin, the memory centred on it."""
+        self.pose = pose
+        if self.origin is None:
+            half = self.world_cells * self.world_cell / 2
+            self.origin = np.floor((np.array(self.pose[:2]) - half) / self.world_cell) * self.world_cell
 
     def add_points(self, points: np.ndarray, classes: np.ndarray) -> None:
         """Counts world points (n, 3) of the given classes (n,) into the world-frame memory."""
@@ -114,6 +119,10 @@ class SpatialSemanticMap:
         unique, counts = np.unique(flat, return_counts=True)
         self.counts.reshape(-1)[unique] += counts.astype(np.int32)
         self.occupied[cells[:, 0], cells[:, 1]] = True
+
+    def channel_names(self) -> tuple[str, ...]:
+        """The name of each of the c channels (the graph's node ``labels``): the vocabulary's classes."""
+        return tuple(class_vocabulary()[: self.num_classes])
 
     # ------------------------------------------------------------------ the egocentric map
     def grid(self) -> np.ndarray:
@@ -170,7 +179,7 @@ class SpatialSemanticMap:
             targets.extend(b[linked].tolist())
         edge_index = torch.tensor([sources + targets, targets + sources], dtype=torch.long).reshape(2, -1)
         dominant = grid[rows, cols].argmax(axis=1)
-        names = class_vocabulary()
+        names = self.channel_names()
         return Data(
             x=torch.from_numpy(x),
             edge_index=edge_index,

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vsgm_bench.agents.perception.classes import class_vocabulary
+from vsgm_bench.agents.perception.geometry import SeenPoints, points_in_range
 from vsgm_bench.agents.perception.scene_graph import SceneGraph
 from vsgm_bench.envs.actions import HEADINGS
 from vsgm_bench.envs.floor_plans import GRID, ROBOT_RADIUS
@@ -115,22 +116,20 @@ class SemanticMap:
     def update(self, graph: SceneGraph) -> None:
         """Adds one frame: its points (``graph.points`` where ``graph.valid``, within ``max_depth``
         of the camera) to the obstacle / floor / explored channels, and each perceived object's
-        points to its class channel; the agent's pose cell is marked visited."""
+        points to its class channel; the agent's pose cell is marked visited. The projection and
+        the height bands are ``perception.geometry``'s (``points_in_range``), which the SLAM
+        baseline's occupancy map shares."""
         s = self.settings
-        stride = slice(None, None, s.pixel_stride)
-        points = graph.points[stride, stride].reshape(-1, 3)
-        valid = graph.valid[stride, stride].reshape(-1)
-        classes = graph.class_map[stride, stride].reshape(-1)
         camera = np.asarray(graph.camera_pose, dtype=np.float64)[:3, 3]
-        valid &= np.linalg.norm(points - camera, axis=1) <= s.max_depth
-        ix, iy = self.map_cell(points[:, 0], points[:, 1])
-        valid &= (ix >= 0) & (ix < s.cells) & (iy >= 0) & (iy < s.cells)
-        ix, iy, z, classes = ix[valid], iy[valid], points[valid, 2], classes[valid]
+        seen = points_in_range(graph.points, graph.valid, graph.class_map, camera, s.pixel_stride, s.max_depth)
+        ix, iy = self.map_cell(seen.points[:, 0], seen.points[:, 1])
+        inside = (ix >= 0) & (ix < s.cells) & (iy >= 0) & (iy < s.cells)
+        seen = SeenPoints(seen.points[inside], seen.classes[inside])
+        ix, iy, classes = ix[inside], iy[inside], seen.classes
         flat = ix * s.cells + iy
         size = s.cells * s.cells
         self.explored.reshape(-1)[flat] = True
-        floor = z < s.floor_height
-        obstacle = ~floor & (z < s.obstacle_height)
+        floor, obstacle = seen.height_bands(s.floor_height, s.obstacle_height)
         self.floor += np.bincount(flat[floor], minlength=size).reshape(s.cells, s.cells).astype(np.int32)
         self.obstacle += np.bincount(flat[obstacle], minlength=size).reshape(s.cells, s.cells).astype(np.int32)
         for c in np.unique(classes[classes >= 0]):

@@ -185,3 +185,42 @@ def agent_pose_2d(obs: dict[str, Any]) -> tuple[float, float, float]:
     pose = np.asarray(obs["camera_pose"], dtype=np.float64)
     right = pose[:3, 0]
     return float(pose[0, 3]), float(pose[1, 3]), math.atan2(right[0], -right[1])
+
+
+@dataclass(frozen=True)
+class SeenPoints:
+    """A frame's depth points that a top-down map counts: those within range of the camera, with
+    the class perception gave their pixel (``points_in_range``)."""
+
+    points: np.ndarray
+    """(n, 3) world points (z up)."""
+    classes: np.ndarray
+    """(n,) the vocabulary class of each point's pixel, -1 where perception assigned none."""
+
+    def height_bands(self, floor_height: float, obstacle_height: float) -> tuple[np.ndarray, np.ndarray]:
+        """(floor, obstacle) (n,) bool: points below ``floor_height`` are floor (free space), points
+        from it up to ``obstacle_height`` obstacles (Active Neural SLAM's and FILM's height band);
+        points above it (a ceiling) are neither."""
+        z = self.points[:, 2]
+        floor = z < floor_height
+        return floor, ~floor & (z < obstacle_height)
+
+
+def points_in_range(
+    points: np.ndarray,
+    valid: np.ndarray,
+    class_map: np.ndarray,
+    camera_position: np.ndarray,
+    stride: int,
+    max_depth: float,
+) -> SeenPoints:
+    """The projection of depth to a top-down map, shared by the maps built from depth (the modular
+    agent's ``SemanticMap``, the SLAM baseline's ``OccupancyMap``): every ``stride``-th pixel row and
+    column of a frame's (H, W, 3) world ``points``, where ``valid`` (it has depth) and within
+    ``max_depth`` of ``camera_position``, with its ``class_map`` class, in row-major order."""
+    step = slice(None, None, int(stride))
+    kept = points[step, step].reshape(-1, 3)
+    seen = valid[step, step].reshape(-1).copy()
+    classes = class_map[step, step].reshape(-1)
+    seen &= np.linalg.norm(kept - np.asarray(camera_position, dtype=np.float64), axis=1) <= max_depth
+    return SeenPoints(kept[seen], classes[seen])
