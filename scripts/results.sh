@@ -44,23 +44,22 @@ flock "$DEMOS/.generate.lock" $BIN generate --split valid_seen "${TASK_FLAGS[@]}
 
 # A configuration's agent, track and feature cache, read from it in one start of Python. A
 # configuration whose perception reads only RGB-D (moca_sgg, vsgm_sgg: the learned SGG) is evaluated
-# in the rgbd track, the others in the oracle track. Features are cached per perception source (a
-# cache never mixes settings): the default (oracle) source's in $DEMOS/features, another's in
-# $DEMOS/features_<source> (features_sgg).
+# in the rgbd track, the others in the oracle track. Features are cached per feature settings (a
+# cache never mixes settings): the defaults' in $DEMOS/features, others' in $DEMOS/<FeatureSettings.cache_name>
+# (features_sgg, features_seg_depth, features_sgg_seg_depth_occupancy).
 config_facts() {
     .venv/bin/python -c "
 from vsgm_bench.agents.base import Track
-from vsgm_bench.agents.features import FeatureSettings
 from vsgm_bench.agents.perception import perception_source
 from vsgm_bench.agents.training import TrainConfig
 config = TrainConfig.load('$1')
-perception = config.feature_settings().perception
-track = Track.RGBD if perception_source(perception).channels <= Track.RGBD.channels else Track.ORACLE
-print(config.agent, track, '$DEMOS/features' + ('' if perception == FeatureSettings().perception else f'_{perception}'))"
+settings = config.feature_settings()
+track = Track.RGBD if perception_source(settings.perception).channels <= Track.RGBD.channels else Track.ORACLE
+print(config.agent, track, '$DEMOS/' + settings.cache_name)"
 }
-# Subgoal evaluation where the paper reports it: seen and unseen for Table 2's rows (the *_sgg rows
-# too), seen only for Table 4's graph ablations, none on the test splits (SUBGOAL_SPLITS overrides).
-subgoal_splits() { case "$1" in *_sgg) echo valid_seen valid_unseen ;; vsgm_*) echo valid_seen ;; *) echo valid_seen valid_unseen ;; esac; }
+# Subgoal evaluation where the paper reports it: seen and unseen for Table 2's rows (the *_sgg and •
+# *_seg rows too), seen only for Table 4's graph ablations, none on the test splits (SUBGOAL_SPLITS overrides).
+subgoal_splits() { case "$1" in *_sgg | *_seg) echo valid_seen valid_unseen ;; vsgm_*) echo valid_seen ;; *) echo valid_seen valid_unseen ;; esac; }
 
 for config in $CONFIGS; do
     for seed in $SEEDS; do
