@@ -45,6 +45,7 @@ import rerun.blueprint as rrb
 
 from vsgm_bench.agents.base import AgentDebug
 from vsgm_bench.core.files import atomic_path
+from vsgm_bench.core.net import free_port
 from vsgm_bench.envs.actions import Action
 
 if TYPE_CHECKING:
@@ -650,14 +651,6 @@ def viewer_command(recording: Path, bind: str = "127.0.0.1", web: bool = False) 
     return [rerun_binary(), str(recording), "--bind", bind] + (["--web-viewer"] if web else [])
 
 
-def _free_port(host: str) -> int:
-    import socket
-
-    with socket.socket() as probe:
-        probe.bind((host, 0))
-        return probe.getsockname()[1]
-
-
 def screenshot(
     recording: Path,
     png: Path,
@@ -679,7 +672,7 @@ def screenshot(
 
     from rerun.experimental import ViewerClient
 
-    port = _free_port(bind)
+    port = free_port(bind)
     command = [
         rerun_binary(),
         "--headless",
