@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import pickle
 from collections.abc import Iterable
-from dataclasses import dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -174,9 +174,8 @@ def prior_graph_data() -> Data:
 
 def node_dims(prior: Data, example: StepFeatures | TrajectoryFeatures) -> dict[str, int]:
     """Node feature size of every graph, read from real graphs."""
-    graphs = example.graphs
-    first = {name: g if isinstance(g, Data) else g[0] for name, g in graphs.items()}
-    return {"prior": prior.num_features, **{name: first[name].x.shape[1] for name in MEMORY_GRAPHS}}
+    dims = {name: g.x.shape[1] if isinstance(g, Data) else g.rows.shape[1] for name, g in example.graphs.items()}
+    return {"prior": prior.num_features, **{name: dims[name] for name in MEMORY_GRAPHS}}
 
 
 @dataclass
@@ -194,67 +193,66 @@ class TrajectoryFeatures:
     """(S,) class index of the interaction target at interactive steps, ``IGNORE`` elsewhere."""
     subgoal_progress: torch.Tensor
     """(S,) fraction of subgoals completed before the step."""
-    graphs: dict[str, list[Data]] = field(default_factory=dict)
-    """Per memory graph, the graph after each observation (float16 node features)."""
-    _sequences: dict[str, GraphSequence] = field(default_factory=dict, init=False, repr=False, compare=False)
-    """``sequence``'s results, computed once per trajectory (not saved)."""
+    graphs: dict[str, GraphSequence] = field(default_factory=dict)
+    """Per memory graph, the graph after each observation as one ``GraphSequence`` (float16 node
+    feature rows, each stored once for the steps that keep it: what ``collate`` batches)."""
 
     def sequence(self, name: str) -> GraphSequence:
-        """The graphs ``name`` of every step as one ``GraphSequence`` (what ``collate`` batches)."""
-        if name not in self._sequences:
-            self._sequences[name] = GraphSequence.of(self.graphs[name])
-        return self._sequences[name]
+        """The graphs ``name`` of every step."""
+        return self.graphs[name]
 
     def save(self, path: Path) -> None:
-        """Writes the trajectory as tensors and plain containers (each graph as its ``x`` and
-        ``edge_index``), which ``load`` reads with ``torch.load(weights_only=True)``."""
-        payload = {f.name: getattr(self, f.name) for f in fields(self) if f.init}
-        payload["graphs"] = {
-            name: [{"x": g.x, "edge_index": g.edge_index} for g in graphs] for name, graphs in self.graphs.items()
-        }
+        """Writes the trajectory as tensors and plain containers (each graph sequence as its
+        ``GraphSequence`` tensors), which ``load`` reads with ``torch.load(weights_only=True)``."""
+        payload = {f.name: getattr(self, f.name) for f in fields(self)}
+        payload["graphs"] = {name: asdict(sequence) for name, sequence in self.graphs.items()}
         with atomic_path(path) as tmp:
             torch.save(payload, tmp)
 
     @classmethod
     def load(cls, path: Path) -> TrajectoryFeatures:
-        """Reads a file ``save`` wrote. A feature cache comes with a shared demo folder, so nothing but
-        tensors and plain containers is unpickled; ValueError naming the file for anything else (an
-        object whose loading could run code, a cache of an older vsgm-bench, a truncated file)."""
+        """Reads a file ``save`` wrote, its tensors memory-mapped (``torch.load(mmap=True)``): a training
+        set of thousands of trajectories holds only the pages its batches touch, which the kernel can
+        drop again. A feature cache comes with a shared demo folder, so nothing but tensors and plain
+        containers is unpickled; ValueError naming the file for anything else (an object whose loading
+        could run code, a cache of an older vsgm-bench, a truncated file)."""
         rebuild = "delete it and `vsgm-bench train` rebuilds it"
         try:
-            payload = torch.load(path, map_location="cpu", weights_only=True)
+            payload = torch.load(path, map_location="cpu", weights_only=True, mmap=True)
         except pickle.UnpicklingError as err:
             raise ValueError(f"feature cache file {path} is refused: {unsafe_pickle_reason(err)}; {rebuild}") from err
         except Exception as err:  # torch raises several kinds for a truncated or foreign file
             raise ValueError(f"{path} is not a readable feature cache file ({type(err).__name__}); {rebuild}") from err
-        names = {f.name for f in fields(cls) if f.init}
+        names = {f.name for f in fields(cls)}
         if not isinstance(payload, dict) or set(payload) != names:
             raise ValueError(f"{path} is not a feature cache file (expected the entries {sorted(names)}); {rebuild}")
         problem = _payload_problem(payload)
         if problem:
             raise ValueError(f"{path} is not a whole feature cache file ({problem}); {rebuild}")
-        graphs = {name: [Data(**graph) for graph in steps] for name, steps in payload["graphs"].items()}
+        graphs = {name: GraphSequence(**sequence) for name, sequence in payload["graphs"].items()}
         return cls(**{**payload, "graphs": graphs})
 
 
 def _payload_problem(payload: dict[str, Any]) -> str | None:
     """What is wrong with a loaded ``TrajectoryFeatures`` payload's types and lengths (one row per
-    observation, S, in every per-step entry; graphs of ``x`` and ``edge_index``), or None."""
+    observation, S, in every per-step entry; each graph sequence's ``GraphSequence`` tensors, S
+    graphs long), or None."""
     tensors = ("frames", "actions", "classes", "subgoal_progress")
     if not all(isinstance(payload[name], torch.Tensor) and payload[name].dim() >= 1 for name in tensors):
         return f"{', '.join(tensors)} must be tensors of one row per observation"
     rows = payload["frames"].shape[0]
     lengths = {name: payload[name].shape[0] for name in tensors}
     graphs = payload["graphs"]
-    if not isinstance(graphs, dict) or not all(isinstance(steps, list) for steps in graphs.values()):
-        return "graphs must map each memory graph to a list of graphs"
-    lengths |= {f"graphs[{name!r}]": len(steps) for name, steps in graphs.items()}
+    entries = {f.name for f in fields(GraphSequence)}
+    if not isinstance(graphs, dict) or not all(
+        isinstance(s, dict) and set(s) == entries and all(isinstance(t, torch.Tensor) for t in s.values())
+        for s in graphs.values()
+    ):
+        return f"graphs must map each memory graph to a graph sequence's tensors ({', '.join(sorted(entries))})"
+    lengths |= {f"graphs[{name!r}]": len(sequence["nodes"]) for name, sequence in graphs.items()}
     wrong = {name: length for name, length in lengths.items() if length != rows}
     if wrong:
         return f"{rows} frames but " + ", ".join(f"{length} {name}" for name, length in wrong.items())
-    for name, steps in graphs.items():
-        if not all(isinstance(g, dict) and set(g) == {"x", "edge_index"} for g in steps):
-            return f"graphs[{name!r}] holds an entry that is not a graph's x and edge_index"
     return None
 
 
@@ -398,7 +396,7 @@ def featurize_trajectory(
         torch.tensor(list(actions) + [int(Action.Stop)]),
         torch.tensor(list(classes) + [IGNORE]),
         torch.tensor(list(subgoal_progress) + [1.0], dtype=torch.float32),
-        graphs,
+        {name: GraphSequence.of(steps) for name, steps in graphs.items()},
     )
 
 

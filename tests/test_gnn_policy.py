@@ -10,7 +10,7 @@ import pytest
 import torch
 from torch_geometric.data import Batch, Data
 
-from vsgm_bench.agents.features import FeatureSettings, TrajectoryFeatures
+from vsgm_bench.agents.features import FeatureSettings, GraphSequence, TrajectoryFeatures
 from vsgm_bench.agents.gnn import GraphEmbed, GraphEncoder, GraphReader
 from vsgm_bench.agents.policy import PolicyBatch, PolicyConfig, PolicyOutput, build_policy
 from vsgm_bench.agents.training import (
@@ -203,7 +203,7 @@ def _trajectory(k: int, steps: int, config: PolicyConfig) -> TrajectoryFeatures:
     actions = torch.tensor([1, 2, 6, 1, 7, 0][: steps - 1] + [0])
     classes = torch.where(actions >= 6, torch.tensor(3 + k % 2), torch.tensor(IGNORE))
     graphs = {
-        name: [_graph(s % 3 + 1, config.node_dims[name], s + 10 * k) for s in range(steps)]
+        name: GraphSequence.of([_graph(s % 3 + 1, config.node_dims[name], s + 10 * k) for s in range(steps)])
         for name in ("current", "global", "map")
     }
     return TrajectoryFeatures(
@@ -234,7 +234,7 @@ def test_collate_pads_time_major_and_ignores_padding():
     assert batch.lengths.tolist() == [6, 4]
     nodes = {name: batch.graphs[name].ptr.diff() for name in ("current", "map")}
     assert nodes["current"].numel() == 12
-    assert nodes["current"][1 * 2 + 1] == items[1].features.graphs["current"][1].num_nodes
+    assert nodes["current"][1 * 2 + 1] == items[1].features.graphs["current"].nodes[1]
     assert nodes["map"][5 * 2 + 1] == 0
 
 

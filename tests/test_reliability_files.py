@@ -6,12 +6,13 @@ from __future__ import annotations
 
 import os
 import pickle
+from dataclasses import asdict
 
 import pytest
 import torch
 from torch_geometric.data import Data
 
-from vsgm_bench.agents.features import TrajectoryFeatures
+from vsgm_bench.agents.features import GraphSequence, TrajectoryFeatures
 from vsgm_bench.agents.learned import load_checkpoint, shipped_checkpoint_path
 from vsgm_bench.agents.sgg import default_sgg_path
 from vsgm_bench.agents.sgg import model as sgg_model
@@ -37,7 +38,7 @@ def _features() -> TrajectoryFeatures:
         torch.tensor([3, 0]),
         torch.tensor([-100, -100]),
         torch.tensor([0.0, 1.0]),
-        {"current": [graph, graph]},
+        {"current": GraphSequence.of([graph, graph])},
     )
 
 
@@ -80,8 +81,9 @@ def test_feature_cache_round_trips_as_plain_tensors(tmp_path):
     assert loaded.trajectory_id == "t0" and loaded.instructions == features.instructions
     for name in ("frames", "actions", "classes", "subgoal_progress"):
         assert torch.equal(getattr(loaded, name), getattr(features, name))
-    for got, want in zip(loaded.graphs["current"], features.graphs["current"], strict=True):
-        assert torch.equal(got.x, want.x) and torch.equal(got.edge_index, want.edge_index)
+    assert loaded.graphs["current"].rows.shape == (3, 2)  # the second step's rows repeat the first's
+    for got, want in zip(asdict(loaded.graphs["current"]).values(), asdict(features.graphs["current"]).values()):
+        assert torch.equal(got, want)
 
 
 def test_a_feature_cache_file_that_would_run_code_is_refused(tmp_path):
@@ -96,7 +98,7 @@ def test_a_feature_cache_file_that_would_run_code_is_refused(tmp_path):
 def test_a_feature_cache_file_of_pickled_graphs_is_refused_with_what_to_do(tmp_path):
     path = tmp_path / "traj.pt"
     features = _features()
-    torch.save({name: getattr(features, name) for name in features.__dataclass_fields__ if name != "_sequences"}, path)
+    torch.save({name: getattr(features, name) for name in features.__dataclass_fields__}, path)
     with pytest.raises(ValueError, match="delete it") as err:
         TrajectoryFeatures.load(path)
     assert str(path) in str(err.value)

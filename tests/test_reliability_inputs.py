@@ -110,9 +110,12 @@ def test_a_feature_cache_settings_file_that_is_not_json_names_it(demos, tmp_path
     ("damage", "problem"),
     [
         (lambda p: {**p, "actions": p["actions"][:-1]}, "2 frames but 1 actions"),
-        (lambda p: {**p, "graphs": {"current": p["graphs"]["current"][:1]}}, "2 frames but 1 graphs['current']"),
+        (
+            lambda p: {**p, "graphs": {"current": {**p["graphs"]["current"], "nodes": torch.tensor([3])}}},
+            "2 frames but 1 graphs['current']",
+        ),
         (lambda p: {**p, "classes": "nope"}, "must be tensors"),
-        (lambda p: {**p, "graphs": {"current": [{"x": 1}, {"x": 1}]}}, "not a graph's x and edge_index"),
+        (lambda p: {**p, "graphs": {"current": [{"x": 1}, {"x": 1}]}}, "a graph sequence's tensors"),
     ],
     ids=["short-actions", "short-graphs", "not-a-tensor", "not-a-graph"],
 )

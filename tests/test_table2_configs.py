@@ -33,7 +33,7 @@ def test_a_bullet_config_trains_a_step_on_the_stream_and_acts(name, recorded_dem
     assert json.loads((cache / recorded_demos.name / CACHE_SETTINGS).read_text()) == settings.to_dict()
     features = TrajectoryFeatures.load(next((cache / recorded_demos.name).glob("traj_*.pt")))
     assert features.frames.shape[1] == stream_channels(len(class_vocabulary())), "the stream, not the RGB map"
-    map_features = features.graphs["map"][0].x.shape[1]
+    map_features = features.graphs["map"].rows.shape[1]
     slam = settings.spatial_map == "occupancy"
     assert map_features == (len(OCCUPANCY_CHANNELS) if slam else len(class_vocabulary())) + 2
     agent = make_agent(config.agent, checkpoint=str(tmp_path / "run" / "best.pt"))

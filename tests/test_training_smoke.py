@@ -63,8 +63,8 @@ def test_feature_cache_matches_the_demos(demos):
     assert features.frames.shape[0] == steps + 1 and features.frames.shape[1] == 1280
     assert features.actions[-1] == Action.Stop
     assert features.actions[:-1].tolist() == [a["action_id"] for a in index["episodes"][0]["plan"]["low_actions"]]
-    assert all(len(features.graphs[name]) == steps + 1 for name in ("current", "global", "map"))
-    assert features.graphs["current"][0].x.shape[1] == 1687
+    assert all(len(features.graphs[name].nodes) == steps + 1 for name in ("current", "global", "map"))
+    assert features.graphs["current"].rows.shape[1] == 1687
     assert json.loads((demos / "cache_check" / CACHE_SETTINGS).read_text())["map_size"] == 10
     before = paths[0].stat().st_mtime_ns
     build_feature_cache(demos / "train", demos / "cache_check", progress=False)
