@@ -14,7 +14,8 @@
 # TRAIN_DEMOS / VALID_DEMOS cap the train / valid_seen demos per task type (default: all listed),
 # so a round stays reproducible after the episode lists grow (new episodes are appended): each word
 # is a `generate --per-type`, N for every type or TYPE=N for one ("15 pick_and_place_simple=100").
-# SUBGOAL_SPLITS=none evaluates task metrics only; PAIRED=moca adds every other row's task-success
+# TRAIN_ANNOTATIONS=all trains on every annotation of each trajectory, each its own sample (ALFRED's
+# training; `train --annotations`). SUBGOAL_SPLITS=none evaluates task metrics only; PAIRED=moca adds every other row's task-success
 # difference against that row, paired on the episodes both evaluated.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -28,6 +29,7 @@ WORKERS=${WORKERS:-2}
 EPOCHS=${EPOCHS:+--epochs $EPOCHS}
 EPISODES=${EPISODES:+--episodes $EPISODES}
 ANNOTATIONS=${ANNOTATIONS:+--annotations $ANNOTATIONS}   # language annotations per episode (default: all three)
+TRAIN_ANNOTATIONS=${TRAIN_ANNOTATIONS:+--annotations $TRAIN_ANNOTATIONS}   # per trajectory trained on: N or all (default: the config's)
 TRAIN_CAPS=(); for cap in ${TRAIN_DEMOS:-}; do TRAIN_CAPS+=(--per-type "$cap"); done   # generate's caps
 VALID_CAPS=(); for cap in ${VALID_DEMOS:-}; do VALID_CAPS+=(--per-type "$cap"); done
 TASKS=${TASKS:-pick_and_place_simple}
@@ -66,7 +68,7 @@ for config in $CONFIGS; do
         run="$RUNS/$config-s$seed"
         facts=$(config_facts "$config")   # its own line, so that set -e stops on a bad configuration
         read -r agent track cache <<< "$facts"
-        $BIN train --agent "$agent" --config "$config" --seed "$seed" $EPOCHS --data "$DEMOS/train" \
+        $BIN train --agent "$agent" --config "$config" --seed "$seed" $EPOCHS $TRAIN_ANNOTATIONS --data "$DEMOS/train" \
             --valid "$DEMOS/valid_seen" --cache "$cache" --out "$run"
         for split in $SPLITS; do
             [ -f "$run/$split/results.json" ] && continue
