@@ -11,7 +11,7 @@ test: setup
 	bash scripts/test.sh
 
 test-all:
-	VSGM_EXTRAS=dev,embed,lerobot VSGM_BROWSER=1 bash scripts/setup.sh
+	VSGM_EXTRAS=dev,embed,lerobot,local-llm VSGM_BROWSER=1 bash scripts/setup.sh
 	bash scripts/test.sh -m "slow or not slow"
 
 assets: setup

@@ -9,6 +9,7 @@
 | ``serving`` | ``serve-agent`` (and ``run --agent remote``'s checks) |
 | ``episodes`` | ``episodes generate / strips / verify / repair / annotate / list`` |
 | ``skills`` | ``skills record / train / subsets`` |
+| ``llm`` | ``llm serve-local / local-options`` (the llm agents' local model) |
 | ``sgg`` | ``sgg data / train / export / eval`` |
 | ``assets`` | ``assets build / check / sheet / vectors / list`` |
 
@@ -22,7 +23,7 @@ from __future__ import annotations
 import typer
 from typer.core import TyperGroup
 
-from vsgm_bench.cli import assets, episodes, evaluation, results, serving, sgg, skills, tools, training
+from vsgm_bench.cli import assets, episodes, evaluation, llm, results, serving, sgg, skills, tools, training
 from vsgm_bench.cli.common import fail
 
 
@@ -45,5 +46,5 @@ app = typer.Typer(
 )
 for commands in (evaluation, training, tools, serving):
     app.add_typer(commands.app)
-for group in (results, episodes, skills, sgg, assets):
+for group in (results, episodes, skills, llm, sgg, assets):
     app.add_typer(group.app, name=group.__name__.rpartition(".")[2])
