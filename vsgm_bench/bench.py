@@ -372,8 +372,9 @@ def bench_throughput(sizes: ThroughputSizes = ThroughputSizes(), progress=None) 
     checkpoint's on valid_seen pick & place, demo recording (``datasets.demo_throughput``) and
     episode generation (``tasks.episodes.generate_split`` into a temporary list); and each work's
     2-worker speed-up, measured in the same run."""
+    from vsgm_bench.core.workers import RAY_LOCAL
     from vsgm_bench.data.demos import demo_throughput
-    from vsgm_bench.evaluation.runner import RAY_LOCAL, RunSpec
+    from vsgm_bench.evaluation.runner import RunSpec
     from vsgm_bench.tasks.definitions import TASK_TYPES
 
     expert = RunSpec(

@@ -153,13 +153,12 @@ def run(
     the interrupted run of the same command in --out, skipping the episodes already done."""
     from vsgm_bench.agents.base import ActionLevel, Track
     from vsgm_bench.core.runtime import configure_threads
+    from vsgm_bench.core.workers import RayAddressError, check_ray_address
     from vsgm_bench.evaluation.runner import (
-        RayAddressError,
         RunFolderError,
         RunSettings,
         RunSpec,
         Shard,
-        check_ray_address,
         replay_folder_lock,
         run_folder_lock,
     )

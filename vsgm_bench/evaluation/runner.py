@@ -40,22 +40,18 @@ from __future__ import annotations
 
 import csv
 import io
-import ipaddress
 import json
-import logging
-import os
 import platform
-import socket
 from collections.abc import Callable, Iterator
 from contextlib import AbstractContextManager, nullcontext
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from functools import lru_cache
 from pathlib import Path
 from typing import Any, NamedTuple
 
 from vsgm_bench.agents.base import ActionLevel, Track
 from vsgm_bench.core.files import exclusive_lock, file_sha256, temp_pattern, write_json, write_text
-from vsgm_bench.core.workers import ItemFailed, Limits, init_process, iter_in_processes
+from vsgm_bench.core.workers import ItemFailed, Limits, iter_items, ray_node
 from vsgm_bench.evaluation.metrics import (
     Accounting,
     EpisodeResult,
@@ -516,137 +512,10 @@ def error_result(job: Job, reason: str) -> JobResult:
     )
 
 
-RAY_LOCAL = "local"
-"""``--ray local``: start a one-machine Ray inside this process instead of joining a cluster."""
-
-LOOPBACK = "127.0.0.1"
-
-_RAY_SINGLE_MACHINE = {"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0", "RAY_USAGE_STATS_ENABLED": "0"}
-"""Read by Ray when it is imported. The first keeps 127.0.0.1 as the node address: otherwise Ray
-replaces a loopback ``--node-ip-address`` / ``_node_ip_address`` / bootstrap host by the machine's
-network address (``services.resolve_ip_for_localhost``) and its servers listen there. The second
-stops usage-stats reports."""
-
-
-class RayAddressError(RuntimeError):
-    """A ``--ray`` address that is malformed or where no Ray head answers: a user error."""
-
-
-def parse_ray_address(address: str) -> tuple[str, int] | None:
-    """``"local"`` -> None; ``"HOST:PORT"`` (IPv6 as ``[::1]:PORT``) -> (host, port)."""
-    if address == RAY_LOCAL:
-        return None
-    host, colon, port = address.rpartition(":")
-    host = host.removeprefix("[").removesuffix("]")
-    if not colon or not host or not port.isdigit() or not 0 < int(port) < 65536:
-        raise RayAddressError(f"Ray address {address!r} is neither HOST:PORT nor {RAY_LOCAL!r}")
-    return host, int(port)
-
-
-def is_loopback(host: str) -> bool:
-    """``localhost`` or a loopback address, IPv4-mapped IPv6 included (``::ffff:127.0.0.1``, how
-    Ray's gRPC servers report theirs, which ``is_loopback`` rejects before Python 3.13)."""
-    if host == "localhost":
-        return True
-    try:
-        address = ipaddress.ip_address(host)
-    except ValueError:
-        return False
-    return (getattr(address, "ipv4_mapped", None) or address).is_loopback
-
-
-def check_ray_address(address: str, timeout_s: float = 3.0) -> tuple[str, int] | None:
-    """Parses ``address`` and checks that a head accepts connections there: given an unreachable
-    head, ``ray.init`` retries for minutes before it fails."""
-    endpoint = parse_ray_address(address)
-    if endpoint is not None:
-        try:
-            with socket.create_connection(endpoint, timeout=timeout_s):
-                pass
-        except OSError as err:
-            raise RayAddressError(f"no Ray head answers at {address} ({err.strerror or err})") from None
-    return endpoint
-
-
-def connect_ray(address: str):
-    """Starts (``local``) or joins a Ray cluster; returns the ``ray`` module, initialised.
-
-    ``local`` and loopback heads run with node address 127.0.0.1 and no dashboard, so nothing
-    listens on the network. Any other address is a real cluster that this machine has joined
-    (``ray start --address``); there the node address is the one that ``ray start`` chose.
-    """
-    endpoint = check_ray_address(address)
-    single_machine = endpoint is None or is_loopback(endpoint[0])
-    if single_machine:
-        for name, value in _RAY_SINGLE_MACHINE.items():
-            os.environ.setdefault(name, value)
-    import ray
-
-    if single_machine and not is_loopback(ray.util.get_node_ip_address()):
-        raise RayAddressError(
-            f"Ray would listen on {ray.util.get_node_ip_address()}, not {LOOPBACK}: import ray "
-            f"only after RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0 is set"
-        )
-    quiet = {"logging_level": logging.WARNING, "log_to_driver": False}
-    if endpoint is None:
-        ray.init(address=RAY_LOCAL, include_dashboard=False, _node_ip_address=LOOPBACK, **quiet)
-    else:
-        try:
-            ray.init(address=address, **({"_node_ip_address": LOOPBACK} if single_machine else {}), **quiet)
-        except (ConnectionError, RuntimeError, ValueError) as err:
-            raise RayAddressError(f"cannot join the Ray cluster at {address}: {str(err).splitlines()[0]}") from None
-    return ray
-
-
-def _run_in_ray_task(job: Job) -> JobResult:
-    """A Ray task: the worker process keeps its runner (and envs) across the tasks it runs."""
-    init_process()
-    return _process_runner()(job)
-
-
-def _run_on_ray(jobs: list[Job], address: str, limits: Limits) -> Iterator[tuple[int, JobResult | ItemFailed]]:
-    """One Ray task per job, as many in flight as the cluster has CPUs (so that a task's time limit
-    runs from its start, not from its wait in Ray's queue; the start includes a Ray worker process's
-    when Ray starts one for it); (position, result) as results arrive,
-    or (position, ``ItemFailed``) for a job whose every try faulted: its task passed the time limit
-    (then it is cancelled, which kills its worker process) or its worker died. Ray's own retries
-    are off: this loop makes the tries, as the process pool does."""
-    import time
-
-    ray = connect_ray(address)
-    try:
-        task = ray.remote(num_cpus=1, max_retries=0)(_run_in_ray_task)
-        slots = max(1, int(ray.cluster_resources().get("CPU", 1)))
-        waiting = [(position, 0) for position in range(len(jobs))][::-1]
-        running: dict[Any, tuple[int, int, float | None]] = {}
-        while waiting or running:
-            while waiting and len(running) < slots:
-                position, tries = waiting.pop()
-                deadline = None if limits.timeout_s is None else time.monotonic() + limits.timeout_s
-                running[task.remote(jobs[position])] = (position, tries, deadline)
-            deadlines = [deadline for _, _, deadline in running.values() if deadline is not None]
-            timeout = max(0.0, min(deadlines) - time.monotonic()) if deadlines else None
-            ready, _ = ray.wait(list(running), num_returns=1, timeout=timeout)
-            faulted = []
-            for ref in ready:
-                position, tries, _ = running.pop(ref)
-                try:
-                    yield position, ray.get(ref)
-                except (ray.exceptions.WorkerCrashedError, ray.exceptions.NodeDiedError) as err:
-                    faulted.append((position, tries, f"its Ray worker died ({type(err).__name__})"))
-            now = time.monotonic()
-            for ref, (position, tries, deadline) in list(running.items()):
-                if deadline is not None and now >= deadline:
-                    ray.cancel(ref, force=True)
-                    del running[ref]
-                    faulted.append((position, tries, f"no result within the {limits.timeout_s:g} s time limit"))
-            for position, tries, reason in faulted:
-                if tries < limits.retries:
-                    waiting.append((position, tries + 1))
-                else:
-                    yield position, ItemFailed(reason, tries + 1)
-    finally:
-        ray.shutdown()
+def _run_on_ray_node(job: Job) -> JobResult:
+    """``_run_in_process`` in a Ray task, its episode's row naming the node it ran on (``ray_node``)."""
+    result = _run_in_process(job)
+    return result._replace(episode=replace(result.episode, node=ray_node()))
 
 
 def _run_serially(jobs: list[Job]) -> Iterator[tuple[int, JobResult]]:
@@ -668,12 +537,10 @@ def iter_jobs(
     faulted; with a time limit, a serial run is a pool of one worker process (this process cannot
     stop a hung agent of its own)."""
     limits = Limits() if limits is None else limits
-    if ray_address is not None:
-        outcomes = _run_on_ray(jobs, ray_address, limits)
-    elif workers <= 1 and limits.timeout_s is None:
+    if ray_address is None and workers <= 1 and limits.timeout_s is None:
         return _run_serially(jobs)
-    else:
-        outcomes = iter_in_processes(_run_in_process, jobs, max(workers, 1), limits)
+    function = _run_in_process if ray_address is None else _run_on_ray_node
+    outcomes = iter_items(function, jobs, workers, limits, ray_address)
     return (
         (position, error_result(jobs[position], str(outcome)) if isinstance(outcome, ItemFailed) else outcome)
         for position, outcome in outcomes

@@ -11,13 +11,13 @@ from __future__ import annotations
 
 from collections import Counter
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, field, fields
 from typing import TYPE_CHECKING, Any
 
 from vsgm_bench.agents.base import ActionLevel, Agent, AgentTask, ChatExchange, make_agent
 from vsgm_bench.evaluation.loop import EpisodeLoop
 from vsgm_bench.evaluation.low import agent_task
-from vsgm_bench.evaluation.metrics import groups_and_all
+from vsgm_bench.evaluation.metrics import groups_and_all, row_fields
 from vsgm_bench.tasks.episodes import MIXED_ENV_ID, load_episodes
 from vsgm_bench.tasks.skills.env import EB_RESOLUTION, SkillEnv, make_skill_env
 
@@ -81,6 +81,8 @@ class SkillEpisodeResult:
     error: str | None = None
     """Why the evaluation has no result (``runner.error_result``: its worker passed
     ``--episode-timeout`` or died on every try), a failure with no progress; None for one that ran."""
+    node: str | None = field(default=None, compare=False)
+    """The Ray node that evaluated it in a run on Ray (``metrics.EpisodeResult.node``); None otherwise."""
 
     @property
     def progress(self) -> float:
@@ -88,7 +90,7 @@ class SkillEpisodeResult:
         return self.conditions_met / self.conditions_total if self.conditions_total else 0.0
 
     def to_dict(self) -> dict[str, Any]:
-        return {**asdict(self), "trace": [asdict(step) for step in self.trace], "progress": self.progress}
+        return {**row_fields(self), "trace": [asdict(step) for step in self.trace], "progress": self.progress}
 
     @classmethod
     def from_dict(cls, row: dict[str, Any]) -> SkillEpisodeResult:
