@@ -313,8 +313,12 @@ def test_shipped_training_configs_load_and_name_their_ablation():
     names = sorted(p.stem for p in CONFIG_DIR.glob("*.yaml"))
     assert names == [
         "moca",
+        "moca_seg",
         "moca_sgg",
+        "oracle_sg_seg",
         "seq2seq",
+        "sg_sgg_seg",
+        "sg_sgg_slam_seg",
         "vsgm",
         "vsgm_global",
         "vsgm_graphs",
@@ -322,6 +326,7 @@ def test_shipped_training_configs_load_and_name_their_ablation():
         "vsgm_prior",
         "vsgm_prior_current",
         "vsgm_sgg",
+        "vsgm_sgg_seg",
     ]
     assert TrainConfig.load("vsgm").policy["graphs"] == ["prior", "current", "global", "map"]
     assert TrainConfig.load("vsgm").feature_settings() == FeatureSettings()
