@@ -295,6 +295,79 @@ def bench_agent(
     return report
 
 
+def bench_remote(
+    agent: str,
+    checkpoint: str | None = None,
+    episodes: int = 1,
+    width: int = 300,
+    height: int = 300,
+    progress=None,
+    track: Track = Track.ORACLE,
+    perception: str | None = None,
+) -> dict:
+    """The per-step cost of serving ``agent`` over the network (issue 33, item 5): each of
+    ``bench_agent``'s episodes is played twice in turn, by the agent in this process and by the
+    ``remote`` agent through ``vsgm-bench serve-agent``'s server on 127.0.0.1 (``RunningServer``, a
+    thread of this process), both driven by ``evaluate_episode``; act() is timed both ways in the
+    same run, so that their ratio holds on a loaded machine. ``same_results``: every episode's
+    result was the same both ways (a served agent must act as it does in-process).
+
+    Raises:
+        ValueError: as ``bench_agent``; an agent that cannot be served (``ServedAgent.load``).
+    """
+    import os
+
+    import gymnasium as gym
+
+    import vsgm_bench  # noqa: F401
+    from vsgm_bench.agents import make_agent
+    from vsgm_bench.agents.remote import RemoteAgent
+    from vsgm_bench.evaluation.low import evaluate_episode
+    from vsgm_bench.evaluation.runner import RunSpec
+    from vsgm_bench.serving import AgentServer, RunningServer, ServedAgent
+    from vsgm_bench.tasks.episodes import MIXED_ENV_ID
+
+    kwargs = ({"checkpoint": checkpoint} if checkpoint else {}) | ({"perception": perception} if perception else {})
+    spec = RunSpec(
+        agent=agent, split="valid_seen", tasks=("pick_and_place_simple",), episodes_per_type=episodes, annotations=1
+    )
+    served = ServedAgent.load(agent, kwargs)
+    check_track(agent, served.info.requirements, track)
+    env = gym.make(MIXED_ENV_ID, split=spec.split, width=width, height=height, obs_mode=track.obs_mode).unwrapped
+    local: list[float] = []
+    remote: list[float] = []
+    same = True
+    load_before = os.getloadavg()
+    try:
+        with RunningServer(AgentServer(served)) as server:
+            for job in spec.jobs():
+                here = evaluate_episode(env, _TimedAgent(make_agent(agent, **kwargs), local), job.episode_index)
+                far = RemoteAgent(server.url)
+                check_track(agent, far.requirements, track)
+                same &= evaluate_episode(env, _TimedAgent(far, remote), job.episode_index) == here
+                far.client.close()
+                if progress is not None:
+                    progress()
+    finally:
+        env.close()
+    in_process, served_stats = _stats(local), _stats(remote)
+    return {
+        "agent": agent,
+        "checkpoint": checkpoint,
+        "track": track.value,
+        "perception": perception,
+        "episodes": len(spec.jobs()),
+        "resolution": [width, height],
+        "in_process": in_process,
+        "remote": served_stats,
+        "overhead_ms": served_stats["median_ms"] - in_process["median_ms"],
+        "ratio": served_stats["median_ms"] / in_process["median_ms"],
+        "same_results": same,
+        "load_average_before": list(load_before),
+        "load_average_after": list(os.getloadavg()),
+    }
+
+
 def _per_minute(count: int, seconds: float) -> float:
     return 60.0 * count / seconds if seconds else 0.0
 
@@ -627,6 +700,20 @@ def _agent_lines(bench: dict) -> list[str]:
     ]
 
 
+def _remote_lines(bench: dict) -> list[str]:
+    load = (bench["load_average_before"][0], bench["load_average_after"][0])
+    rows = [("in process", bench["in_process"]), ("served on 127.0.0.1", bench["remote"])]
+    return [
+        "",
+        f"| {bench['agent']} act() ({bench['track']} track, {bench['episodes']} episodes, load {load[0]:.1f} -> "
+        f"{load[1]:.1f}) | median | p95 | n |",
+        "|---|---|---|---|",
+        *(f"| {label} | {s['median_ms']:.3f} ms | {s['p95_ms']:.3f} ms | {s['n']} |" for label, s in rows),
+        f"| served / in process (median) | {bench['ratio']:.2f}x (+{bench['overhead_ms']:.3f} ms per step; "
+        f"same results: {'yes' if bench['same_results'] else 'NO'}) | | |",
+    ]
+
+
 def _throughput_lines(throughput: dict) -> list[str]:
     speedups = throughput["speedups"]
     lines = [
@@ -645,8 +732,8 @@ def _throughput_lines(throughput: dict) -> list[str]:
 
 
 def report_table(report: dict) -> str:
-    """Markdown table of a benchmark report (README / docs), with the agent and throughput
-    sections when the report has them."""
+    """Markdown table of a benchmark report (README / docs), with the agent, remote-agent and
+    throughput sections when the report has them."""
     rows = [
         ("navigation step", "navigation", "ms"),
         ("interaction step (all)", "interaction", "ms"),
@@ -663,6 +750,8 @@ def report_table(report: dict) -> str:
     lines.append(f"| interaction / PickCube (median) | {report['ratio_interaction_to_pickcube']:.2f}x | | |")
     if "agent" in report:
         lines += _agent_lines(report["agent"])
+    if "remote" in report:
+        lines += _remote_lines(report["remote"])
     if "throughput" in report:
         lines += _throughput_lines(report["throughput"])
     if "training" in report:

@@ -36,6 +36,7 @@ from vsgm_bench.cli.common import (
     track_and_perception,
     writable_dir,
 )
+from vsgm_bench.cli.serving import check_remote_flags, remote_agent_options
 from vsgm_bench.core.workers import DEFAULT_RETRIES, Limits
 
 if TYPE_CHECKING:
@@ -120,6 +121,17 @@ def run(
     track: TrackName = "oracle",
     perception: PerceptionName = None,
     agent_option: AgentOptions = None,
+    agent_url: str | None = typer.Option(
+        None,
+        "--agent-url",
+        help="--agent remote: the agent server's URL (`vsgm-bench serve-agent`), e.g. http://127.0.0.1:8765.",
+    ),
+    agent_token_env: str | None = typer.Option(
+        None,
+        "--agent-token-env",
+        metavar="NAME",
+        help="--agent remote: the environment variable holding the server's token (run.json keeps the name only).",
+    ),
     episode_list: Path | None = typer.Option(
         None,
         "--list",
@@ -152,6 +164,8 @@ def run(
     """Evaluates an agent on a split's fixed episodes; writes results.json and episodes.csv. Resumes
     the interrupted run of the same command in --out, skipping the episodes already done."""
     from vsgm_bench.agents.base import ActionLevel, Track
+    from vsgm_bench.agents.remote import AGENT_NAME as REMOTE_AGENT
+    from vsgm_bench.agents.remote import RemoteAgentError
     from vsgm_bench.core.runtime import configure_threads
     from vsgm_bench.core.workers import RayAddressError, check_ray_address
     from vsgm_bench.evaluation.runner import (
@@ -167,6 +181,7 @@ def run(
     if episode_list is not None:
         check_list_file(episode_list, split, subset)
     agent = llm_agent_for(agent, level)
+    check_remote_flags(agent, agent_url, agent_token_env, checkpoint)
     chosen_track, perception = track_and_perception(agent, checkpoint, track, perception)
     chosen_accounting = parse_accounting(accounting)
     chosen_level = parse_level(level, agent, split, subset, subgoals, chosen_accounting, resolution)
@@ -189,6 +204,8 @@ def run(
         retries=llm_retries,
         backoff_s=llm_backoff,
     ) | ({"perception": perception} if perception else {})
+    if agent == REMOTE_AGENT:
+        agent_options |= remote_agent_options(agent_url, agent_token_env, chosen_track)
     agent_options |= parse_agent_options(agent, agent_option or [], agent_options)
     if ray is not None:
         try:
@@ -229,7 +246,7 @@ def run(
     try:
         with run_folder_lock(out), replay_folder_lock(replay, out):
             _evaluate_in(out, settings, overwrite, workers, ray, Limits(episode_timeout, episode_retries))
-    except (RunFolderError, RayAddressError) as err:
+    except (RunFolderError, RayAddressError, RemoteAgentError) as err:
         fail(str(err))
 
 

@@ -64,6 +64,12 @@ def bench(
     episodes: int = typer.Option(1, min=1, help="With --agent: valid_seen pick_and_place_simple episodes to run."),
     track: TrackName = "oracle",
     perception: PerceptionName = None,
+    remote: bool = typer.Option(
+        False,
+        "--remote",
+        help="With --agent: also play its episodes served on 127.0.0.1 (`serve-agent`), each in turn with the "
+        "in-process agent, and report the per-step overhead (ratio measured in the same run).",
+    ),
     throughput: bool = typer.Option(
         False,
         "--throughput",
@@ -101,6 +107,7 @@ def bench(
         ThroughputSizes,
         TrainingSizes,
         bench_agent,
+        bench_remote,
         bench_throughput,
         bench_training,
         report_table,
@@ -119,6 +126,8 @@ def bench(
         chosen_track, perception = track_and_perception(agent, checkpoint, track, perception)
     elif track != "oracle" or perception is not None:
         fail("--track and --perception are options of --agent")
+    elif remote:
+        fail("--remote is an option of --agent: the agent it serves")
     if training_data is not None and not (training_data / "trajectories.json").is_file():
         fail(f"--training-data {training_data} is not a demo folder (no trajectories.json; `vsgm-bench generate`)")
     given_training = (training_data, training_epochs, training_rounds, training_demos_per_type, training_batch_size)
@@ -143,6 +152,21 @@ def bench(
                 track=chosen_track,
                 perception=perception,
             )
+    if remote:
+        with tqdm(total=episodes, desc=f"{agent} served and in process", unit="episode") as bar:
+            try:
+                report["remote"] = bench_remote(
+                    agent,
+                    str(checkpoint) if checkpoint else None,
+                    episodes,
+                    width,
+                    height,
+                    progress=bar.update,
+                    track=chosen_track,
+                    perception=perception,
+                )
+            except ValueError as err:
+                fail(str(err))
     if throughput:
         given = {
             "expert_per_type": expert_per_type,
