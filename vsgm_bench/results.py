@@ -10,7 +10,9 @@ subgoals), and recomputes the metric exactly as ``metrics.aggregate`` does (SR, 
 path-length-weighted scores), so that seed-to-seed and episode-to-episode variation both count and
 three annotations of one episode count as one episode's evidence, not three.
 Each row and split is of one track (``agents.base.Track``, results.json's ``config.track``): the
-tables name it, and a row whose runs mix tracks is refused.
+tables name it, and a row whose runs mix tracks is refused. The skill and text levels are tracks
+of their own (their observation is the level's: ../shared/DESIGN.md's track table), and their
+rows are scored in ALFRED's terms as the low level's are (``alfred_view``).
 """
 
 from __future__ import annotations
@@ -34,7 +36,15 @@ from vsgm_bench.evaluation.metrics import (
     aggregate,
     aggregate_subgoals,
 )
-from vsgm_bench.evaluation.runner import MANIFEST_KEY, RESULTS_NAME, SUBGOAL_COLUMNS, is_skill_level
+from vsgm_bench.evaluation.runner import (
+    MANIFEST_KEY,
+    RESULTS_NAME,
+    SUBGOAL_COLUMNS,
+    TIMING_KEY,
+    RunTiming,
+    is_skill_level,
+)
+from vsgm_bench.evaluation.skill import SkillEpisodeResult
 
 T = TypeVar("T")
 
@@ -91,6 +101,11 @@ class SplitRuns:
     """Per seed, the run's track (an oracle run when results.json predates the tracks)."""
     manifests: dict[int, dict] = field(default_factory=dict)
     """Per seed, results.json's manifest (``runner.Manifest``'s values; {} before manifests)."""
+    timings: dict[int, RunTiming] = field(default_factory=dict)
+    """Per seed, how long its run evaluated (results.json's ``timing``); absent for files written before it."""
+    checkpoints: dict[int, str | None] = field(default_factory=dict)
+    """Per seed, the SHA-256 of the checkpoint its run evaluated (its manifest's, else its ``config``'s,
+    which named it before manifests came; None: the run evaluated none); absent where neither says."""
 
 
 def load_runs(root: Path) -> dict[str, dict[str, SplitRuns]]:
@@ -101,13 +116,66 @@ def load_runs(root: Path) -> dict[str, dict[str, SplitRuns]]:
         if match is None:
             continue
         report = json.loads(path.read_text())
-        runs = rows[match["row"]][report["config"]["split"]]
+        config = report["config"]
+        runs = rows[match["row"]][config["split"]]
         seed = int(match["seed"])
-        runs.episodes[seed] = [EpisodeResult.from_dict(row) for row in report["episodes"]]
+        try:
+            runs.episodes[seed] = episode_results(report)
+        except ValueError as err:
+            raise ValueError(f"{path}: {err}") from None
         runs.subgoals[seed] = [SubgoalResult.from_dict(row) for row in report.get("subgoal_results", [])]
-        runs.tracks[seed] = Track(report["config"].get("track", Track.ORACLE)).value
+        runs.tracks[seed] = run_track(config)
         runs.manifests[seed] = report.get(MANIFEST_KEY, {})
+        if TIMING_KEY in report:
+            runs.timings[seed] = RunTiming.from_dict(report[TIMING_KEY])
+        stated = next((source for source in (runs.manifests[seed], config) if "checkpoint_sha256" in source), None)
+        if stated is not None:
+            runs.checkpoints[seed] = stated["checkpoint_sha256"]
     return {row: dict(splits) for row, splits in rows.items()}
+
+
+def run_track(config: dict) -> str:
+    """The track a run's results are tabled under, from results.json's ``config``: its track at the low
+    level (an oracle run when the config predates the tracks), its level's name at the skill and text
+    levels, whose observation is the level's own."""
+    return config["level"] if is_skill_level(config) else Track(config.get("track", Track.ORACLE)).value
+
+
+def episode_results(report: dict) -> list[EpisodeResult]:
+    """A results.json's rows as ALFRED's episode results: the low level's as written, the skill and
+    text levels' through ``alfred_view``."""
+    if not is_skill_level(report["config"]):
+        return [EpisodeResult.from_dict(row) for row in report["episodes"]]
+    return [alfred_view(SkillEpisodeResult.from_dict(row)) for row in report["episodes"]]
+
+
+def alfred_view(result: SkillEpisodeResult) -> EpisodeResult:
+    """A skill- or text-level episode in ALFRED's terms, so that Task SR, GC and PLW mean one thing
+    on every level: its success and goal conditions as they are, L* the episode's low-level expert
+    demonstration and t the low-level actions its skills (commands) executed. ALFRED's path weight
+    is p = s · L* / max(L*, t) with L* "the number of actions in the expert demonstration"
+    (``eval_task.py``: ``path_len_weight = len(traj_data['plan']['low_actions'])``), counted in the
+    action space the agent's t is counted in; a skill agent's skills run as real low-level actions,
+    so ALFRED's own L* and the actions executed are that pair. (A skill-plan length would be a new
+    L*, not ALFRED's, and would count a long "find" walk as one step.) An error row keeps t = 0.
+    ValueError for a row without L* (``SkillEpisodeResult.expert_length``: written before skill rows
+    carried it)."""
+    if result.expert_length is None:
+        raise ValueError(
+            f"the skill-level row of {result.episode_name} has no expert_length (written before skill rows "
+            "carried L*): run it again to score it in ALFRED's terms"
+        )
+    return EpisodeResult(
+        result.episode_name,
+        result.task_type,
+        result.success,
+        result.conditions_met,
+        result.conditions_total,
+        result.expert_length,
+        result.low_level_steps,
+        repeat_idx=result.repeat_idx,
+        error=result.error,
+    )
 
 
 def _clusters(items: Sequence[T], cluster: Callable[[T], Hashable] | None) -> list[list[T]]:

@@ -3,6 +3,7 @@ their tables and plots, and the Rerun viewer on an episode."""
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -271,7 +272,14 @@ def _evaluate_in(
 
     from vsgm_bench.agents.base import ActionLevel
     from vsgm_bench.evaluation.metrics import aggregate
-    from vsgm_bench.evaluation.runner import EPISODES_NAME, RESULTS_NAME, run_in_folder, start_run, write_results
+    from vsgm_bench.evaluation.runner import (
+        EPISODES_NAME,
+        RESULTS_NAME,
+        RunTiming,
+        run_in_folder,
+        start_run,
+        write_results,
+    )
     from vsgm_bench.evaluation.skill import aggregate_skill_results, unusable_replies_problem
     from vsgm_bench.results import table
 
@@ -298,8 +306,10 @@ def _evaluate_in(
 
         if done:
             show_scores()
+        started = time.monotonic()
         results = run_in_folder(out, jobs, finished, workers, progress, ray_address=ray, limits=limits)
-    report = write_results(out, settings.config(workers, ray), results, settings.manifest())
+    timing = RunTiming(time.monotonic() - started, workers, len(jobs) - len(finished))
+    report = write_results(out, settings.config(workers, ray), results, settings.manifest(), timing=timing)
     typer.echo(table(report))
     typer.echo(f"wrote {out / RESULTS_NAME} and {out / EPISODES_NAME}")
     if settings.spec.replay is not None:
@@ -403,10 +413,12 @@ LEADERBOARD_HEADER = """# Leaderboard
 Rendered by `vsgm-bench leaderboard {collections}` from the committed run folders; do not edit by
 hand. Every cell is mean [95% CI] in %, the interval a hierarchical bootstrap over seeds and over
 listed episodes with all their annotations. "not run": the row has no evaluation on that list (the
-rows still to measure are said in the issue tracker). A row's checkpoint and list digests and its
-version come from its results.json manifests; files written before manifests say so, and are of
-version 0.1.0 (CHANGELOG.md). How to submit a row: [SUBMITTING.md](SUBMITTING.md). Task success per
-type: [leaderboard/per_type.md](leaderboard/per_type.md).
+rows still to measure are said in the issue tracker). A row's list digests and its version come
+from its results.json manifests; files written before manifests say so, and are of version 0.1.0
+(CHANGELOG.md). Its checkpoint digests come from the manifests or, in files written before them,
+from results.json's config ("-": the row evaluated no checkpoint). How to submit a row:
+[SUBMITTING.md](SUBMITTING.md). Task success per type: [leaderboard/per_type.md](leaderboard/per_type.md).
+Below the table: what the cost columns (and any skill- or text-level row's cells) mean.
 
 ![Task SR per row and list](leaderboard/leaderboard.png)
 

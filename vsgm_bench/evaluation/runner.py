@@ -507,6 +507,7 @@ def error_result(job: Job, reason: str) -> JobResult:
             [],
         )
     instruction = episode.annotation(job.repeat_idx).goal if job.instruction is None else job.instruction
+    named |= {"expert_length": episode.expert_length}
     return JobResult(
         SkillEpisodeResult(job.episode_name, task_type, False, 0, 0, 0, 0, 0, False, instruction, **named), []
     )
@@ -585,12 +586,39 @@ def aggregates_of(
     return by_type, aggregate_subgoals(subgoals) if subgoals else {}
 
 
+TIMING_KEY = "timing"
+"""results.json's key of its ``RunTiming``."""
+
+
+@dataclass(frozen=True)
+class RunTiming:
+    """How long the ``vsgm-bench run`` command that wrote a results.json spent evaluating
+    (results.json's ``timing``; the leaderboard's evaluation minutes). Files written before it
+    existed have none."""
+
+    seconds: float
+    """Wall-clock seconds of the evaluations this command ran (``run_in_folder``), env building included."""
+    workers: int
+    """The worker processes it ran them in (1: serially); a Ray run's CPUs are not counted."""
+    evaluations: int
+    """The evaluations it ran; fewer than the file's rows when it resumed a run, whose earlier part
+    is not in ``seconds``."""
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> RunTiming:
+        return cls(**data)
+
+
 def write_results(
     out: Path,
     config: dict,
     results: list[JobResult],
     manifest: Manifest | None = None,
     measured_versions: dict[str, str] | None = None,
+    timing: RunTiming | None = None,
 ) -> dict:
     """Writes episodes.csv (a row per episode), then results.json, each atomically: a results.json
     means that both are complete. Returns the report. At the skill level the aggregates are
@@ -598,7 +626,7 @@ def write_results(
     the agent's exchanges with a language model) is in results.json only. ``manifest``: what the
     run was measured with (``RunSettings.manifest``), for ``vsgm-bench results verify``;
     ``measured_versions``: the versions the results were measured with, when not this process's
-    (``versions()``; merged shards keep theirs)."""
+    (``versions()``; merged shards keep theirs); ``timing``: how long the command evaluated (``RunTiming``)."""
     episodes = [r.episode for r in results]
     subgoals = [s for r in results for s in r.subgoals]
     rows = [r.to_dict() for r in episodes]
@@ -612,6 +640,7 @@ def write_results(
         "episodes": rows,
         "subgoal_results": [s.to_dict() for s in subgoals],
     } | ({} if manifest is None else {MANIFEST_KEY: manifest.to_dict()})
+    report |= {} if timing is None else {TIMING_KEY: timing.to_dict()}
     out.mkdir(parents=True, exist_ok=True)
     columns = [name for name in rows[0] if name not in CSV_OMITTED] if rows else ["episode_name"]
     buffer = io.StringIO(newline="")

@@ -7,8 +7,9 @@ run (``MergeError``, naming what is wrong): other specs than one another's apart
 other checkpoint, episode-list or capability-subset digests, other versions, other shard counts,
 a shard twice (an overlap) or a shard missing (a gap), or rows that are not their shard's share.
 Otherwise it writes what the unsharded run writes (``runner.write_results``): the rows in the
-unsharded run's job order, the aggregates recomputed from them, and the manifest of the spec
-without its shard, which ``vsgm-bench results verify`` checks as any run's.
+unsharded run's job order, the aggregates recomputed from them, the manifest of the spec without
+its shard, which ``vsgm-bench results verify`` checks as any run's, and the shards' timings added
+(``_merged_timing``).
 """
 
 from __future__ import annotations
@@ -24,8 +25,10 @@ from vsgm_bench.evaluation.runner import (
     EPISODE_RESULTS,
     MANIFEST_KEY,
     RESULTS_NAME,
+    TIMING_KEY,
     JobResult,
     Manifest,
+    RunTiming,
     Shard,
     write_results,
 )
@@ -139,4 +142,17 @@ def merge_shards(paths: list[Path], out: Path) -> dict[str, Any]:
         key = (job.episode_name, job.repeat_idx)
         results.append(JobResult(EPISODE_RESULTS[level].from_dict(rows[key]), subgoals[key]))
     config = {name: value for name, value in first.report["config"].items() if name != "shard"}
-    return write_results(out, config, results, whole, first.report["versions"])
+    return write_results(out, config, results, whole, first.report["versions"], _merged_timing(shards))
+
+
+def _merged_timing(shards: list[ShardReport]) -> RunTiming | None:
+    """The shards' ``RunTiming``s as one: their seconds and evaluations added (the compute the run
+    took, not the time it took on N machines at once); None unless every shard has one and all ran
+    in the same number of workers."""
+    if not all(TIMING_KEY in shard.report for shard in shards):
+        return None
+    timings = [RunTiming.from_dict(shard.report[TIMING_KEY]) for shard in shards]
+    if len({timing.workers for timing in timings}) > 1:
+        return None
+    seconds = sum(timing.seconds for timing in timings)
+    return RunTiming(seconds, timings[0].workers, sum(timing.evaluations for timing in timings))

@@ -83,6 +83,10 @@ class SkillEpisodeResult:
     ``--episode-timeout`` or died on every try), a failure with no progress; None for one that ran."""
     node: str | None = field(default=None, compare=False)
     """The Ray node that evaluated it in a run on Ray (``metrics.EpisodeResult.node``); None otherwise."""
+    expert_length: int | None = None
+    """The episode's L*: the low-level expert demonstration's length (``Episode.expert_length``, ALFRED's
+    ``len(plan['low_actions'])``), against which ``low_level_steps`` is path-weighted on the board
+    (``results.alfred_view``); None in rows written before skill rows carried it."""
 
     @property
     def progress(self) -> float:
@@ -195,6 +199,7 @@ def evaluate_skill_episode(
         repeat_idx,
         len(chats.exchanges),
         chats.unusable,
+        expert_length=env.episode.expert_length,
     )
 
 
