@@ -8,9 +8,10 @@ import pytest
 from typer.testing import CliRunner
 
 import vsgm_bench
+from vsgm_bench.agents.base import ActionLevel
 from vsgm_bench.cli import app
 from vsgm_bench.evaluation.metrics import EpisodeResult
-from vsgm_bench.evaluation.runner import JobResult, _JobRunner
+from vsgm_bench.evaluation.runner import JobResult, _JobRunner, aggregates_of
 from vsgm_bench.evaluation.verify import verify_results
 from vsgm_bench.tasks.episodes import load_episodes
 
@@ -68,6 +69,17 @@ def test_a_duplicated_evaluation_is_named(results_file, tmp_path):
     problems = verify_results(path).problems
     assert any(p.startswith("1 evaluations listed more than once: ") for p in problems)
     assert any(p.startswith("aggregates differ from those recomputed from its rows: ") for p in problems)
+
+
+def test_a_rows_own_expert_length_is_named(results_file, tmp_path):
+    def shorten(report):  # a shorter L*, a higher path weight, the aggregates made to agree
+        report["episodes"][2]["expert_length"] -= 1
+        rows = [EpisodeResult.from_dict(row) for row in report["episodes"]]
+        report["aggregates"], report["subgoals"] = json.loads(json.dumps(aggregates_of(ActionLevel.LOW, rows, [])))
+
+    (problem,) = verify_results(_tampered(results_file, tmp_path, shorten)).problems
+    episode = json.loads(results_file.read_text())["episodes"][2]["episode_name"]
+    assert problem == f"1 rows' expert_length (PLW's L*) is not their listed episode's: {episode}"
 
 
 def test_a_tampered_aggregate_is_named(results_file, tmp_path):

@@ -26,6 +26,7 @@ from vsgm_bench.evaluation.runner import (
 )
 from vsgm_bench.evaluation.shards import MergeError, merge_shards
 from vsgm_bench.evaluation.verify import verify_results
+from vsgm_bench.tasks.episodes import load_episodes
 
 SPEC = RunSpec(
     agent="expert",
@@ -42,7 +43,8 @@ def _measured(job) -> JobResult:
     if (job.episode_index + job.repeat_idx) % 5 == 0:
         return error_result(job, "no result within the 60 s time limit (2 tries)")
     k = job.episode_index + 3 * job.repeat_idx
-    episode = EpisodeResult(job.episode_name, "t", k % 2 == 0, k % 3, 2, 10 + k % 7, 12 + k, repeat_idx=job.repeat_idx)
+    expert = load_episodes(job.spec.split)[job.episode_index].expert_length  # results verify checks L*
+    episode = EpisodeResult(job.episode_name, "t", k % 2 == 0, k % 3, 2, expert, 12 + k, repeat_idx=job.repeat_idx)
     return JobResult(
         episode, [SubgoalResult(job.episode_name, 0, "GotoLocation", k % 2 == 1, 4, 5, repeat_idx=job.repeat_idx)]
     )

@@ -2,14 +2,14 @@
 runs on a submitted row before it goes on the leaderboard.
 
 A results.json passes when its manifest (``runner.Manifest``) agrees with its config and versions,
-names the episode list (and capability subset) this installation has, byte for byte (SHA-256);
-when its rows are the evaluations its spec selects (``RunSpec.jobs``), each present once; and when
-every aggregate, recomputed from the rows as the runner computes it (``runner.aggregates_of``),
-equals the stored one. With ``complete``, the spec must also select every listed episode of every
-task type under every annotation, as a leaderboard row must, and not be a shard. A shard's results
-(``run --shard``) verify as the shard's share (its spec selects it); ``results merge`` joins the
-shards into the whole run's. Error rows (``EpisodeResult.error``) are rows like any, failures in
-the recomputed aggregates.
+names the episode list (and capability subset) this installation has, byte for byte (SHA-256); when
+its rows are the evaluations its spec selects (``RunSpec.jobs``), each present once; and when every
+aggregate, recomputed from the rows as the runner computes it (``runner.aggregates_of``), equals the
+stored one, and every row's ``expert_length`` (PLW's L*) is its listed episode's. With ``complete``,
+the spec must also select every listed episode of every task type under every annotation, as a
+leaderboard row must, and not be a shard. A shard's results (``run --shard``) verify as the shard's
+share (its spec selects it); ``results merge`` joins the shards into the whole run's. Error rows
+(``EpisodeResult.error``) are rows like any, failures in the recomputed aggregates.
 """
 
 from __future__ import annotations
@@ -56,6 +56,7 @@ def verify_results(path: Path, complete: bool = False) -> Verification:
     problems = [
         *_manifest_problems(report, manifest),
         *_coverage_problems(rows, manifest, complete),
+        *_expert_length_problems(rows, manifest),
         *_aggregate_problems(report, manifest.spec.level, stored),
     ]
     return Verification(len(rows), tuple(problems))
@@ -122,6 +123,28 @@ def _coverage_problems(rows: list[dict[str, Any]], manifest: Manifest, complete:
             if restricted
         ]
     return problems
+
+
+def _expert_length_problems(rows: list[dict[str, Any]], manifest: Manifest) -> list[str]:
+    """Rows whose ``expert_length`` is not their listed episode's (``Episode.expert_length``): it is
+    the L* that PLW weighs the row's steps against (``metrics.EpisodeResult.path_weight``; at the skill
+    and text levels the board's, ``results.alfred_view``), so a row cannot set its own. Rows of
+    episodes the list does not have are the coverage check's."""
+    from vsgm_bench.tasks.episodes import load_episodes
+
+    try:
+        lengths = {e.id: e.expert_length for e in load_episodes(manifest.spec.split, manifest.spec.episode_list)}
+    except (ValueError, FileNotFoundError):
+        return []
+    wrong = [
+        row.get("episode_name")
+        for row in rows
+        if row.get("episode_name") in lengths and row.get("expert_length") != lengths[row.get("episode_name")]
+    ]
+    if not wrong:
+        return []
+    shown = ", ".join(map(str, wrong[:3])) + (", ..." if len(wrong) > 3 else "")
+    return [f"{len(wrong)} rows' expert_length (PLW's L*) is not their listed episode's: {shown}"]
 
 
 def _aggregate_problems(report: dict[str, Any], level: ActionLevel, stored: tuple[dict, dict]) -> list[str]:
