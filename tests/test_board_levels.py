@@ -166,3 +166,13 @@ def test_merged_shards_add_their_timings(tmp_path):
     report[TIMING_KEY]["workers"] = 1
     (shards[1] / RESULTS_NAME).write_text(json.dumps(report))
     assert TIMING_KEY not in merge_shards(shards, tmp_path / "other")  # one total would misstate the workers
+
+
+def test_a_history_without_frames_gives_hours_only(tmp_path):
+    runs = tmp_path / "bc" / "runs"
+    (runs / "skill-bc-s0").mkdir(parents=True)
+    history = [{"epoch": 1, "train_loss": 2.0, "seconds": 1800.0}, {"epoch": 2, "train_loss": 1.0, "seconds": 1800.0}]
+    (runs / "skill-bc-s0" / "history.json").write_text(json.dumps(history))  # skill-bc trains on skill steps
+    _skill_results(runs / "skill-bc-s0" / "valid_seen", [_skill_row("e0", True, 1, 1, 20, 40)])
+    (row,) = load_board([runs], resamples=100)
+    assert row.costs == [NOT_RECORDED, "1.00", NOT_RECORDED]

@@ -57,7 +57,7 @@ COSTS = ("training frames per seed", "training hours per seed", "evaluation minu
 @dataclass(frozen=True)
 class TrainingCost:
     """What training one seed of a row cost: the frames its epochs went through (every epoch's,
-    each annotation's sample counted) and its wall-clock hours, the mean over the seeds that
+    each annotation's sample counted) and its training hours, the mean over the seeds that
     recorded them; None where nothing recorded it."""
 
     frames: float | None = None
@@ -76,9 +76,10 @@ class TrainingCost:
         histories = [root / f"{row}-s{seed}" / HISTORY_FILE for seed in seeds]
         read = [json.loads(path.read_text()) for path in histories if path.is_file()]
         if read:
-            frames = [sum(_epoch_frames(epoch) for epoch in history) for history in read]
+            frames = [_history_frames(history) for history in read]
             hours = [sum(epoch["seconds"] for epoch in history) / 3600 for history in read]
-            return cls(float(np.mean(frames)), float(np.mean(hours)))
+            counted = [n for n in frames if n is not None]
+            return cls(float(np.mean(counted)) if counted else None, float(np.mean(hours)))
         return cls(notes.get("frames"), notes.get("hours"), trained or "frames" in notes or "hours" in notes)
 
     def cells(self) -> list[str]:
@@ -88,12 +89,19 @@ class TrainingCost:
         return [frames, NOT_RECORDED if self.hours is None else f"{self.hours:.2f}"]
 
 
-def _epoch_frames(epoch: dict[str, Any]) -> float:
-    """An epoch's frames from its history entry: ``frames``, or, in histories written before it was
-    recorded, the inverse of ``seconds_per_1k_frames`` (1000 · seconds / frames)."""
-    if "frames" in epoch:
-        return epoch["frames"]
-    return round(1000 * epoch["seconds"] / epoch["seconds_per_1k_frames"])
+def _history_frames(history: list[dict[str, Any]]) -> float | None:
+    """A training's frames, its epochs' summed: each entry's ``frames``, or, in histories written
+    before it was recorded, the inverse of ``seconds_per_1k_frames`` (1000 · seconds / frames); None
+    when an epoch records neither (``skill-bc`` trains on skill steps, not frames)."""
+    frames = 0.0
+    for epoch in history:
+        if "frames" in epoch:
+            frames += epoch["frames"]
+        elif "seconds_per_1k_frames" in epoch:
+            frames += round(1000 * epoch["seconds"] / epoch["seconds_per_1k_frames"])
+        else:
+            return None
+    return frames
 
 
 @dataclass(frozen=True)
