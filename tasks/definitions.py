@@ -19,7 +19,7 @@ faucet switched on with it in the basin).
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from functools import partial
 from typing import TYPE_CHECKING
 
@@ -65,9 +65,18 @@ parameters and the PDDL object of each class name -> a unified-planning formula.
 # ---------------------------------------------------------------------------------------------- goal conditions
 
 
+def _named(name: str, object_id: str) -> bool:
+    """ALFRED's match of a name to an object: a substring of its id. A ``name`` with a ``|`` is one
+    object's id (``goal_conditions_met``'s ``instance``): that object and its pieces
+    (``Apple|1|AppleSliced_2``)."""
+    if "|" in name:
+        return object_id == name or object_id.startswith(f"{name}|")
+    return name in object_id
+
+
 def _with(world: HouseholdWorld, name: str, prop: Callable[[WorldObject], bool]) -> list[WorldObject]:
-    """ALFRED's ``get_objects_with_name_and_prop``: substring of the object id, and a property."""
-    return [o for o in world.active() if name in o.object_id and prop(o)]
+    """ALFRED's ``get_objects_with_name_and_prop``: the name matched (``_named``), and a property."""
+    return [o for o in world.active() if _named(name, o.object_id) and prop(o)]
 
 
 def _pickupable(o: WorldObject) -> bool:
@@ -113,7 +122,7 @@ def _two(world: HouseholdWorld, params: TaskParams) -> tuple[int, int]:
 
 def _look_at(world: HouseholdWorld, params: TaskParams) -> tuple[int, int]:
     held = world.objects.get(world.held) if world.held else None
-    s = int(held is not None and params.object_class in held.object_id and held.cls.pickupable)
+    s = int(held is not None and _named(params.object_class, held.object_id) and held.cls.pickupable)
     lamps = _with(world, params.toggle_target, lambda o: "toggleable" in o.cls.affordances)
     s += int(any(lamp.flags["isToggled"] and lamp.flags["visible"] for lamp in lamps))
     return s, 2
@@ -460,14 +469,38 @@ TASK_TYPES: dict[str, TaskType] = {
 """The seven types, in the order of the paper's appendix."""
 
 
-def goal_conditions_met(world: HouseholdWorld, params: TaskParams) -> tuple[int, int]:
-    """(satisfied, total) goal conditions of the episode now, as ALFRED's ``goal_conditions_met``."""
+def check_instance(params: TaskParams, instance: str) -> None:
+    """ValueError unless ``instance`` is the object id of an unsliced target of ``params``' class in a
+    one-object task (a sliced target's slices are new objects, which no id names before the slice;
+    pick two needs two objects, which one id cannot be)."""
+    if params.object_sliced or TASK_TYPES[params.task_type].object_count != 1:
+        raise ValueError(
+            f"a target instance names the one unsliced target of a one-object task, not of a "
+            f"{'sliced ' if params.object_sliced else ''}{params.task_type} episode (got {instance!r})"
+        )
+    if instance.split("|")[0] != params.object_target:
+        raise ValueError(
+            f"a target instance must be the object id of an unsliced {params.object_target} "
+            f"({params.task_type}), got {instance!r}"
+        )
+
+
+def goal_conditions_met(world: HouseholdWorld, params: TaskParams, instance: str | None = None) -> tuple[int, int]:
+    """(satisfied, total) goal conditions of the episode now, as ALFRED's ``goal_conditions_met``.
+
+    ``instance``: the object id of the one target object that counts (a capability subset that names
+    one of several instances, ``tasks.skills.subsets``); None: any object of the target class, as
+    ALFRED. The conditions are ALFRED's with the id in place of the class, which ``_with`` matches as
+    that object and its pieces (``check_instance`` checks the id)."""
+    if instance is not None:
+        check_instance(params, instance)
+        params = replace(params, object_target=instance)
     kind = TASK_TYPES[params.task_type]
     s, ts = kind.conditions(world, params)
     sliced_s, sliced_ts = _sliced_conditions(world, params, kind.object_count)
     return s + sliced_s, ts + sliced_ts
 
 
-def goal_satisfied(world: HouseholdWorld, params: TaskParams) -> bool:
-    s, ts = goal_conditions_met(world, params)
+def goal_satisfied(world: HouseholdWorld, params: TaskParams, instance: str | None = None) -> bool:
+    s, ts = goal_conditions_met(world, params, instance)
     return s == ts

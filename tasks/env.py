@@ -4,10 +4,11 @@ Each env is the household world with an episode on it: by default one of the spl
 episodes (``options={"episode": k}``, or drawn with the reset seed), or a freshly sampled and
 expert-verified one (``options={"sample": True}``). Observations add the goal description and the
 step-by-step instructions of one of the episode's annotations (``options={"repeat_idx": r}``,
-ALFRED's ``repeat_idx``; the first by default); every step's ``info`` carries the goal conditions ``(s, ts)``,
-``success``, the current subgoal index, ``last_action_success`` and ``error``. Episodes end as in
-ALFRED: on Stop, after ``max_steps`` (1000) steps (truncation), or after ``max_fails`` (10) failed
-actions.
+ALFRED's ``repeat_idx``; the first by default); ``options={"target": object_id}`` makes the goal
+conditions count that one unsliced instance of the target class (a capability subset's); every
+step's ``info`` carries the goal conditions ``(s, ts)``, ``success``, the current subgoal index,
+``last_action_success`` and ``error``. Episodes end as in ALFRED: on Stop, after ``max_steps`` (1000)
+steps (truncation), or after ``max_fails`` (10) failed actions.
 
 Each env id has its own small subclass of ``AlfredTaskEnv``, generated from its ``TaskType``
 (``TASK_ENVS``), whose docstring is ManiSkill's **Task Description** / **Randomizations** /
@@ -32,7 +33,7 @@ from vsgm_bench.envs.floor_plans import SPLITS, UNSEEN, FloorPlan
 from vsgm_bench.envs.household import MAX_STEPS, SEED_LIMIT, HouseholdEnv, as_integer, integer_of, reset_options
 from vsgm_bench.envs.placement import DIRTY_PROBABILITY, INSTANCE_PROBABILITIES
 from vsgm_bench.envs.world import HouseholdWorld
-from vsgm_bench.tasks.definitions import TASK_TYPES, TaskParams, TaskType, goal_conditions_met
+from vsgm_bench.tasks.definitions import TASK_TYPES, TaskParams, TaskType, check_instance, goal_conditions_met
 from vsgm_bench.tasks.episodes import MIXED_ENV_ID, Episode, load_episodes, solve_episode
 from vsgm_bench.tasks.expert import expert_mask
 from vsgm_bench.tasks.navigation import path_length
@@ -51,7 +52,7 @@ SAMPLE_TRIES = 50
 """Candidate episodes ``options={"sample": True}`` draws before it gives up."""
 DOC_WIDTH = 100
 """Line width of the generated env docstrings."""
-RESET_OPTIONS = ("episode", "sample", "repeat_idx")
+RESET_OPTIONS = ("episode", "sample", "repeat_idx", "target")
 """The task env's ``reset`` options; any other key is refused (a floor plan comes with the episode)."""
 
 
@@ -365,6 +366,9 @@ class AlfredTaskEnv(gym.Env):
             }
         )
         self.episode: Episode | None = None
+        self.target: str | None = None
+        """The reset's ``target`` option: the object id of the one target instance the goal conditions
+        count (a capability subset's, ``tasks.skills.subsets``); None: any object of the class."""
         self.tracker: SubgoalTracker | None = None
         self.steps = 0
         self.fails = 0
@@ -430,6 +434,7 @@ class AlfredTaskEnv(gym.Env):
         self.episode = self._sample() if options.pop("sample", False) else self._choose(options)
         self.annotation = self.episode.annotation(options.get("repeat_idx", 0))
         self.repeat_idx = int(options.get("repeat_idx", 0))
+        self.target = self._target(options.get("target"))
         obs, info = self.household.reset(
             seed=self.episode.seed,
             options={"floor_plan": self.episode.floor_plan, "required_objects": self.episode.required_objects},
@@ -443,6 +448,19 @@ class AlfredTaskEnv(gym.Env):
     @property
     def params(self) -> TaskParams:
         return self.episode.params
+
+    def _target(self, target: Any) -> str | None:
+        """The ``target`` option checked: None, or the object id of an unsliced target of the episode's
+        class (``check_instance``; ValueError naming what is wrong)."""
+        if target is None:
+            return None
+        if not isinstance(target, str):
+            raise ValueError(f"options['target'] must be an object id, got {target!r}")
+        try:
+            check_instance(self.episode.params, target)
+        except ValueError as err:
+            raise ValueError(f"options['target'] of {self.episode.id}: {err}") from None
+        return target
 
     # ------------------------------------------------------------------ stepping
     def step(self, action):
@@ -485,7 +503,7 @@ class AlfredTaskEnv(gym.Env):
 
     def step_info(self) -> TaskStepInfo:
         """The task's state now: goal conditions, the subgoal the tracker is on, counters."""
-        s, ts = goal_conditions_met(self.world, self.params)
+        s, ts = goal_conditions_met(self.world, self.params, self.target)
         index = self.tracker.index
         subgoals = self.episode.subgoals
         return TaskStepInfo(

@@ -16,6 +16,7 @@ from vsgm_bench.cli import app
 from vsgm_bench.evaluation.runner import (
     JOBS_DIR,
     RESULTS_NAME,
+    RUN_NAME,
     JobResult,
     RunSettings,
     RunSpec,
@@ -216,7 +217,7 @@ def test_subset_jobs_carry_the_subset_instructions():
 
 
 def test_a_subset_run_gives_the_agent_the_subset_instruction(tmp_path):
-    from vsgm_bench.tasks.skills.subsets import load_subset
+    from vsgm_bench.tasks.skills.subsets import SUBSET_LIST_VERSION, load_subset
 
     command = ["run", "--level", "skill", "--agent", "skill-random", "--subset", "common_sense", "--episodes", "1"]
     command += ["--tasks", "look_at_obj_in_light", "--resolution", str(RESOLUTION), "--out", str(tmp_path / "run")]
@@ -225,7 +226,9 @@ def test_a_subset_run_gives_the_agent_the_subset_instruction(tmp_path):
     (row,) = json.loads((tmp_path / "run" / RESULTS_NAME).read_text())["episodes"]
     entry = next(e for e in load_subset("valid_seen", "common_sense") if e.name == row["episode_name"])
     assert row["instruction"] == entry.instruction
-    assert "(valid_seen, common_sense)" in result.output
+    recorded = f"common_sense@{SUBSET_LIST_VERSION}"  # the version a bare name read, so a later one cannot resume it
+    assert json.loads((tmp_path / "run" / RUN_NAME).read_text())["subset"] == recorded
+    assert f"(valid_seen, {recorded})" in result.output
     unknown = cli.invoke(app, [*command[:6], "muddled", "--out", str(tmp_path / "other")])
     assert unknown.exit_code == 2 and "subset" in unknown.output and "Traceback" not in unknown.output
 

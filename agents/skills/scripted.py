@@ -143,9 +143,12 @@ class SkillExpertAgent:
             self._swap(planned, held)
 
     def _equivalent(self, obj: WorldObject, planned: WorldObject) -> bool:
-        """Whether ``obj`` may take the role of ``planned``: the same class, the same state, and not
-        used by the plan yet."""
+        """Whether ``obj`` may take the role of ``planned``: the same class, the same state, not used
+        by the plan yet, and neither of them the one instance the goal counts (the task env's
+        ``target``: a capability subset's)."""
         world = self.env.world
+        if self.env.task_env.target in (obj.object_id, planned.object_id):
+            return False
 
         def state(o: WorldObject) -> tuple:
             flags = frozenset(f for f, on in o.flags.items() if on and f not in TRANSIENT_FLAGS)

@@ -10,33 +10,55 @@ the same on the benchmark's own episodes (EmbodiedBench commit
 list of ``SubsetEntry`` (an index into the split's episode list, the episode's name, the
 instruction), up to ``ENTRIES_PER_SUBSET`` entries drawn with a numpy Generator seeded by split and
 subset. Instructions come from ``tasks.language``'s grammar (its task-type goal templates, names,
-``Describer.refer`` relations and held-out paraphrases) and from the catalog (``USES``, the parts'
-colours). The lists ship as ``assets/episodes/skill_subsets/<split>.json``; ``generate_subsets``
-writes them and ``load_subset`` reads one, checked against the current episode list.
+``Describer.refer`` relations and held-out paraphrases), from the catalog (``USES``) and from the
+episodes' start states (the robot's pose and the objects'). The lists ship as
+``assets/episodes/skill_subsets/v<version>/<split>.json``; ``generate_subsets`` writes the current
+version's and ``load_subset`` reads one, checked against the current episode list.
+
+Subset lists are versioned (``SUBSET_VERSIONS``): ``load_subset(split, "long_horizon@1")`` reads
+version 1's list, a bare name the current version's (``SUBSET_LIST_VERSION``). Version 2 (issue 32,
+item 5) made three subsets as hard as their names: ``long_horizon`` holds EB's kind of trial (sliced
+heat, cool and pick two) whose skill-expert plan has at least ``LONG_HORIZON_MIN_SKILLS`` skills,
+``complex_instruction`` is ``base``'s entries with the instruction rewritten (EB's
+``complex_instruction`` uses exactly ``base``'s trials), and ``visual_appearance`` singles out one of
+two or more instances of the target's class by where it is seen from the robot's start pose, the
+episode's goal conditions then counting that instance only (``SubsetEntry.target``).
 """
 
 from __future__ import annotations
 
 import json
+import math
 import re
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import asdict, dataclass
-from functools import lru_cache
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from vsgm_bench.core.files import write_text
+from vsgm_bench.envs.camera import HEAD_FOV
 from vsgm_bench.envs.catalog import assets_dir, load_catalog
 from vsgm_bench.envs.floor_plans import room_type_of
-from vsgm_bench.envs.geometry import class_geometry
-from vsgm_bench.envs.world import HouseholdWorld
+from vsgm_bench.envs.world import HouseholdWorld, WorldObject
+from vsgm_bench.tasks.definitions import TASK_TYPES
 from vsgm_bench.tasks.episodes import EPISODES_DIR, MIXED_ENV_ID, Episode, load_episodes
 from vsgm_bench.tasks.language import UNSEEN_SPLITS, Describer, Noun, Phrasing, _plural, goal_text
+from vsgm_bench.tasks.skills.demos import SkillDemo
 
-SUBSET_LIST_VERSION = 1
-"""Version of the subset lists' format and generation rules; a change to either bumps it."""
+if TYPE_CHECKING:
+    from vsgm_bench.tasks.env import AlfredTaskEnv
+
+SUBSET_VERSIONS = (1, 2)
+"""The subset lists' versions, each a frozen file per split (``subsets_path``). 1: as shipped up to
+vsgm-bench 0.3.0 (``long_horizon`` every pick two, clean, heat and cool episode; ``complex_instruction``
+drawn apart from ``base``; ``visual_appearance`` a class's colour). 2: issue 32, item 5 (module
+docstring); ``base``, ``common_sense`` and ``spatial`` are version 1's."""
+
+SUBSET_LIST_VERSION = SUBSET_VERSIONS[-1]
+"""The version ``generate_subsets`` writes and a bare subset name reads; a change to the lists' format
+or generation rules adds a version."""
 
 SUBSET_SPLITS = ("valid_seen", "valid_unseen", "tests_seen", "tests_unseen")
 """The evaluation splits that have subset lists."""
@@ -52,23 +74,27 @@ SUBSETS_DIR = f"{EPISODES_DIR}/skill_subsets"
 
 LONG_HORIZON_TYPES = (
     "pick_two_obj_and_place",
-    "pick_clean_then_place_in_recep",
     "pick_heat_then_place_in_recep",
     "pick_cool_then_place_in_recep",
 )
-"""The task types of the long-horizon subset: EB's long_horizon holds heat, cool and pick-two trials
-(all of sliced objects); clean, ALFRED's third state change, joins them. The skill expert needs 8.7
-(pick two) to 16.8 (heat) skills per episode for these, 4.0 to 8.9 for the other three types
-(docs/SKILLS.md, valid_seen)."""
+"""The task types of the long-horizon subset, of sliced targets only: EB's long_horizon holds sliced
+heat, cool and pick-two trials (``data/splits/splits.json``), whose plans take 17-22 reference steps."""
+
+LONG_HORIZON_MIN_SKILLS = 15
+"""The fewest skills the skill expert's plan of a long-horizon entry has (issue 32: EB's use most of
+the 30-skill budget; the expert needs 8.7 for an unsliced pick two, 16.8 for an unsliced heat)."""
 
 COMMON_SENSE_RECEPTACLE_SHARE = 0.5
 """Probability that a common-sense instruction also names a receptacle or lamp by its use."""
 
-DOMINANT_SHARE = 0.5
-"""A class's dominant colour covers more than this fraction of its visible surface."""
+NEAR_RATIO = 1.5
+"""``visual_appearance``: the target is "nearest" (or "farthest") when every other instance of its
+class is at least this many times farther from (nearer to) the robot's start position."""
 
-VISIBLE_ROLES = ("body", "glass")
-"""Catalog part roles always seen; ``stain`` shows only while dirty, ``bulb`` and ``water`` only while on."""
+SIDE_MARGIN = math.radians(15)
+"""``visual_appearance``: the target is "furthest to the left" (right) when its bearing from the
+robot's start pose is at least this much further left (right) than every other instance's, all of
+them inside the head camera's field of view (``HEAD_FOV``): side by side in the first image."""
 
 
 @dataclass(frozen=True)
@@ -101,7 +127,7 @@ SUBSETS: dict[str, Subset] = {
         Subset(
             "complex_instruction",
             "complex instruction understanding: the task among irrelevant clauses",
-            "the listed goal with an opening and/or a closing clause from a phrase bank "
+            "base's entries, each listed goal with an opening and/or a closing clause from a phrase bank "
             "(`COMPLEX_OPENINGS`, `COMPLEX_CLOSINGS`); an opening names another object of the room type",
             "Although there's a bowl in the cupboard, rinse off a ladle and move it to the table.",
         ),
@@ -115,15 +141,17 @@ SUBSETS: dict[str, Subset] = {
         ),
         Subset(
             "visual_appearance",
-            "visual perception: the target named by its colour or material",
-            "the goal with the target named by its dominant colour (`dominant_colour`) and its name; only "
-            "classes with a describable dominant colour",
+            "visual perception: the one target instance told from its twins by where it is seen",
+            "the goal with the planned target instance named by its place as the robot's start pose sees it "
+            "(`POSITIONS`: nearest, farthest, furthest left or right among its class's instances); only "
+            "unsliced one-object episodes with another instance of the class; only that instance counts",
             "Put the green spray bottles on the toilet",
         ),
         Subset(
             "long_horizon",
             "long-term planning: the longest plans",
-            "the listed goal of every pick two, clean, heat and cool episode",
+            "the listed goal of sliced heat, cool and pick-two episodes whose skill-expert plan has at least "
+            "`LONG_HORIZON_MIN_SKILLS` skills",
             "Warming up an apple slice and put it in a garbagecan.",
         ),
     )
@@ -211,50 +239,6 @@ cut bread with". Every target, movable receptacle, receptacle and lamp of a list
 entry (``tests/test_skill_subsets.py`` checks). The last phrasing of each class is held out of the
 seen splits (``tasks.language.Phrasing``)."""
 
-COLOUR_WORDS: dict[str, str] = {
-    "white": "white",
-    "offwhite": "white",
-    "black": "black",
-    "charcoal": "dark grey",
-    "grey": "grey",
-    "steel": "steel",
-    "chrome": "silver",
-    "red": "red",
-    "tomato": "red",
-    "green": "green",
-    "leaf": "light green",
-    "darkgreen": "dark green",
-    "bottle": "dark green",
-    "brown": "brown",
-    "potato": "brown",
-    "crust": "golden brown",
-    "egg": "white",
-    "wood": "wooden",
-    "darkwood": "dark wooden",
-    "lightwood": "light wooden",
-    "granite": "granite",
-    "marble": "marble",
-    "cream": "cream",
-    "yellow": "yellow",
-    "orange": "orange",
-    "blue": "blue",
-    "navy": "navy blue",
-    "teal": "teal",
-    "purple": "purple",
-    "pink": "pink",
-    "fabric": "blue",
-    "beige": "beige",
-    "linen": "white",
-    "cardboard": "cardboard",
-    "paper": "white",
-    "newsprint": "grey",
-    "glass": "glass",
-    "gold": "gold",
-    "wax": "white",
-}
-"""The colour or material word of a catalog palette entry. Entries without one (``flesh``, ``crumb``,
-``screen``, ``stem``, the emissive and state colours) are not describable."""
-
 COMPLEX_OPENINGS = (
     "Never mind the {other} for now; ",
     "Before you think about the {other}, ",
@@ -287,18 +271,90 @@ class SubsetEntry:
     """The episode's name (``Episode.id``), to detect a changed episode list."""
     instruction: str
     """The text that replaces the episode's goal (``SkillEnv.reset``'s ``instruction`` option)."""
+    target: str | None = None
+    """The object id of the one instance the instruction names (``visual_appearance``, version 2):
+    the goal conditions count only it (the task env's ``target`` reset option); None: any object of
+    the target class, as ALFRED's conditions."""
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        """The entry as the list file holds it (``target`` only when there is one)."""
+        data: dict[str, Any] = {"index": self.index, "name": self.name, "instruction": self.instruction}
+        return data if self.target is None else data | {"target": self.target}
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> SubsetEntry:
-        return cls(int(data["index"]), str(data["name"]), str(data["instruction"]))
+        target = data.get("target")
+        return cls(
+            int(data["index"]), str(data["name"]), str(data["instruction"]), None if target is None else str(target)
+        )
 
 
-def subsets_path(split: str, folder: Path | None = None) -> Path:
-    """The subset list file of ``split``."""
-    return (folder or assets_dir() / SUBSETS_DIR) / f"{split}.json"
+@dataclass(frozen=True)
+class SubsetRef:
+    """A subset named on the command line or in a run: ``long_horizon`` (the current version) or
+    ``long_horizon@1`` (version 1's list)."""
+
+    name: str
+    version: int = SUBSET_LIST_VERSION
+
+    @classmethod
+    def parse(cls, text: str) -> SubsetRef:
+        """``name`` or ``name@version``; ValueError naming the subsets or versions there are."""
+        name, at, version = text.partition("@")
+        if name not in SUBSETS:
+            raise ValueError(f"unknown subset {name!r}; choose from {', '.join(SUBSETS)}")
+        if not at:
+            return cls(name)
+        if not version.isdigit() or int(version) not in SUBSET_VERSIONS:
+            raise ValueError(
+                f"no version {version!r} of subset {name}; versions: {', '.join(map(str, SUBSET_VERSIONS))}"
+            )
+        return cls(name, int(version))
+
+    def __str__(self) -> str:
+        return f"{self.name}@{self.version}"
+
+
+@dataclass(frozen=True)
+class ExpertRun:
+    """The skill expert's run of a listed episode: how long its plan is, and whether it solved it."""
+
+    skills: int
+    """Skills it ran (EB's ``num_steps``)."""
+    success: bool
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"skills": self.skills, "success": self.success}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> ExpertRun:
+        return cls(int(data["skills"]), bool(data["success"]))
+
+    @classmethod
+    def of(cls, demo: SkillDemo) -> ExpertRun:
+        """The run a recorded skill demo holds (``tasks.skills.demos``)."""
+        return cls(len(demo.steps), demo.success)
+
+
+ExpertRuns = Callable[[Sequence[int]], Mapping[int, ExpertRun]]
+"""The skill expert's runs of listed episodes of a split, by index (``vsgm-bench skills subsets``
+records them with ``vsgm_bench.data.skill_demos``, at EB's 500 pixels)."""
+
+
+@dataclass(frozen=True)
+class SubsetLists:
+    """A split's subset-list file: its version, the lists by subset name, and the skill expert's runs of
+    the long-horizon candidates that ``long_horizon`` was drawn by (version 2; empty in version 1)."""
+
+    version: int
+    split: str
+    subsets: dict[str, tuple[SubsetEntry, ...]]
+    expert_runs: dict[int, ExpertRun]
+
+
+def subsets_path(split: str, version: int = SUBSET_LIST_VERSION, folder: Path | None = None) -> Path:
+    """The subset list file of ``split`` at ``version``: ``assets/episodes/skill_subsets/v<version>/<split>.json``."""
+    return (folder or assets_dir() / SUBSETS_DIR) / f"v{version}" / f"{split}.json"
 
 
 def _check_split(split: str) -> None:
@@ -336,48 +392,147 @@ def _uses_of(phrasing: Phrasing, cls: str | None) -> str | None:
     return _use(phrasing, cls).singular
 
 
-@lru_cache(maxsize=256)
-def dominant_colour(cls: str) -> str | None:
-    """The colour word of a class's dominant colour: the palette colour of the largest share of
-    its visible surface (the area of its parts' meshes, ``envs.geometry.class_geometry``, of the
-    ``VISIBLE_ROLES``), when that share exceeds ``DOMINANT_SHARE`` and the colour has a word
-    (``COLOUR_WORDS``); None otherwise."""
-    areas: dict[str, float] = {}
-    for link in class_geometry(load_catalog()[cls]).values():
-        for (colour, role), mesh in link.visuals.items():
-            if role in VISIBLE_ROLES:
-                areas[colour] = areas.get(colour, 0.0) + float(mesh.area)
-    if not areas:
-        return None
-    colour = max(sorted(areas), key=areas.__getitem__)
-    if areas[colour] <= DOMINANT_SHARE * sum(areas.values()):
-        return None
-    return COLOUR_WORDS.get(colour)
-
-
 # ---------------------------------------------------------------------------------------------- subsets
 
-StartWorld = Callable[[int], HouseholdWorld]
-"""The world of a listed episode (by its index) at its start state."""
+
+@dataclass(frozen=True)
+class StartState:
+    """A listed episode at its start state: the world, and the robot's pose there (the viewpoint of
+    the first image the agent gets)."""
+
+    world: HouseholdWorld
+    position: np.ndarray
+    """(2,) the robot's x, y in metres."""
+    yaw: float
+    """The robot's heading in radians, counter-clockwise from +x (``NavState.yaw``)."""
 
 
-def _base(split: str, index: int, episode: Episode, world: StartWorld) -> str | None:
-    return episode.goal
+StartStates = Callable[[int], StartState]
+"""The start state of a listed episode, by its index."""
 
 
-def _long_horizon(split: str, index: int, episode: Episode, world: StartWorld) -> str | None:
-    return episode.goal if episode.params.task_type in LONG_HORIZON_TYPES else None
+@dataclass(frozen=True)
+class Sources:
+    """What the subsets' instructions read besides the episode list: the episodes' start states (read
+    by ``WORLD_SUBSETS`` only) and the skill expert's runs of the long-horizon candidates."""
+
+    start: StartStates
+    expert: Mapping[int, ExpertRun]
 
 
-def _common_sense(split: str, index: int, episode: Episode, world: StartWorld) -> str | None:
+@dataclass(frozen=True)
+class Wording:
+    """A subset's instruction for an episode, and the one instance it names (``SubsetEntry.target``)."""
+
+    instruction: str
+    target: str | None = None
+
+
+def _distance(start: StartState, point: np.ndarray) -> float:
+    return float(np.linalg.norm(point - start.position))
+
+
+def _bearing(start: StartState, point: np.ndarray) -> float:
+    """The direction of ``point`` seen from the start pose, in radians in [-pi, pi], positive to the left."""
+    dx, dy = point - start.position
+    return math.remainder(math.atan2(dy, dx) - start.yaw, math.tau)
+
+
+def _in_view(start: StartState, point: np.ndarray) -> bool:
+    return abs(_bearing(start, point)) <= HEAD_FOV / 2
+
+
+def _nearest(start: StartState, point: np.ndarray, others: Sequence[np.ndarray]) -> bool:
+    return all(NEAR_RATIO * _distance(start, point) <= _distance(start, other) for other in others)
+
+
+def _farthest(start: StartState, point: np.ndarray, others: Sequence[np.ndarray]) -> bool:
+    return all(_distance(start, point) >= NEAR_RATIO * _distance(start, other) for other in others)
+
+
+def _leftmost(start: StartState, point: np.ndarray, others: Sequence[np.ndarray]) -> bool:
+    return _in_view(start, point) and all(
+        _in_view(start, other) and _bearing(start, point) - _bearing(start, other) >= SIDE_MARGIN for other in others
+    )
+
+
+def _rightmost(start: StartState, point: np.ndarray, others: Sequence[np.ndarray]) -> bool:
+    return _in_view(start, point) and all(
+        _in_view(start, other) and _bearing(start, other) - _bearing(start, point) >= SIDE_MARGIN for other in others
+    )
+
+
+@dataclass(frozen=True)
+class Position:
+    """A place among a class's instances as the robot's start pose sees it: how ``visual_appearance``
+    names one instance, and the test that it is true of the instance at ``point`` and of none of the
+    ``others`` (the class's other instances): each test holds for at most one of them."""
+
+    phrase: str
+    """The noun phrase, ``{name}`` the class's name."""
+    holds: Callable[[StartState, np.ndarray, Sequence[np.ndarray]], bool]
+
+
+POSITIONS: dict[str, Position] = {
+    "nearest": Position("{name} nearest to you", _nearest),
+    "farthest": Position("{name} farthest from you", _farthest),
+    "leftmost": Position("{name} furthest to your left", _leftmost),
+    "rightmost": Position("{name} furthest to your right", _rightmost),
+}
+"""The places ``visual_appearance`` names an instance by (distances and bearings of the objects' poses
+on the floor, from the robot's start pose: what its first image shows, by perspective and depth).
+Every instance of a class has the catalog's one look and size (``envs/objects.py`` builds each from
+its class's meshes and palette), so colour, material and size cannot tell two apart; where they are
+can."""
+
+
+def _planar(obj: WorldObject) -> np.ndarray:
+    return np.asarray(obj.pose().p[:2], dtype=np.float64)
+
+
+def instance_positions(start: StartState, target: str) -> list[str]:
+    """The ``POSITIONS`` true of the object ``target`` among the other active instances of its class
+    at ``start`` (none when it has no twin)."""
+    world = start.world
+    obj = world.objects[target]
+    twins = [_planar(o) for o in world.active() if o.cls.name == obj.cls.name and o.object_id != target]
+    if not twins:
+        return []
+    return [name for name, position in POSITIONS.items() if position.holds(start, _planar(obj), twins)]
+
+
+def long_horizon_candidates(split: str) -> list[int]:
+    """The listed episodes of ``split`` that ``long_horizon`` may hold once the skill expert's plan of
+    them is long enough: sliced targets of the ``LONG_HORIZON_TYPES``."""
+    return [
+        i
+        for i, e in enumerate(load_episodes(split))
+        if e.params.task_type in LONG_HORIZON_TYPES and e.params.object_sliced
+    ]
+
+
+def _base(split: str, index: int, episode: Episode, sources: Sources) -> Wording | None:
+    return Wording(episode.goal)
+
+
+def _long_horizon(split: str, index: int, episode: Episode, sources: Sources) -> Wording | None:
+    if episode.params.task_type not in LONG_HORIZON_TYPES or not episode.params.object_sliced:
+        return None
+    if index not in sources.expert:
+        raise ValueError(f"{episode.id} is a long-horizon candidate with no skill-expert run to measure its plan")
+    run = sources.expert[index]
+    return Wording(episode.goal) if run.success and run.skills >= LONG_HORIZON_MIN_SKILLS else None
+
+
+def _common_sense(split: str, index: int, episode: Episode, sources: Sources) -> Wording | None:
     p = _entry_phrasing(split, "common_sense", index)
     params = episode.params
     obj = _use(p, params.object_class)
     recep, lamp, mrecep = (_uses_of(p, c) for c in (params.parent_target, params.toggle_target, params.mrecep_target))
-    return goal_text(params, p, load_catalog(), obj, recep, lamp, mrecep)
+    return Wording(goal_text(params, p, load_catalog(), obj, recep, lamp, mrecep))
 
 
-def _complex(split: str, index: int, episode: Episode, world: StartWorld) -> str | None:
+def _complex(split: str, index: int, episode: Episode, sources: Sources) -> Wording | None:
     p = _entry_phrasing(split, "complex_instruction", index)
     params = episode.params
     in_task = {params.object_target, params.object_class, params.parent_target, params.mrecep_target}
@@ -391,16 +546,23 @@ def _complex(split: str, index: int, episode: Episode, world: StartWorld) -> str
         goal = opening[0].upper() + opening[1:] + goal[0].lower() + goal[1:]
     if form in ("closing", "both"):
         goal += p.pick(COMPLEX_CLOSINGS)
-    return goal
+    return Wording(goal)
 
 
-def _visual(split: str, index: int, episode: Episode, world: StartWorld) -> str | None:
+def _visual(split: str, index: int, episode: Episode, sources: Sources) -> Wording | None:
     params = episode.params
-    colour = dominant_colour(params.object_class)
-    if colour is None:
+    if params.object_sliced or TASK_TYPES[params.task_type].object_count != 1:
+        return None
+    target, _ = _target_pickup(episode)
+    start = sources.start(index)
+    holding = instance_positions(start, target)
+    if not holding:
         return None
     p = _entry_phrasing(split, "visual_appearance", index)
-    return goal_text(params, p, load_catalog(), Noun.of(f"{colour} {p.name(params.object_class)}"))
+    phrase = POSITIONS[holding[int(p.rng.integers(len(holding)))]].phrase
+    name = p.name(params.object_class)
+    noun = Noun(phrase.format(name=name), phrase.format(name=_plural(name)), "the")
+    return Wording(goal_text(params, p, start.world.catalog, noun), target)
 
 
 RELATION = re.compile(r" (?:on|in|next to|left of|right of) the ")
@@ -417,18 +579,18 @@ def _target_pickup(episode: Episode) -> tuple[str, float | None]:
     raise ValueError(f"{episode.id}: no PickupObject subgoal takes a {episode.params.object_target}")
 
 
-def _spatial(split: str, index: int, episode: Episode, world: StartWorld) -> str | None:
+def _spatial(split: str, index: int, episode: Episode, sources: Sources) -> Wording | None:
     params = episode.params
     if params.object_sliced:
         return None
     target, yaw = _target_pickup(episode)
     seed = int(_stream(split, "spatial", index).integers(2**31))
-    describer = Describer(world(index), seed, split)
+    describer = Describer(sources.start(index).world, seed, split)
     p = describer.phrasing
     phrase = describer.refer(target, yaw)
     if " the " not in phrase:  # Describer.refer found no relation: the bare name
         return None
-    return goal_text(params, p, describer.world.catalog, _related(phrase))
+    return Wording(goal_text(params, p, describer.world.catalog, _related(phrase)))
 
 
 def _related(phrase: str) -> Noun:
@@ -438,7 +600,7 @@ def _related(phrase: str) -> Noun:
     return Noun(phrase, f"{_plural(noun)}, starting with the {phrase},", "the")
 
 
-MAKERS: dict[str, Callable[[str, int, Episode, StartWorld], str | None]] = {
+MAKERS: dict[str, Callable[[str, int, Episode, Sources], Wording | None]] = {
     "base": _base,
     "common_sense": _common_sense,
     "complex_instruction": _complex,
@@ -446,98 +608,160 @@ MAKERS: dict[str, Callable[[str, int, Episode, StartWorld], str | None]] = {
     "visual_appearance": _visual,
     "long_horizon": _long_horizon,
 }
-"""Each subset's instruction for an episode, or None when the episode is not eligible."""
+"""Each subset's wording of an episode, or None when the episode is not eligible."""
 
-WORLD_SUBSETS = ("spatial",)
-"""The subsets whose instructions read the episode's world at its start state."""
+DERIVED = {"complex_instruction": "base"}
+"""The subsets made of another's entries, each rewritten (EB's ``complex_instruction`` rewrites
+exactly ``base``'s trials, so that the two differ by the instruction alone)."""
+
+WORLD_SUBSETS = ("spatial", "visual_appearance")
+"""The subsets whose instructions read the episode's start state."""
 
 
-def subset_instruction(split: str, subset: str, index: int, world: StartWorld) -> str | None:
-    """The instruction of ``subset`` for the listed episode ``index`` of ``split``, or None when the
-    episode is not eligible; ``world`` gives its start-state world (read by ``WORLD_SUBSETS`` only)."""
+def subset_wording(split: str, subset: str, index: int, sources: Sources) -> Wording | None:
+    """The wording of ``subset`` for the listed episode ``index`` of ``split``, or None when the
+    episode is not eligible (a derived subset's wording of any episode)."""
     _check_split(split)
     _check_subset(subset)
-    return MAKERS[subset](split, index, load_episodes(split)[index], world)
+    return MAKERS[subset](split, index, load_episodes(split)[index], sources)
 
 
-def subset_entries(split: str, subset: str, world: StartWorld) -> tuple[SubsetEntry, ...]:
-    """A subset's entries for ``split``: every eligible listed episode's instruction, then up to
-    ``ENTRIES_PER_SUBSET`` of them drawn without replacement by the split's and subset's stream,
-    in list order."""
+def subset_entries(split: str, subset: str, sources: Sources) -> tuple[SubsetEntry, ...]:
+    """A subset's entries for ``split`` (``subsets_entries``)."""
+    return subsets_entries(split, (subset,), sources)[subset]
+
+
+def subsets_entries(split: str, names: Sequence[str], sources: Sources) -> dict[str, tuple[SubsetEntry, ...]]:
+    """The entries of the subsets ``names`` for ``split``: every eligible listed episode's wording,
+    then up to ``ENTRIES_PER_SUBSET`` of them drawn without replacement by the split's and subset's
+    stream, in list order; a ``DERIVED`` subset's are its source's entries, each with its own wording.
+    Episode after episode, so that each start state is built once for all the subsets."""
     episodes = load_episodes(split)
-    made = [(i, subset_instruction(split, subset, i, world)) for i in range(len(episodes))]
-    eligible = [(i, text) for i, text in made if text is not None]
-    count = min(ENTRIES_PER_SUBSET, len(eligible))
-    chosen = sorted(_stream(split, subset).choice(len(eligible), size=count, replace=False).tolist())
-    return tuple(SubsetEntry(eligible[k][0], episodes[eligible[k][0]].id, eligible[k][1]) for k in chosen)
+    own = list(dict.fromkeys(DERIVED.get(name, name) for name in names))
+    made: dict[str, list[Wording | None]] = {name: [] for name in own}
+    for index in range(len(episodes)):
+        for name in own:
+            made[name].append(subset_wording(split, name, index, sources))
+    drawn = {}
+    for name in own:
+        eligible = [(i, wording) for i, wording in enumerate(made[name]) if wording is not None]
+        count = min(ENTRIES_PER_SUBSET, len(eligible))
+        chosen = sorted(_stream(split, name).choice(len(eligible), size=count, replace=False).tolist())
+        drawn[name] = tuple(
+            SubsetEntry(i, episodes[i].id, wording.instruction, wording.target)
+            for i, wording in (eligible[k] for k in chosen)
+        )
+    return {
+        name: tuple(
+            replace(entry, instruction=subset_wording(split, name, entry.index, sources).instruction)
+            for entry in drawn[DERIVED[name]]
+        )
+        if name in DERIVED
+        else drawn[name]
+        for name in names
+    }
 
 
-def start_worlds(split: str) -> tuple[StartWorld, Callable[[], None]]:
-    """The start-state world of the split's listed episodes, built as the task env builds it
-    (``VSGM-Mixed-v0`` reset to the episode), and a function that closes the env."""
+def start_states(split: str) -> tuple[StartStates, Callable[[], None]]:
+    """The start state of the split's listed episodes, built as the task env builds it
+    (``VSGM-Mixed-v0`` reset to the episode; again only when another episode was asked for since),
+    and a function that closes the env."""
     import gymnasium as gym
 
     env = gym.make(MIXED_ENV_ID, split=split, obs_mode="rgb").unwrapped
 
-    def world(index: int) -> HouseholdWorld:
-        env.reset(options={"episode": index})
-        return env.world
+    shown = [-1]
+    """The episode the env was last reset to."""
 
-    return world, env.close
+    def start(index: int) -> StartState:
+        if shown[0] != index:
+            env.reset(options={"episode": index})
+            shown[0] = index
+        return state_of(env)
+
+    return start, env.close
 
 
-def _payload(split: str, entries: Mapping[str, Sequence[SubsetEntry]]) -> str:
+def state_of(task_env: AlfredTaskEnv) -> StartState:
+    """A task env's world and robot pose now (a ``StartState`` right after its reset)."""
+    sim = task_env.sim
+    position = np.asarray(sim.layout.grid_point(sim.nav.i, sim.nav.j), dtype=np.float64)
+    return StartState(task_env.world, position, float(sim.nav.yaw))
+
+
+def _payload(split: str, entries: Mapping[str, Sequence[SubsetEntry]], runs: Mapping[int, ExpertRun]) -> str:
     data = {
         "version": SUBSET_LIST_VERSION,
         "split": split,
+        "expert_runs": {str(index): runs[index].to_dict() for index in sorted(runs)},
         "subsets": {name: [e.to_dict() for e in entries[name]] for name in SUBSETS},
     }
     return json.dumps(data, indent=1) + "\n"
 
 
-def generate_subsets(split: str, out: Path | None = None) -> Path:
-    """Builds the six subset lists of ``split`` and writes them to ``out`` (the shipped
-    ``assets/episodes/skill_subsets/<split>.json`` by default); returns the path. Deterministic:
-    the same episode list gives a byte-identical file."""
+def generate_subsets(split: str, expert: ExpertRuns, out: Path | None = None) -> Path:
+    """Builds the six subset lists of ``split`` at ``SUBSET_LIST_VERSION`` and writes them to ``out``
+    (the shipped ``subsets_path(split)`` by default); returns the path. ``expert`` gives the skill
+    expert's runs of the long-horizon candidates (``long_horizon_candidates``), which the file keeps.
+    Deterministic: the same episode list and runs give a byte-identical file."""
     _check_split(split)
-    world, close = start_worlds(split)
+    runs = dict(expert(long_horizon_candidates(split)))
+    start, close = start_states(split)
     try:
-        entries = {name: subset_entries(split, name, world) for name in SUBSETS}
+        sources = Sources(start, runs)
+        entries = subsets_entries(split, tuple(SUBSETS), sources)
     finally:
         close()
     path = out or subsets_path(split)
     path.parent.mkdir(parents=True, exist_ok=True)
-    return write_text(path, _payload(split, entries))
+    return write_text(path, _payload(split, entries, runs))
 
 
-def read_subsets(path: Path) -> dict[str, tuple[SubsetEntry, ...]]:
-    """The subset lists in the file at ``path``, by subset name (not checked against the episodes)."""
+def read_subsets(path: Path) -> SubsetLists:
+    """The subset-list file at ``path`` (not checked against the episodes); ValueError when its
+    version is none of ``SUBSET_VERSIONS``."""
     data = json.loads(path.read_text())
-    if data.get("version") != SUBSET_LIST_VERSION:
-        raise ValueError(f"{path} is subset-list version {data.get('version')}, expected {SUBSET_LIST_VERSION}")
-    return {name: tuple(SubsetEntry.from_dict(e) for e in entries) for name, entries in data["subsets"].items()}
+    version = data.get("version")
+    if version not in SUBSET_VERSIONS:
+        raise ValueError(f"{path} is subset-list version {version}, not one of {', '.join(map(str, SUBSET_VERSIONS))}")
+    return SubsetLists(
+        version,
+        str(data["split"]),
+        {name: tuple(SubsetEntry.from_dict(e) for e in entries) for name, entries in data["subsets"].items()},
+        {int(index): ExpertRun.from_dict(run) for index, run in data.get("expert_runs", {}).items()},
+    )
 
 
 def load_subset(split: str, subset: str) -> tuple[SubsetEntry, ...]:
-    """The shipped list of ``subset`` on ``split``, each entry's episode name checked against the
-    split's current episode list.
+    """The shipped list of ``subset`` on ``split`` (``name`` for the current version, ``name@version``
+    for another, ``SubsetRef``), each entry's episode name checked against the split's current
+    episode list.
 
     Raises:
-        ValueError: an unknown split or subset, or a stale list (an entry's index outside the
-            episode list, or its name not the listed episode's).
+        ValueError: an unknown split, subset or version, a file of another version than its folder's,
+            or a stale list (an entry's index outside the episode list, or its name not the listed
+            episode's).
     """
     _check_split(split)
-    _check_subset(subset)
-    path = subsets_path(split)
+    ref = SubsetRef.parse(subset)
+    path = subsets_path(split, ref.version)
+    remedy = (
+        f"write it with `vsgm-bench skills subsets --split {split}`"
+        if ref.version == SUBSET_LIST_VERSION
+        else f"version {ref.version}'s lists are frozen as shipped; run the current version ({ref.name})"
+    )
     if not path.exists():
-        raise ValueError(f"no subset list for {split} at {path}; regenerate it with generate_subsets({split!r})")
-    entries = read_subsets(path)[subset]
+        raise ValueError(f"no subset list for {split} at {path}; {remedy}")
+    lists = read_subsets(path)
+    if lists.version != ref.version:
+        raise ValueError(f"{path} is subset-list version {lists.version}, expected {ref.version}")
+    entries = lists.subsets[ref.name]
     episodes = load_episodes(split)
     for entry in entries:
         listed = episodes[entry.index].id if 0 <= entry.index < len(episodes) else None
         if listed != entry.name:
             raise ValueError(
-                f"stale subset list {path}: {subset} entry {entry.index} names {entry.name!r}, but the {split} "
-                f"list has {listed!r} there; regenerate it with generate_subsets({split!r})"
+                f"stale subset list {path}: {ref} entry {entry.index} names {entry.name!r}, but the {split} "
+                f"list has {listed!r} there; {remedy}"
             )
     return entries

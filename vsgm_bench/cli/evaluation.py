@@ -91,7 +91,10 @@ def run(
         "ALFWorld's text commands (text); docs/SKILLS.md.",
     ),
     subset: str | None = typer.Option(
-        None, "--subset", help="Skill/text level: a capability subset's entries (docs/SKILLS.md) instead of the list."
+        None,
+        "--subset",
+        help="Skill/text level: a capability subset's entries (docs/SKILLS.md) instead of the list; NAME for the "
+        "current version, NAME@VERSION for an older one (long_horizon@1); run.json records NAME@VERSION.",
     ),
     resolution: int | None = typer.Option(
         None,
@@ -188,7 +191,10 @@ def run(
     chosen_level = parse_level(level, agent, split, subset, subgoals, chosen_accounting, resolution)
     if chosen_level != ActionLevel.LOW and chosen_track != Track.ORACLE:
         fail(f"--track is the low level's; the {chosen_level} level has its own observation")
-    long_chains = "long_horizon" if agent == "llm" and subset == "long_horizon" else None
+    from vsgm_bench.tasks.skills.subsets import SubsetRef
+
+    subset_ref = None if subset is None else SubsetRef.parse(subset)
+    long_chains = "long_horizon" if agent == "llm" and subset_ref and subset_ref.name == "long_horizon" else None
     agent_options = llm_options(
         agent,
         llm_base_url,
@@ -235,7 +241,7 @@ def run(
         replay=str(replay) if replay is not None else None,
         accounting=chosen_accounting,
         level=chosen_level,
-        subset=subset,
+        subset=None if subset_ref is None else str(subset_ref),
         resolution=resolution,
         agent_options=agent_options,
         track=chosen_track,

@@ -76,19 +76,40 @@ def skills_train(
 @app.command("subsets")
 def skills_subsets(
     split: Splits = ("valid_seen", "valid_unseen", "tests_seen", "tests_unseen"),
+    demos: Path = typer.Option(
+        Path("subset-demos"),
+        help="Folder of the skill expert's runs of the long-horizon candidates, one subfolder per split "
+        "(`skills record`'s files; resumable: recorded runs are kept and reused).",
+    ),
 ) -> None:
-    """Writes the six capability subsets of each split (EB-ALFRED's base, common_sense,
-    complex_instruction, spatial, visual_appearance, long_horizon) from its episode list;
-    deterministic: the same list gives a byte-identical file."""
-    import vsgm_bench  # noqa: F401
+    """Writes the six capability subsets of each split at the current subset version (EB-ALFRED's
+    base, common_sense, complex_instruction, spatial, visual_appearance, long_horizon) from its
+    episode list and the skill expert's runs of the long-horizon candidates (recorded first, at EB's
+    500 pixels); deterministic: the same list gives a byte-identical file."""
+    from tqdm import tqdm
+
+    import vsgm_bench.agents  # noqa: F401
     from vsgm_bench.core.runtime import configure_threads
-    from vsgm_bench.tasks.skills.subsets import SUBSET_SPLITS, generate_subsets, read_subsets
+    from vsgm_bench.data.skill_demos import record_skill_demos
+    from vsgm_bench.tasks.skills.demos import SkillDemoFolderError, demo_file
+    from vsgm_bench.tasks.skills.subsets import SUBSET_SPLITS, ExpertRun, generate_subsets, read_subsets
 
     for name in split:
         if name not in SUBSET_SPLITS:
             fail(f"no capability subsets for split {name!r}; they are made for {', '.join(SUBSET_SPLITS)}")
     configure_threads()
     for name in split:
-        path = generate_subsets(name)
-        counts = ", ".join(f"{subset} {len(entries)}" for subset, entries in read_subsets(path).items())
+        folder = writable_dir(demos / name)
+
+        def expert(indices, name=name, folder=folder):
+            kept = sum((folder / demo_file(i)).exists() for i in indices)
+            with tqdm(total=len(indices), initial=kept, desc=f"skill-expert runs of {name}", unit="episode") as bar:
+                runs = record_skill_demos(name, folder, indices, progress=lambda demo: bar.update())
+            return {d.episode_index: ExpertRun.of(d) for d in runs}
+
+        try:
+            path = generate_subsets(name, expert)
+        except SkillDemoFolderError as err:
+            fail(str(err))
+        counts = ", ".join(f"{subset} {len(entries)}" for subset, entries in read_subsets(path).subsets.items())
         typer.echo(f"wrote {path}: {counts}")

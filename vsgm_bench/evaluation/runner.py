@@ -142,7 +142,9 @@ class RunSpec:
     level: ActionLevel = ActionLevel.LOW
     """The interface the agent acts through: a task env, or the skill or text env over it."""
     subset: str | None = None
-    """The skill level's capability subset (``tasks.skills.subsets``); None: the listed episodes."""
+    """The skill level's capability subset (``tasks.skills.subsets.SubsetRef``: ``name@version``, as
+    ``vsgm-bench run`` records it, so that a folder begun on one version's list does not resume on
+    another's; a bare ``name`` reads the current version); None: the listed episodes."""
     resolution: int | None = None
     """At the skill level, the head camera's size in pixels (square); None: the level env's default."""
     agent_options: dict[str, Any] = field(default_factory=dict)
@@ -199,9 +201,9 @@ class RunSpec:
         is not there."""
         if self.subset is None:
             return file_sha256(self.list_path), None
-        from vsgm_bench.tasks.skills.subsets import subsets_path
+        from vsgm_bench.tasks.skills.subsets import SubsetRef, subsets_path
 
-        return file_sha256(self.list_path), file_sha256(subsets_path(self.split))
+        return file_sha256(self.list_path), file_sha256(subsets_path(self.split, SubsetRef.parse(self.subset).version))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -218,6 +220,9 @@ class Job:
     """The episode's annotation the agent is given (ALFRED's ``repeat_idx``)."""
     instruction: str | None = None
     """At the skill level, a capability subset's instruction, observed in place of the listed goal."""
+    target: str | None = None
+    """A capability subset's one target instance (``SubsetEntry.target``), the only one the goal
+    conditions count; None: any object of the target class."""
 
     @property
     def replay_name(self) -> str:
@@ -274,7 +279,13 @@ def select_jobs(spec: RunSpec) -> list[Job]:
     for task_type in dict.fromkeys(spec.tasks):
         of_type = [e for e in listed if episodes[e.index].params.task_type == task_type]
         jobs += [
-            Job(spec=spec, episode_index=e.index, episode_name=episodes[e.index].id, instruction=e.instruction)
+            Job(
+                spec=spec,
+                episode_index=e.index,
+                episode_name=episodes[e.index].id,
+                instruction=e.instruction,
+                target=e.target,
+            )
             for e in of_type[: spec.episodes_per_type]
         ]
     return jobs
@@ -466,7 +477,12 @@ class _JobRunner:
     def _skill_episode(env, agent, job: Job) -> SkillEpisodeResult:
         from vsgm_bench.evaluation.skill import evaluate_skill_episode
 
-        options = {"instruction": job.instruction, "level": job.spec.level, "repeat_idx": job.repeat_idx}
+        options = {
+            "instruction": job.instruction,
+            "target": job.target,
+            "level": job.spec.level,
+            "repeat_idx": job.repeat_idx,
+        }
         if job.spec.replay is None:
             return evaluate_skill_episode(env, agent, job.episode_index, **options)
         from vsgm_bench.replay import SkillEpisodeRecorder

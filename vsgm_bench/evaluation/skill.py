@@ -142,16 +142,20 @@ def evaluate_skill_episode(
     recorder: SkillEpisodeRecorder | None = None,
     level: ActionLevel = ActionLevel.SKILL,
     repeat_idx: int = 0,
+    target: str | None = None,
 ) -> SkillEpisodeResult:
     """Runs ``agent`` on the skill env's episode ``episode`` (an index into the env's episodes),
     told the goal of annotation ``repeat_idx``, or ``instruction`` in its place when one is given
-    (a capability subset's).
+    (a capability subset's); with a ``target`` (a subset's one instance, ``SubsetEntry.target``) the
+    goal conditions count that object only (the task env's ``target`` reset option).
     ``recorder`` (a ``replay.SkillEpisodeRecorder``) gets the reset, each decision with its
     feedback and every low-level frame the skills executed. ``level``: the interface the agent must
     act through (``ActionLevel.TEXT`` for ALFWorld's text view, whose env has the same step info)."""
     options: dict[str, Any] = {"episode": episode, "repeat_idx": repeat_idx}
     if instruction is not None:
         options["instruction"] = instruction
+    if target is not None:
+        options["target"] = target
     obs, info = env.reset(seed=seed, options=options)
     agent.reset(skill_agent_task(env, agent, obs, level))
     if recorder is not None:
