@@ -15,9 +15,11 @@ atomically and skipped when present, so building it resumes after an interruptio
 
 from __future__ import annotations
 
+import io
 import pickle
 from collections.abc import Iterable
 from dataclasses import asdict, dataclass, field, fields
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -41,7 +43,8 @@ from vsgm_bench.agents.perception import (
 )
 from vsgm_bench.agents.perception.backbone import feature_map_size
 from vsgm_bench.agents.perception.frame_stream import check_frame_input, seg_depth_stream
-from vsgm_bench.core.files import atomic_path, write_json
+from vsgm_bench.core.files import write_bytes, write_json
+from vsgm_bench.core.workers import map_in_processes
 from vsgm_bench.envs.actions import Action
 
 IGNORE = -100
@@ -203,11 +206,14 @@ class TrajectoryFeatures:
 
     def save(self, path: Path) -> None:
         """Writes the trajectory as tensors and plain containers (each graph sequence as its
-        ``GraphSequence`` tensors), which ``load`` reads with ``torch.load(weights_only=True)``."""
+        ``GraphSequence`` tensors), which ``load`` reads with ``torch.load(weights_only=True)``. The
+        archive is built in memory: ``torch.save`` names a file's records after the file, and an atomic
+        write's temp name holds the writer's pid, so the bytes would depend on the process."""
         payload = {f.name: getattr(self, f.name) for f in fields(self)}
         payload["graphs"] = {name: asdict(sequence) for name, sequence in self.graphs.items()}
-        with atomic_path(path) as tmp:
-            torch.save(payload, tmp)
+        archive = io.BytesIO()
+        torch.save(payload, archive)
+        write_bytes(path, archive.getvalue())
 
     @classmethod
     def load(cls, path: Path) -> TrajectoryFeatures:
@@ -404,16 +410,71 @@ CACHE_SETTINGS = "settings.json"
 """The feature settings a cache was built with (a cache is never mixed across settings)."""
 
 
+def _featurize_item(dataset, memory: AgentMemory, index: int) -> TrajectoryFeatures:
+    """Trajectory ``index`` of a ``DemoDataset`` (of the perception source's channels) featurized."""
+    item = dataset[index]
+    frames = len(item["actions"]) + 1
+    observations = ({key: item[key][s].numpy() for key in dataset.obs_keys} for s in range(frames))
+    subgoals = max(len(item["instructions"]), 1)
+    classes = [int(c) if c >= 0 else IGNORE for c in item["target_class"]]
+    return featurize_trajectory(
+        memory,
+        item["id"],
+        item["goal"],
+        item["instructions"],
+        observations,
+        item["actions"].tolist(),
+        classes,
+        (item["high_idx"] / subgoals).tolist(),
+    )
+
+
+def _open_dataset(data: Path, settings: FeatureSettings):
+    from vsgm_bench.tasks.demos import DemoDataset
+
+    return DemoDataset(data, obs_keys=sorted(perception_source(settings.perception).channels), masks=False)
+
+
+@dataclass(frozen=True)
+class FeatureJob:
+    """Trajectory ``index`` of the demo folder ``data`` featurized with ``settings`` into ``path``:
+    a unit of work for a worker process or a Ray task."""
+
+    data: str
+    settings: FeatureSettings
+    index: int
+    path: str
+
+
+@lru_cache(maxsize=1)
+def _process_featurizer(data: str, settings: FeatureSettings):
+    """This worker process's dataset and memory: opened and built once, they live as long as it."""
+    return _open_dataset(Path(data), settings), AgentMemory(settings)
+
+
+def _featurize_in_worker(job: FeatureJob) -> str:
+    dataset, memory = _process_featurizer(job.data, job.settings)
+    _featurize_item(dataset, memory, job.index).save(Path(job.path))
+    return job.path
+
+
 def build_feature_cache(
-    data: Path, cache: Path, settings: FeatureSettings = FeatureSettings(), progress: bool = True
+    data: Path,
+    cache: Path,
+    settings: FeatureSettings = FeatureSettings(),
+    progress: bool = True,
+    workers: int = 1,
+    ray_address: str | None = None,
 ) -> list[Path]:
     """Featurizes every trajectory of a ``vsgm-bench generate`` folder into ``cache``; trajectories
-    already cached are skipped (resumable). Returns the cache files in dataset order."""
+    already cached are skipped (resumable). Returns the cache files in dataset order. With
+    ``workers`` > 1 or a ``ray_address`` (``HOST:PORT`` or ``"local"``) the trajectories are
+    featurized in spawned processes or as Ray tasks (``core.workers.map_in_processes``), each of which
+    reads ``data`` and writes its file into ``cache`` itself (on a cluster of several machines, folders
+    that every node mounts); the files do not depend on it."""
     import json
 
     from tqdm import tqdm
-
-    from vsgm_bench.tasks.demos import DemoDataset
 
     cache.mkdir(parents=True, exist_ok=True)
     marker = cache / CACHE_SETTINGS
@@ -429,27 +490,18 @@ def build_feature_cache(
             raise ValueError(f"{cache} holds features built with other settings ({marker}); use another cache folder")
     else:
         write_json(marker, settings.to_dict(), indent=None)
-    channels = sorted(perception_source(settings.perception).channels)
-    dataset = DemoDataset(data, obs_keys=channels, masks=False)
+    dataset = _open_dataset(data, settings)
     paths = [cache / f"traj_{entry['episode_id']}.pt" for entry in dataset.episodes]
     todo = [i for i, path in enumerate(paths) if not path.exists()]
-    memory = AgentMemory(settings) if todo else None
-    for i in tqdm(todo, desc="features", unit="traj", disable=not progress):
-        item = dataset[i]
-        frames = len(item["actions"]) + 1
-        observations = ({key: item[key][s].numpy() for key in channels} for s in range(frames))
-        subgoals = max(len(item["instructions"]), 1)
-        classes = [int(c) if c >= 0 else IGNORE for c in item["target_class"]]
-        features = featurize_trajectory(
-            memory,
-            item["id"],
-            item["goal"],
-            item["instructions"],
-            observations,
-            item["actions"].tolist(),
-            classes,
-            (item["high_idx"] / subgoals).tolist(),
-        )
-        features.save(paths[i])
+    with tqdm(total=len(todo), desc="features", unit="traj", disable=not progress) as bar:
+        if workers <= 1 and ray_address is None:
+            memory = AgentMemory(settings) if todo else None
+            for i in todo:
+                _featurize_item(dataset, memory, i).save(paths[i])
+                bar.update()
+        else:
+            jobs = [FeatureJob(str(data), settings, i, str(paths[i])) for i in todo]
+            for _ in map_in_processes(_featurize_in_worker, jobs, workers, ordered=False, ray_address=ray_address):
+                bar.update()
     dataset.close()
     return paths

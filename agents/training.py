@@ -378,9 +378,17 @@ def _versions() -> dict[str, str]:
 
 
 def train_from_demos(
-    config: TrainConfig, data: Path, valid: Path | None, out: Path, cache: Path | None = None, progress: bool = True
+    config: TrainConfig,
+    data: Path,
+    valid: Path | None,
+    out: Path,
+    cache: Path | None = None,
+    progress: bool = True,
+    workers: int = 1,
+    ray_address: str | None = None,
 ) -> dict[str, Any]:
-    """Featurizes the demos (cached, resumable) and trains; the CLI's ``vsgm-bench train``. Every
+    """Featurizes the demos (cached, resumable; in ``workers`` processes or as Ray tasks at
+    ``ray_address``: ``build_feature_cache``) and trains; the CLI's ``vsgm-bench train``. Every
     listed trajectory file and the checkpoint to resume from are checked before featurizing, so a
     bad one is a ValueError naming it at the start, not after hours."""
     from vsgm_bench.agents.features import build_feature_cache, node_dims, prior_graph_data
@@ -398,7 +406,8 @@ def train_from_demos(
         if folder is None:
             sets.append([])
             continue
-        paths = build_feature_cache(folder, cache / folder.name if cache else folder / "features", settings, progress)
+        folder_cache = cache / folder.name if cache else folder / "features"
+        paths = build_feature_cache(folder, folder_cache, settings, progress, workers, ray_address)
         listed = [entry.get("annotations", []) for entry in DemoDataset(folder, masks=False).episodes]
         sets.append(demonstrations([TrajectoryFeatures.load(p) for p in paths], listed, config.annotations))
     if not sets[0]:

@@ -100,10 +100,11 @@ def _verify_in_worker(episode: Episode) -> tuple[str, bool]:
     return episode.id, solved_by_replay(worker_env(), episode)
 
 
-def _outcomes(episodes: list[Episode], workers: int) -> Iterator[tuple[str, bool]]:
-    """(id, solved) of each episode, as each replay ends: in this process, or in ``workers``
-    spawned ones (``vsgm_bench.core.workers.map_in_processes``)."""
-    if workers == 1:
+def _outcomes(episodes: list[Episode], workers: int, ray_address: str | None = None) -> Iterator[tuple[str, bool]]:
+    """(id, solved) of each episode, in their order (so the record is the same however it was
+    made): in this process, in ``workers`` spawned ones, or as Ray tasks at ``ray_address``
+    (``vsgm_bench.core.workers.map_in_processes``)."""
+    if workers == 1 and ray_address is None:
         import gymnasium as gym
 
         env = gym.make("VSGM-Household-v0").unwrapped
@@ -115,7 +116,7 @@ def _outcomes(episodes: list[Episode], workers: int) -> Iterator[tuple[str, bool
     else:
         from vsgm_bench.core.workers import map_in_processes
 
-        yield from map_in_processes(_verify_in_worker, episodes, workers, ordered=False)
+        yield from map_in_processes(_verify_in_worker, episodes, workers, ray_address=ray_address)
 
 
 def record_path(folder: Path, split: str) -> Path:
@@ -151,6 +152,7 @@ def verify_split(
     workers: int = 1,
     progress: Callable[[int, int], None] | None = None,
     path: Path | None = None,
+    ray_address: str | None = None,
 ) -> Verification:
     """Verifies every listed episode of ``split`` that ``folder``'s record does not hold yet, appends
     each outcome to the record as it ends, and writes the split's summary beside it.
@@ -162,6 +164,8 @@ def verify_split(
         progress: called with (episodes done, episodes listed): first with those the record
             already held, then after each replay.
         path: the list file (default: the shipped one).
+        ray_address: replay as Ray tasks on this cluster instead (``HOST:PORT`` or ``"local"``,
+            ``vsgm_bench.core.workers.connect_ray``); the record does not depend on it.
 
     Raises:
         ValueError: a list of no episodes, or of another split's; VerificationRecordError (a
@@ -186,7 +190,7 @@ def verify_split(
             progress(resumed, len(episodes))
         todo = [episode for episode in episodes if episode.id not in outcomes]
         with open(record, "ab") as lines:
-            for episode_id, solved in _outcomes(todo, workers):
+            for episode_id, solved in _outcomes(todo, workers, ray_address):
                 append_json_line(lines, {"id": episode_id, "entry": digests[episode_id], "solved": solved})
                 outcomes[episode_id] = solved
                 if progress is not None:

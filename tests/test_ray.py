@@ -21,16 +21,15 @@ import pytest
 from typer.testing import CliRunner
 
 from vsgm_bench.cli import app
+from vsgm_bench.core.net import free_port
 from vsgm_bench.core.workers import RayAddressError, check_ray_address, is_loopback, parse_ray_address
 from vsgm_bench.evaluation.runner import RunSpec, run_jobs
 
 RAY = Path(sys.executable).parent / "ray"
 
-
-def _free_port() -> int:
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
+AUTH_TOKEN = secrets.token_hex(32)
+"""The token of every test's loopback head (``RAY_AUTH_TOKEN``): a process reads its Ray token once,
+so a pytest process that joined one head is refused by a later head with another token."""
 
 
 def _tree(process: psutil.Process) -> list[psutil.Process]:
@@ -64,13 +63,16 @@ def _stop(head: subprocess.Popen) -> None:
     head.wait()
 
 
-@pytest.fixture
-def ray_head(tmp_path, monkeypatch, request):
-    """A one-machine Ray head on 127.0.0.1: (port, its process)."""
-    monkeypatch.setenv("RAY_AUTH_TOKEN", secrets.token_hex(32))
+HEAD_START_S = 120
+"""How long ``start_head`` waits for ``ray start`` to report the runtime started."""
+
+
+def start_head(log: Path, cpus: int) -> tuple[subprocess.Popen, int]:
+    """``ray start --head --block`` on 127.0.0.1 (a free port, no dashboard, ``cpus`` CPUs) in its own
+    session, its output in ``log``: (the process, its port) once it reports the runtime started.
+    The caller sets ``RAY_AUTH_TOKEN`` to ``AUTH_TOKEN`` first and stops it with ``_stop``."""
     env = os.environ | {"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0", "RAY_USAGE_STATS_ENABLED": "0"}
-    port = _free_port()
-    log = tmp_path / "ray.log"
+    port = free_port()
     with open(log, "w") as handle:
         head = subprocess.Popen(
             [
@@ -80,7 +82,7 @@ def ray_head(tmp_path, monkeypatch, request):
                 "--node-ip-address=127.0.0.1",
                 f"--port={port}",
                 "--include-dashboard=false",
-                "--num-cpus=2",
+                f"--num-cpus={cpus}",
                 "--block",
             ],
             env=env,
@@ -88,16 +90,21 @@ def ray_head(tmp_path, monkeypatch, request):
             stderr=subprocess.STDOUT,
             start_new_session=True,
         )
+    deadline = time.monotonic() + HEAD_START_S
+    while "Ray runtime started" not in log.read_text():
+        if head.poll() is not None or time.monotonic() > deadline:
+            _stop(head)
+            raise AssertionError(f"no Ray head on port {port} (exit code {head.returncode}): {log.read_text()[-2000:]}")
+        time.sleep(0.5)
+    return head, port
+
+
+@pytest.fixture
+def ray_head(tmp_path, monkeypatch, request):
+    """A one-machine Ray head on 127.0.0.1 with 2 CPUs: (port, its process)."""
+    monkeypatch.setenv("RAY_AUTH_TOKEN", AUTH_TOKEN)
+    head, port = start_head(tmp_path / "ray.log", cpus=2)
     request.addfinalizer(lambda: _stop(head))
-    deadline = time.monotonic() + 60
-    while True:
-        assert head.poll() is None, f"ray start exited with {head.returncode}: {log.read_text()[-2000:]}"
-        try:
-            with socket.create_connection(("127.0.0.1", port), timeout=1):
-                break
-        except OSError:
-            assert time.monotonic() < deadline, f"no Ray head on port {port} after 60 s: {log.read_text()[-2000:]}"
-            time.sleep(0.5)
     return port, head
 
 

@@ -60,12 +60,35 @@ AgentOptions = Annotated[
 """``--agent-option``: read with ``parse_agent_options``."""
 Splits = Annotated[list[str], typer.Option("--split", help="Splits (repeat).")]
 """A repeatable ``--split``: each checked with ``check_split``."""
+RayAddress = Annotated[
+    str | None,
+    typer.Option(
+        "--ray",
+        metavar="ADDRESS",
+        help="Run the work as Ray tasks on the head at HOST:PORT (every node sees the same folders), or on a "
+        "one-machine Ray: local; the outputs do not depend on it.",
+    ),
+]
+"""``--ray``: checked with ``check_ray``."""
 
 
 def fail(message: str) -> None:
     """Prints a one-line error and exits with status 2."""
     typer.echo(f"error: {message}", err=True)
     raise typer.Exit(code=2)
+
+
+def check_ray(address: str | None) -> None:
+    """``--ray``: an address that parses and where a Ray head answers (``core.workers.check_ray_address``),
+    checked before any work starts; a one-line error otherwise."""
+    if address is None:
+        return
+    from vsgm_bench.core.workers import RayAddressError, check_ray_address
+
+    try:
+        check_ray_address(address)
+    except RayAddressError as err:
+        fail(str(err))
 
 
 def task_names(tasks: list[str]) -> list[str]:

@@ -6,7 +6,18 @@ from pathlib import Path
 
 import typer
 
-from vsgm_bench.cli.common import Splits, Tasks, Workers, check_split, clocked_progress, fail, task_names, writable_dir
+from vsgm_bench.cli.common import (
+    RayAddress,
+    Splits,
+    Tasks,
+    Workers,
+    check_ray,
+    check_split,
+    clocked_progress,
+    fail,
+    task_names,
+    writable_dir,
+)
 
 app = typer.Typer(help="Build and show the splits' fixed episode lists.", no_args_is_help=True)
 
@@ -85,6 +96,7 @@ def episodes_verify(
         help="Folder of each split's record (<split>.jsonl, resumed by the next run) and summary (<split>.json).",
     ),
     workers: Workers = 1,
+    ray: RayAddress = None,
     list_file: Path | None = typer.Option(
         None, "--list", help="List file to verify instead of the shipped one (one --split: its split)."
     ),
@@ -94,6 +106,7 @@ def episodes_verify(
     from tqdm import tqdm
 
     from vsgm_bench.core.runtime import configure_threads
+    from vsgm_bench.core.workers import RayAddressError, WorkerFailed
     from vsgm_bench.tasks.verification import verify_split
 
     for name in split:
@@ -103,13 +116,16 @@ def episodes_verify(
     if list_file is not None and not list_file.is_file():
         fail(f"no list file at {list_file}")
     writable_dir(record)
+    check_ray(ray)
     configure_threads()
     unsolved = []
     for name in split:
         with tqdm(desc=f"verify {name}", unit="episode") as bar:
             try:  # the clock (rate, ETA) starts after what the record already held
-                verification = verify_split(name, record, workers, progress=clocked_progress(bar), path=list_file)
-            except ValueError as err:
+                verification = verify_split(
+                    name, record, workers, progress=clocked_progress(bar), path=list_file, ray_address=ray
+                )
+            except (ValueError, RayAddressError, WorkerFailed) as err:
                 fail(str(err))
         typer.echo(
             f"{name}: {verification.solved}/{verification.listed} solved by the expert replay "

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from vsgm_bench.cli.common import clocked_progress, fail, writable_dir
+from vsgm_bench.cli.common import RayAddress, Workers, check_ray, clocked_progress, fail, writable_dir
 
 app = typer.Typer(help="The learned SGG (docs/SGG.md): labelled frames, training, evaluation.", no_args_is_help=True)
 
@@ -20,6 +20,8 @@ def sgg_data(
     frames: int = typer.Option(..., help="Frames in the set (a resumed run must ask the same)."),
     out: Path = typer.Option(..., help="The frame-set folder (docs/SGG.md's format); an unfinished one resumes."),
     seed: int = typer.Option(0, help="The set's seed: frame k depends only on (seed, split, k)."),
+    workers: Workers = 1,
+    ray: RayAddress = None,
 ) -> None:
     """Renders labelled frames (RGB, depth, instance masks with class, attributes and state flags)
     along listed expert trajectories and at random poses with varied object states, for the SGG;
@@ -27,6 +29,7 @@ def sgg_data(
     from tqdm import tqdm
 
     from vsgm_bench.core.runtime import configure_threads
+    from vsgm_bench.core.workers import RayAddressError, WorkerFailed
     from vsgm_bench.data.sgg import check_settings, render_frames
 
     try:
@@ -34,11 +37,14 @@ def sgg_data(
     except ValueError as err:
         fail(str(err))
     writable_dir(out)
+    check_ray(ray)
     configure_threads()
     with tqdm(total=frames, desc=f"sgg frames of {split}", unit="frame") as bar:
         try:  # the clock (rate, ETA) starts with the rendering, not the env build
-            summary = render_frames(split, frames, out, seed=seed, progress=clocked_progress(bar))
-        except ValueError as err:
+            summary = render_frames(
+                split, frames, out, seed=seed, progress=clocked_progress(bar), workers=workers, ray_address=ray
+            )
+        except (ValueError, RayAddressError, WorkerFailed) as err:
             fail(str(err))
     typer.echo(
         f"{summary.frames} frames in {out} ({summary.written} written this run, "

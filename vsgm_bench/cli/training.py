@@ -10,9 +10,11 @@ import typer
 
 from vsgm_bench.cli.common import (
     Height,
+    RayAddress,
     Tasks,
     Width,
     Workers,
+    check_ray,
     check_split,
     fail,
     per_type_caps,
@@ -34,6 +36,7 @@ def generate(
         help="Episodes per task type: N for every type, TYPE=N for one (repeatable; default: all listed).",
     ),
     workers: Workers = 1,
+    ray: RayAddress = None,
     width: Width = 300,
     height: Height = 300,
     compression: str = typer.Option("gzip", help="HDF5 filter: gzip or lzf."),
@@ -41,6 +44,7 @@ def generate(
     """Records the expert demonstrations of a split's listed episodes (ManiSkill trajectory layout);
     resumes an interrupted run, skipping the trajectories already written."""
     from vsgm_bench.core.runtime import configure_threads
+    from vsgm_bench.core.workers import RayAddressError, WorkerFailed
     from vsgm_bench.data.demos import COMPRESSIONS, DemoFolderError, generate_demos
 
     check_split(split)
@@ -49,10 +53,13 @@ def generate(
     chosen = task_names(tasks)
     caps = per_type_caps(per_type, chosen)
     writable_dir(out)
+    check_ray(ray)
     configure_threads()
     try:
-        summary = generate_demos(split, out, chosen, caps, workers, width=width, height=height, compression=compression)
-    except (DemoFolderError, FileNotFoundError) as err:
+        summary = generate_demos(
+            split, out, chosen, caps, workers, width=width, height=height, compression=compression, ray_address=ray
+        )
+    except (DemoFolderError, FileNotFoundError, RayAddressError, WorkerFailed) as err:
         fail(str(err))
     typer.echo(summary.describe())
     if summary.unsolved:
@@ -100,8 +107,11 @@ def train(
         help="Annotations of each trajectory trained on, each its own sample: N (the first N) or all "
         "(ALFRED's training); default: the config's.",
     ),
+    workers: Workers = 1,
+    ray: RayAddress = None,
 ) -> None:
-    """Behaviour cloning on expert demos (resumes from OUT/last.pt)."""
+    """Behaviour cloning on expert demos (resumes from OUT/last.pt); the feature cache is built in
+    --workers processes or as --ray tasks, training in this process."""
     from vsgm_bench.agents.base import LEARNED_AGENTS
 
     if agent not in LEARNED_AGENTS:
@@ -110,6 +120,7 @@ def train(
         if folder is not None and not (folder / "trajectories.json").is_file():
             fail(f"{folder} is not a demo folder (no trajectories.json; make one with `vsgm-bench generate`)")
     from vsgm_bench.agents.training import TrainConfig, train_from_demos
+    from vsgm_bench.core.workers import RayAddressError, WorkerFailed
 
     try:
         run_config = TrainConfig.load(config or agent, epochs=epochs, seed=seed)
@@ -120,9 +131,10 @@ def train(
     if run_config.agent != agent:
         fail(f"config {config!r} trains agent {run_config.agent!r}, not {agent!r}")
     writable_dir(out)
+    check_ray(ray)
     try:
-        state = train_from_demos(run_config, data, valid, out, cache)
-    except ValueError as err:
+        state = train_from_demos(run_config, data, valid, out, cache, workers=workers, ray_address=ray)
+    except (ValueError, RayAddressError, WorkerFailed) as err:
         fail(str(err))
     last = state["history"][-1] if state["history"] else {}
     typer.echo(

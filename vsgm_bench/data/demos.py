@@ -347,12 +347,14 @@ def _record_in_worker(job: tuple[DemoSettings, int, str]) -> dict[str, Any]:
     return _record_into(_process_env(settings), index, settings, Path(out))
 
 
-def _record_all(todo: list[int], settings: DemoSettings, out: Path, workers: int) -> Iterator[dict[str, Any]]:
-    """Records the episodes serially or in ``workers`` spawned processes; yields their entries as
-    each one ends."""
+def _record_all(
+    todo: list[int], settings: DemoSettings, out: Path, workers: int, ray_address: str | None = None
+) -> Iterator[dict[str, Any]]:
+    """Records the episodes serially, in ``workers`` spawned processes or as Ray tasks at
+    ``ray_address`` (``core.workers.map_in_processes``); yields their entries as each one ends."""
     if not todo:
         return
-    if workers <= 1:
+    if workers <= 1 and ray_address is None:
         env = _make_env(settings)
         try:
             for index in todo:
@@ -361,7 +363,11 @@ def _record_all(todo: list[int], settings: DemoSettings, out: Path, workers: int
             env.close()
         return
     yield from map_in_processes(
-        _record_in_worker, [(settings, index, str(out)) for index in todo], workers, ordered=False
+        _record_in_worker,
+        [(settings, index, str(out)) for index in todo],
+        workers,
+        ordered=False,
+        ray_address=ray_address,
     )
 
 
@@ -375,6 +381,7 @@ def generate_demos(
     width: int = 300,
     height: int = 300,
     compression: str = "gzip",
+    ray_address: str | None = None,
 ) -> DemoSummary:
     """Records the expert demonstrations of a split's listed episodes into ``out`` (the layout of
     ``tasks.demos``); resumes a folder an earlier run left, skipping finished trajectories.
@@ -389,6 +396,10 @@ def generate_demos(
         progress: show a tqdm bar (trajectories, frames).
         width, height: head-camera resolution.
         compression: HDF5 filter, ``"gzip"`` or ``"lzf"``.
+        ray_address: record as Ray tasks on this cluster instead (``core.workers.connect_ray``:
+            ``HOST:PORT`` or ``"local"``); a task writes its trajectory into ``out`` itself, so on a
+            cluster of several machines ``out`` is a folder that every node mounts. The files do
+            not depend on it.
     """
     from tqdm import tqdm
 
@@ -410,7 +421,7 @@ def generate_demos(
             unit="traj",
             disable=not progress,
         ) as bar:
-            for entry in _record_all(todo, settings, out, workers):
+            for entry in _record_all(todo, settings, out, workers, ray_address):
                 entries[entry["episode_id"]] = entry
                 write_index(out, settings, entries)
                 frames += entry["elapsed_steps"] + 1

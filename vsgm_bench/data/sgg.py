@@ -27,8 +27,11 @@ Determinism: group ``g`` draws from ``default_rng([seed, split index, g])``, blo
 function of (seed, split, k) alone (a seed gives a bit-identical scene whatever ran before,
 docs/WORLD.md). A killed run resumes exactly: ``frames.jsonl`` is cut after its last whole line,
 the images of unfinished frames are deleted, and the unfinished block is rendered again from its
-start, writing only the frames not yet listed. Data generation is privileged (like the demos):
-it reads and changes the world.
+start, writing only the frames not yet listed. Since a block depends on nothing that ran before
+it, blocks render in any process: with ``workers`` or ``ray_address`` in spawned processes or Ray
+tasks (``core.workers.map_in_processes``), which send each block back encoded (``EncodedFrame``),
+and this process writes them in order, so the folder is byte-identical. Data generation is
+privileged (like the demos): it reads and changes the world.
 """
 
 from __future__ import annotations
@@ -38,6 +41,8 @@ import math
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from functools import lru_cache
+from itertools import chain
 from pathlib import Path
 from typing import Any
 
@@ -65,6 +70,7 @@ from vsgm_bench.core.files import (
     write_bytes,
     write_json,
 )
+from vsgm_bench.core.workers import map_in_processes
 from vsgm_bench.envs.actions import HEADINGS, HORIZON_STEP, Action, NavState
 from vsgm_bench.envs.catalog import STATE_FLAGS
 from vsgm_bench.envs.floor_plans import SPLITS
@@ -322,14 +328,20 @@ def _png(image: np.ndarray) -> bytes:
     return buffer.tobytes()
 
 
-def write_frame(out: Path, frame: RenderedFrame, jsonl) -> int:
-    """Writes a frame's PNGs, then appends its line to the open ``frames.jsonl`` (flush + fsync);
-    returns the bytes written."""
+@dataclass(frozen=True)
+class EncodedFrame:
+    """A rendered frame as what it is written as: its two PNGs and its ``frames.jsonl`` record (what a
+    worker process or Ray task sends back, a few hundred kB instead of the whole observation)."""
+
+    index: int
+    rgb: bytes
+    depth: bytes
+    record: dict[str, Any]
+
+
+def encode_frame(frame: RenderedFrame) -> EncodedFrame:
+    """The frame's PNGs (RGB, 16-bit depth in mm) and record."""
     name = frame_name(frame.index)
-    rgb = _png(np.ascontiguousarray(frame.obs["rgb"][..., ::-1]))
-    depth = _png(depth_to_stored(frame.obs["depth"]))
-    write_bytes(out / RGB_DIR / name, rgb)
-    write_bytes(out / DEPTH_DIR / name, depth)
     record = {
         "index": frame.index,
         "rgb": f"{RGB_DIR}/{name}",
@@ -339,7 +351,55 @@ def write_frame(out: Path, frame: RenderedFrame, jsonl) -> int:
         "source": frame.source,
         "annotations": annotations(frame.obs),
     }
-    return len(rgb) + len(depth) + append_json_line(jsonl, record)
+    rgb = _png(np.ascontiguousarray(frame.obs["rgb"][..., ::-1]))
+    return EncodedFrame(frame.index, rgb, _png(depth_to_stored(frame.obs["depth"])), record)
+
+
+def write_frame(out: Path, frame: EncodedFrame, jsonl) -> int:
+    """Writes a frame's PNGs, then appends its line to the open ``frames.jsonl`` (flush + fsync);
+    returns the bytes written."""
+    write_bytes(out / frame.record["rgb"], frame.rgb)
+    write_bytes(out / frame.record["depth"], frame.depth)
+    return len(frame.rgb) + len(frame.depth) + append_json_line(jsonl, frame.record)
+
+
+@dataclass(frozen=True)
+class BlockJob:
+    """Block ``block`` of a frame set, its frames from index ``first`` on (a resumed block's
+    unlisted ones): a unit of work for a worker process or a Ray task."""
+
+    split: str
+    seed: int
+    block: int
+    frames: int
+    """The set's frame count (the last block stops there)."""
+    size: int
+    first: int
+
+
+def _encoded_frames(env, job: BlockJob) -> Iterator[EncodedFrame]:
+    for frame in block_frames(env, job.split, job.seed, job.block, job.frames):
+        if frame.index >= job.first:
+            yield encode_frame(frame)
+
+
+@lru_cache(maxsize=1)
+def _process_env(size: int):
+    """The env of this worker process (``VSGM-Household-v0`` at ``size``): it lives as long as the
+    process."""
+    return _household_env(size)
+
+
+def _household_env(size: int):
+    import gymnasium as gym
+
+    import vsgm_bench  # noqa: F401  (registers the envs)
+
+    return gym.make("VSGM-Household-v0", width=size, height=size).unwrapped
+
+
+def _encode_block_in_worker(job: BlockJob) -> list[EncodedFrame]:
+    return list(_encoded_frames(_process_env(job.size), job))
 
 
 def read_frames(out: Path) -> list[dict[str, Any]]:
@@ -439,6 +499,8 @@ def render_frames(
     *,
     size: int = FRAME_SIZE,
     env=None,
+    workers: int = 1,
+    ray_address: str | None = None,
 ) -> FrameSetSummary:
     """Renders the frame set of ``split`` (``frames`` frames, from ``seed``) into ``out``, resuming
     what an earlier run left there, and writes ``coco.json`` when it is complete.
@@ -451,13 +513,21 @@ def render_frames(
             made) and after each frame.
         size: the head camera's side in pixels (``FRAME_SIZE``, ALFRED's, by default).
         env: an unwrapped ``VSGM-Household-v0`` of that size to render with (default: one made and
-            closed here).
+            closed here); only for a run in this process.
+        workers: render the blocks in so many spawned processes (each with its env), or
+        ray_address: as Ray tasks on this cluster (``HOST:PORT`` or ``"local"``,
+            ``vsgm_bench.core.workers.map_in_processes``). The blocks come back encoded and are
+            written here in order, so the folder is the one a run in this process writes.
 
     Raises:
-        ValueError: bad settings (``check_settings``); FrameSetError: a folder of other settings,
+        ValueError: bad settings (``check_settings``), or ``env`` with ``workers`` or
+            ``ray_address`` (before anything is written); FrameSetError: a folder of other settings,
             a damaged ``frames.jsonl``, or one that another run is writing.
     """
     check_settings(split, frames, seed)
+    here = workers <= 1 and ray_address is None
+    if env is not None and not here:
+        raise ValueError("env= renders in this process; it does not go with workers or ray_address")
     frames, seed = int(frames), int(seed)
     load_episodes(split)
     out = Path(out)
@@ -474,30 +544,34 @@ def render_frames(
         if done == frames and progress is not None:
             progress(done, frames)
         if done < frames:
-            own_env = env is None
+            jobs = [
+                BlockJob(split, seed, block, frames, size, done)
+                for block in range(done // BLOCK_FRAMES, math.ceil(frames / BLOCK_FRAMES))
+            ]
+            own_env = here and env is None
             if own_env:
-                import gymnasium as gym
-
-                import vsgm_bench  # noqa: F401  (registers the envs)
-
-                env = gym.make("VSGM-Household-v0", width=size, height=size).unwrapped
-            if env.mask_shape != (size, size):
+                env = _household_env(size)
+            if here and env.mask_shape != (size, size):
                 raise ValueError(f"env renders {env.mask_shape[1]}x{env.mask_shape[0]}, the set is {size}x{size}")
-            if "segmentation" not in env.observation_space.spaces:
+            if here and "segmentation" not in env.observation_space.spaces:
                 raise ValueError(f"env has obs_mode {env.obs_mode!r}; labelled frames need the full (privileged) one")
             if progress is not None:
                 progress(done, frames)
             start = time.perf_counter()
+            encoded = (
+                chain.from_iterable(_encoded_frames(env, job) for job in jobs)
+                if here
+                else chain.from_iterable(
+                    map_in_processes(_encode_block_in_worker, jobs, workers, ray_address=ray_address)
+                )
+            )
             try:
                 with open(out / FRAMES_NAME, "ab") as jsonl:
-                    for block in range(done // BLOCK_FRAMES, math.ceil(frames / BLOCK_FRAMES)):
-                        for frame in block_frames(env, split, seed, block, frames):
-                            if frame.index < done:
-                                continue
-                            nbytes += write_frame(out, frame, jsonl)
-                            written += 1
-                            if progress is not None:
-                                progress(done + written, frames)
+                    for frame in encoded:
+                        nbytes += write_frame(out, frame, jsonl)
+                        written += 1
+                        if progress is not None:
+                            progress(done + written, frames)
             finally:
                 seconds = time.perf_counter() - start
                 if own_env:
