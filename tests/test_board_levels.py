@@ -97,7 +97,7 @@ def test_training_and_evaluation_costs_come_from_histories_timings_and_board_not
     assert "| training frames per seed | training hours per seed | evaluation minutes |" in text
     assert "- **Seq2Seq+PM** (costs/seq2seq): a note" in text
     unrun = next(line for line in text.splitlines() if line.startswith("| VSGM + SGG |"))
-    assert unrun.count("not run") == 12 and "| oracle | low | - | 0 |" in unrun
+    assert unrun.count("not run") == 12 and "| oracle | low | - | 0 | - |" in unrun
 
 
 def test_a_row_is_trained_unless_every_run_says_it_evaluated_no_checkpoint(tmp_path):

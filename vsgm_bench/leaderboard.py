@@ -171,14 +171,15 @@ class BoardRow:
     @property
     def evaluations(self) -> str:
         """Listed episodes and evaluations per seed of each split it ran: "valid_seen 46 x 3", and
-        its error rows over all seeds when there are any (counted as failures in its cells)."""
+        its error rows over all seeds when there are any (counted as failures in its cells); "-" for
+        a row not run."""
         counts = []
         for split, stats in self.splits.items():
             per_seed = stats["evaluations"] // len(stats["seeds"])
             annotations = per_seed / stats["episodes"]
             errors = f" ({stats['errors']} errors)" if stats.get("errors") else ""
             counts.append(f"{split} {stats['episodes']}" + (f" x {annotations:g}" if annotations != 1 else "") + errors)
-        return ", ".join(counts)
+        return ", ".join(counts) or "-"
 
     @property
     def scope(self) -> str:
