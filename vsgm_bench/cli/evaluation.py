@@ -22,10 +22,12 @@ from vsgm_bench.cli.common import (
     LlmTemperature,
     LlmTimeout,
     PerceptionName,
+    RayAddress,
     Tasks,
     TrackName,
     Workers,
     check_llm_server,
+    check_ray,
     check_split,
     fail,
     llm_agent_for,
@@ -63,12 +65,7 @@ def run(
     out: Path = typer.Option(Path("runs/latest")),
     subgoals: bool = typer.Option(False, "--subgoals", help="Also run ALFRED's subgoal evaluation."),
     replay: Path | None = typer.Option(None, "--replay", help="Write one Rerun replay (.rrd) per episode here."),
-    ray: str | None = typer.Option(
-        None,
-        "--ray",
-        metavar="ADDRESS",
-        help="Run the episodes as Ray tasks on the head at HOST:PORT, or on a one-machine Ray: local.",
-    ),
+    ray: RayAddress = None,
     accounting: str = typer.Option(
         "benchmark",
         "--accounting",
@@ -171,7 +168,7 @@ def run(
     from vsgm_bench.agents.remote import AGENT_NAME as REMOTE_AGENT
     from vsgm_bench.agents.remote import RemoteAgentError
     from vsgm_bench.core.runtime import configure_threads
-    from vsgm_bench.core.workers import RayAddressError, check_ray_address
+    from vsgm_bench.core.workers import RayAddressError
     from vsgm_bench.evaluation.runner import (
         RunFolderError,
         RunSettings,
@@ -214,11 +211,7 @@ def run(
     if agent == REMOTE_AGENT:
         agent_options |= remote_agent_options(agent_url, agent_token_env, chosen_track)
     agent_options |= parse_agent_options(agent, agent_option or [], agent_options)
-    if ray is not None:
-        try:
-            check_ray_address(ray)
-        except RayAddressError as err:
-            fail(str(err))
+    check_ray(ray)
     try:
         chosen_shard = None if shard is None else Shard.parse(shard)
     except ValueError as err:
