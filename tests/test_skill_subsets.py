@@ -59,9 +59,6 @@ EB_SUBSETS = ("base", "common_sense", "complex_instruction", "spatial", "visual_
 UNCHANGED = ("base", "common_sense", "spatial")
 """The subsets whose version-2 lists are version 1's."""
 
-GENERATED = tuple(split for split in SUBSET_SPLITS if subsets_path(split).exists())
-"""The splits whose current-version lists are shipped (``vsgm-bench skills subsets`` writes them)."""
-
 RESOLUTION = 64
 """A small head camera: these tests read the world and the goal text, not the image."""
 
@@ -91,7 +88,7 @@ def test_the_subsets_are_eb_alfreds_six():
     assert tuple(SUBSETS) == EB_SUBSETS
 
 
-@pytest.mark.parametrize("split", GENERATED)
+@pytest.mark.parametrize("split", SUBSET_SPLITS)
 def test_world_free_subsets_regenerate_as_shipped(split):
     shipped = read_subsets(subsets_path(split))
     assert shipped.version == SUBSET_LIST_VERSION and tuple(shipped.subsets) == EB_SUBSETS
@@ -100,7 +97,7 @@ def test_world_free_subsets_regenerate_as_shipped(split):
             assert subset_entries(split, name, shipped_sources(split)) == shipped.subsets[name], name
 
 
-@pytest.mark.parametrize("split", GENERATED)
+@pytest.mark.parametrize("split", SUBSET_SPLITS)
 def test_complex_instruction_is_base_rewritten(split):
     base, complex_ = load_subset(split, "base"), load_subset(split, "complex_instruction")
     assert [(e.index, e.name) for e in complex_] == [(e.index, e.name) for e in base]
@@ -109,7 +106,7 @@ def test_complex_instruction_is_base_rewritten(split):
         assert plain.instruction[1:].rstrip(".") in rewritten.instruction
 
 
-@pytest.mark.parametrize("split", GENERATED)
+@pytest.mark.parametrize("split", SUBSET_SPLITS)
 def test_long_horizon_plans_are_long(split):
     runs = read_subsets(subsets_path(split)).expert_runs
     assert sorted(runs) == long_horizon_candidates(split)
@@ -219,7 +216,7 @@ def test_a_target_instance_is_one_unsliced_target_of_a_one_object_task():
             check_instance(params, instance)
 
 
-@pytest.mark.parametrize("split", GENERATED)
+@pytest.mark.parametrize("split", SUBSET_SPLITS)
 def test_counts_per_subset(split):
     episodes = load_episodes(split)
     for name in ("base", "common_sense"):
@@ -230,7 +227,7 @@ def test_counts_per_subset(split):
         assert not any(episodes[e.index].params.object_sliced for e in entries), name
 
 
-@pytest.mark.parametrize("split", GENERATED)
+@pytest.mark.parametrize("split", SUBSET_SPLITS)
 def test_every_entry_names_its_listed_episode(split):
     episodes = load_episodes(split)
     for name in SUBSETS:
@@ -252,7 +249,7 @@ def test_version_1_lists_still_load(split):
     assert all(e.target is None for entries in old.values() for e in entries)
 
 
-@pytest.mark.parametrize("split", GENERATED)
+@pytest.mark.parametrize("split", SUBSET_SPLITS)
 def test_version_2_keeps_version_1s_other_subsets(split):
     for name in UNCHANGED:
         old = load_subset(split, f"{name}@1")
@@ -260,8 +257,9 @@ def test_version_2_keeps_version_1s_other_subsets(split):
     assert load_subset(split, "long_horizon@1") != load_subset(split, "long_horizon")
 
 
-def test_the_valid_splits_lists_are_generated():
-    assert {"valid_seen", "valid_unseen"} <= set(GENERATED)
+def test_every_version_is_shipped_for_every_split():
+    for version in SUBSET_VERSIONS:
+        assert [read_subsets(subsets_path(split, version)).split for split in SUBSET_SPLITS] == list(SUBSET_SPLITS)
 
 
 def test_a_missing_list_names_the_command_and_the_old_version(tmp_path, monkeypatch):
@@ -311,7 +309,7 @@ def _instructions(split: str) -> list[str]:
 def test_held_out_phrasings_only_on_unseen_splits():
     held_out = [" ".join(phrasings[-1]) for phrasings in USES.values()]
     held_out += [COMPLEX_OPENINGS[-1].split("{other}")[0], COMPLEX_CLOSINGS[-1]]
-    for split in GENERATED:
+    for split in SUBSET_SPLITS:
         found = [text for text in held_out if any(text in i for i in _instructions(split))]
         if split in UNSEEN_SPLITS:
             assert found, split
@@ -409,7 +407,7 @@ def test_a_stale_list_is_refused(tmp_path, monkeypatch, version):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("split", GENERATED)
+@pytest.mark.parametrize("split", SUBSET_SPLITS)
 def test_generation_is_byte_identical_to_the_shipped_file(split, tmp_path):
     runs = read_subsets(subsets_path(split)).expert_runs
     out = generate_subsets(split, lambda indices: {i: runs[i] for i in indices}, tmp_path / f"{split}.json")
