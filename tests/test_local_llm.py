@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
+from vsgm_bench.agents.base import ActionLevel
 from vsgm_bench.cli import app
 from vsgm_bench.core.net import free_port
 from vsgm_bench.local_llm import (
@@ -38,6 +39,15 @@ def test_the_run_options_point_the_agents_at_the_local_server(tmp_path):
     assert options[:4] == ["--llm-base-url", "http://127.0.0.1:8123/v1", "--llm-model", server.model]
     assert {"--no-llm-images", "--no-llm-json-schema"} <= set(options)
     assert options[options.index("--llm-max-tokens") + 1] == str(LOCAL_MAX_TOKENS)
+    text = server.run_options(ActionLevel.TEXT)  # the text level's agent sends no image and refuses the flag
+    assert text == [option for option in options if option != "--no-llm-images"]
+    with pytest.raises(ValueError, match="not the low level"):
+        server.run_options(ActionLevel.LOW)
+    result = cli.invoke(app, ["llm", "local-options", "--level", "low"])
+    assert (
+        result.exit_code == 2
+        and result.output == "error: --level low: the llm agents act at the skill and text levels\n"
+    )
 
 
 def test_a_missing_model_wheel_is_a_one_line_error(monkeypatch):
@@ -85,7 +95,16 @@ def test_the_llm_agent_runs_on_the_local_model_at_the_skill_and_text_levels(tmp_
     with serving(server, tmp_path / "server.log"):
         for level in ("skill", "text"):
             run = tmp_path / level
-            command = ["run", "--level", level, "--agent", "llm", *server.run_options(), *CHEAP, *ONE_EPISODE]
+            command = [
+                "run",
+                "--level",
+                level,
+                "--agent",
+                "llm",
+                *server.run_options(ActionLevel(level)),
+                *CHEAP,
+                *ONE_EPISODE,
+            ]
             result = cli.invoke(app, [*command, "--out", str(run)])
             assert result.exit_code in (0, 2), result.output
             assert "planner: " in result.output, result.output

@@ -37,7 +37,10 @@ def serve_local(host: str = Host, port: int | None = Port) -> None:
 
     server = _server(host, port)
     typer.echo(f"serving {server.gguf.name} at {server.base_url} once it has loaded (1-2 minutes on 2 busy cores)")
-    typer.echo(f"run the llm agents with: {shlex.join(server.run_options())}")
+    from vsgm_bench.agents.skills.chat import LLM_AGENTS
+
+    for level in LLM_AGENTS:
+        typer.echo(f"run the {level} level's llm agent with: {shlex.join(server.run_options(level))}")
     sys.stdout.flush()
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     command = server.command()
@@ -45,7 +48,20 @@ def serve_local(host: str = Host, port: int | None = Port) -> None:
 
 
 @app.command("local-options")
-def local_options(host: str = Host, port: int | None = Port) -> None:
+def local_options(
+    host: str = Host,
+    port: int | None = Port,
+    level: str = typer.Option(
+        "skill",
+        "--level",
+        help="The run's --level: skill, or text (whose agent sends no image, so no --no-llm-images).",
+    ),
+) -> None:
     """Prints the `vsgm-bench run` options for the server `vsgm-bench llm serve-local` starts with the same
     --host and --port, on one line: `vsgm-bench run --agent llm ... $(vsgm-bench llm local-options)`."""
-    typer.echo(shlex.join(_server(host, port).run_options()))
+    from vsgm_bench.agents.base import ActionLevel
+    from vsgm_bench.agents.skills.chat import LLM_AGENTS
+
+    if level not in LLM_AGENTS:
+        fail(f"--level {level}: the llm agents act at the {' and '.join(LLM_AGENTS)} levels")
+    typer.echo(shlex.join(_server(host, port).run_options(ActionLevel(level))))
