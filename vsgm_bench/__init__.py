@@ -7,7 +7,7 @@ The world's envs are registered by ``vsgm_bench.envs``; the task envs by entry p
 until one of them is made.
 """
 
-__version__ = "0.3.0"
+__version__ = "0.4.0"
 """The package version, bumped on every change that can move a score (CHANGELOG.md); results.json records it."""
 
 import gymnasium as _gym  # noqa: E402
