@@ -12,6 +12,7 @@ from vsgm_bench.agents.base import Track
 from vsgm_bench.bench import (
     THROUGHPUT_RUNS,
     THROUGHPUT_WORKERS,
+    AgentBench,
     ThroughputRun,
     ThroughputSizes,
     _agent_lines,
@@ -24,7 +25,7 @@ from vsgm_bench.cli import app
 
 
 def test_bench_agent_times_act_on_an_episode():
-    report = bench_agent("random", episodes=1, width=64, height=64)
+    report = bench_agent(AgentBench("random", episodes=1, width=64, height=64))
     act = report["act"]
     assert report["episodes"] == 1 and report["agent"] == "random" and report["torch_threads"] == 1
     assert act["n"] > 0 and math.isfinite(act["median_ms"]) and math.isfinite(act["p95_ms"])
@@ -33,7 +34,7 @@ def test_bench_agent_times_act_on_an_episode():
 
 
 def test_bench_agent_runs_in_the_rgbd_track_and_the_table_names_it():
-    report = bench_agent("random", episodes=1, width=64, height=64, track=Track.RGBD)
+    report = bench_agent(AgentBench("random", episodes=1, width=64, height=64, track=Track.RGBD))
     assert report["track"] == "rgbd" and report["perception"] is None and "sgg" not in report
     lines = _agent_lines(report)
     assert lines[1].startswith("| agent (random, rgbd track, 1 episode) |")

@@ -30,7 +30,7 @@ from vsgm_bench.agents.remote import (
     pack,
     unpack,
 )
-from vsgm_bench.bench import _remote_lines, bench_remote
+from vsgm_bench.bench import AgentBench, _remote_lines, bench_remote
 from vsgm_bench.cli import app
 from vsgm_bench.envs.actions import Action
 from vsgm_bench.serving import AgentServer, RunningServer, ServedAgent, check_bind
@@ -296,7 +296,7 @@ def test_bench_reports_the_served_agents_overhead_in_its_table():
 
 @pytest.mark.slow
 def test_bench_remote_times_the_same_episodes_both_ways():
-    report = bench_remote("random", episodes=1, width=64, height=64)
+    report = bench_remote(AgentBench("random", episodes=1, width=64, height=64))
     assert report["same_results"] and report["in_process"]["n"] == report["remote"]["n"] > 0
     assert report["ratio"] == report["remote"]["median_ms"] / report["in_process"]["median_ms"]
 

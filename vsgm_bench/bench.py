@@ -227,65 +227,90 @@ def _time_predictor(frames: list[tuple[np.ndarray, np.ndarray]]) -> dict[str, fl
     return _stats(samples)
 
 
-def bench_agent(
-    agent: str,
-    checkpoint: str | None = None,
-    episodes: int = 1,
-    width: int = 300,
-    height: int = 300,
-    progress=None,
-    track: Track = Track.ORACLE,
-    perception: str | None = None,
-) -> dict:
-    """Times ``agent.act(obs)`` on real observations: the agent runs the first ``episodes``
-    valid_seen pick_and_place_simple episodes through ``evaluate_episode`` in ``track`` (its env's
-    ``obs_mode``); the Stop is timed too. A fresh agent per episode, as the runner makes them. With
-    the ``sgg`` perception, the SGG's ``predict`` is also timed alone on every observation seen.
+@dataclass(frozen=True)
+class AgentBench:
+    """What ``bench --agent`` times: the agent (registered name, checkpoint, perception), the first
+    ``episodes`` valid_seen pick_and_place_simple episodes at ``width`` x ``height``, in ``track``
+    (its env's ``obs_mode``). ``bench_agent`` and ``bench_remote`` read it."""
+
+    agent: str
+    checkpoint: str | None = None
+    episodes: int = 1
+    width: int = 300
+    height: int = 300
+    track: Track = Track.ORACLE
+    perception: str | None = None
+
+    def agent_kwargs(self) -> dict[str, str]:
+        """``make_agent``'s keywords (and ``ServedAgent.load``'s)."""
+        given = {"checkpoint": self.checkpoint, "perception": self.perception}
+        return {key: value for key, value in given.items() if value}
+
+    def jobs(self) -> list:
+        """The episodes' jobs, as a run of them would select them (``RunSpec.jobs``)."""
+        from vsgm_bench.evaluation.runner import RunSpec
+
+        return RunSpec(
+            agent=self.agent,
+            checkpoint=self.checkpoint,
+            split="valid_seen",
+            tasks=("pick_and_place_simple",),
+            episodes_per_type=self.episodes,
+            annotations=1,
+        ).jobs()
+
+    def make_env(self):
+        """The mixed task env of the episodes' split, at the bench's resolution and track."""
+        import gymnasium as gym
+
+        import vsgm_bench  # noqa: F401
+        from vsgm_bench.tasks.episodes import MIXED_ENV_ID
+
+        return gym.make(
+            MIXED_ENV_ID, split="valid_seen", width=self.width, height=self.height, obs_mode=self.track.obs_mode
+        ).unwrapped
+
+    def describe(self, episodes: int) -> dict:
+        """The report's fields that name what was timed (``episodes``: how many ran)."""
+        return {
+            "agent": self.agent,
+            "checkpoint": self.checkpoint,
+            "track": self.track.value,
+            "perception": self.perception,
+            "episodes": episodes,
+            "resolution": [self.width, self.height],
+        }
+
+
+def bench_agent(bench: AgentBench, progress=None) -> dict:
+    """Times ``agent.act(obs)`` on real observations: ``bench``'s agent runs its episodes through
+    ``evaluate_episode``; the Stop is timed too. A fresh agent per episode, as the runner makes them.
+    With the ``sgg`` perception, the SGG's ``predict`` is also timed alone on every observation seen.
 
     Raises:
         ValueError: unknown agent, unusable checkpoint or perception (from ``make_agent``), or an
             agent that needs what the track lacks (``check_track``).
     """
-    import gymnasium as gym
     import torch
 
-    import vsgm_bench  # noqa: F401
     from vsgm_bench.agents import make_agent
     from vsgm_bench.agents.perception import SGGPerception
     from vsgm_bench.evaluation.low import evaluate_episode
-    from vsgm_bench.evaluation.runner import RunSpec
-    from vsgm_bench.tasks.episodes import MIXED_ENV_ID
 
-    kwargs = ({"checkpoint": checkpoint} if checkpoint else {}) | ({"perception": perception} if perception else {})
-    spec = RunSpec(
-        agent=agent,
-        checkpoint=checkpoint,
-        split="valid_seen",
-        tasks=("pick_and_place_simple",),
-        episodes_per_type=episodes,
-        annotations=1,
-    )
-    jobs = spec.jobs()
-    env = gym.make(MIXED_ENV_ID, split=spec.split, width=width, height=height, obs_mode=track.obs_mode).unwrapped
+    env = bench.make_env()
     samples: list[float] = []
-    frames = [] if perception == SGGPerception.name else None
+    frames = [] if bench.perception == SGGPerception.name else None
     results = []
     try:
-        for job in jobs:
-            made = make_agent(agent, **kwargs)
-            check_track(agent, made.requirements, track)
+        for job in bench.jobs():
+            made = make_agent(bench.agent, **bench.agent_kwargs())
+            check_track(bench.agent, made.requirements, bench.track)
             results.append(evaluate_episode(env, _TimedAgent(made, samples, frames), job.episode_index))
             if progress is not None:
                 progress()
     finally:
         env.close()
-    report = {
-        "agent": agent,
-        "checkpoint": checkpoint,
-        "track": track.value,
-        "perception": perception,
-        "episodes": len(results),
-        "resolution": [width, height],
+    report = bench.describe(len(results)) | {
         "torch_threads": torch.get_num_threads(),
         "act": _stats(samples),
         "success_rate": sum(r.success for r in results) / len(results),
@@ -295,17 +320,8 @@ def bench_agent(
     return report
 
 
-def bench_remote(
-    agent: str,
-    checkpoint: str | None = None,
-    episodes: int = 1,
-    width: int = 300,
-    height: int = 300,
-    progress=None,
-    track: Track = Track.ORACLE,
-    perception: str | None = None,
-) -> dict:
-    """The per-step cost of serving ``agent`` over the network (issue 33, item 5): each of
+def bench_remote(bench: AgentBench, progress=None) -> dict:
+    """The per-step cost of serving ``bench``'s agent over the network (issue 33, item 5): each of
     ``bench_agent``'s episodes is played twice in turn, by the agent in this process and by the
     ``remote`` agent through ``vsgm-bench serve-agent``'s server on 127.0.0.1 (``RunningServer``, a
     thread of this process), both driven by ``evaluate_episode``; act() is timed both ways in the
@@ -317,33 +333,26 @@ def bench_remote(
     """
     import os
 
-    import gymnasium as gym
-
-    import vsgm_bench  # noqa: F401
     from vsgm_bench.agents import make_agent
     from vsgm_bench.agents.remote import RemoteAgent
     from vsgm_bench.evaluation.low import evaluate_episode
-    from vsgm_bench.evaluation.runner import RunSpec
     from vsgm_bench.serving import AgentServer, RunningServer, ServedAgent
-    from vsgm_bench.tasks.episodes import MIXED_ENV_ID
 
-    kwargs = ({"checkpoint": checkpoint} if checkpoint else {}) | ({"perception": perception} if perception else {})
-    spec = RunSpec(
-        agent=agent, split="valid_seen", tasks=("pick_and_place_simple",), episodes_per_type=episodes, annotations=1
-    )
-    served = ServedAgent.load(agent, kwargs)
-    check_track(agent, served.info.requirements, track)
-    env = gym.make(MIXED_ENV_ID, split=spec.split, width=width, height=height, obs_mode=track.obs_mode).unwrapped
+    served = ServedAgent.load(bench.agent, bench.agent_kwargs())
+    check_track(bench.agent, served.info.requirements, bench.track)
+    jobs = bench.jobs()
+    env = bench.make_env()
     local: list[float] = []
     remote: list[float] = []
     same = True
     load_before = os.getloadavg()
     try:
         with RunningServer(AgentServer(served)) as server:
-            for job in spec.jobs():
-                here = evaluate_episode(env, _TimedAgent(make_agent(agent, **kwargs), local), job.episode_index)
+            for job in jobs:
+                made = make_agent(bench.agent, **bench.agent_kwargs())
+                here = evaluate_episode(env, _TimedAgent(made, local), job.episode_index)
                 far = RemoteAgent(server.url)
-                check_track(agent, far.requirements, track)
+                check_track(bench.agent, far.requirements, bench.track)
                 same &= evaluate_episode(env, _TimedAgent(far, remote), job.episode_index) == here
                 far.client.close()
                 if progress is not None:
@@ -351,13 +360,7 @@ def bench_remote(
     finally:
         env.close()
     in_process, served_stats = _stats(local), _stats(remote)
-    return {
-        "agent": agent,
-        "checkpoint": checkpoint,
-        "track": track.value,
-        "perception": perception,
-        "episodes": len(spec.jobs()),
-        "resolution": [width, height],
+    return bench.describe(len(jobs)) | {
         "in_process": in_process,
         "remote": served_stats,
         "overhead_ms": served_stats["median_ms"] - in_process["median_ms"],

@@ -104,6 +104,7 @@ def bench(
     from vsgm_bench.bench import (
         THROUGHPUT_RUNS,
         TRAINING_AGENTS,
+        AgentBench,
         ThroughputSizes,
         TrainingSizes,
         bench_agent,
@@ -141,32 +142,17 @@ def bench(
     configure_threads()
     report = run_benchmark(floor_plans, steps, width, height, seed)
     if agent is not None:
+        timed = AgentBench(
+            agent, str(checkpoint) if checkpoint else None, episodes, width, height, chosen_track, perception
+        )
         with tqdm(total=episodes, desc=f"{agent} act()", unit="episode") as bar:
-            report["agent"] = bench_agent(
-                agent,
-                str(checkpoint) if checkpoint else None,
-                episodes,
-                width,
-                height,
-                progress=bar.update,
-                track=chosen_track,
-                perception=perception,
-            )
-    if remote:
-        with tqdm(total=episodes, desc=f"{agent} served and in process", unit="episode") as bar:
-            try:
-                report["remote"] = bench_remote(
-                    agent,
-                    str(checkpoint) if checkpoint else None,
-                    episodes,
-                    width,
-                    height,
-                    progress=bar.update,
-                    track=chosen_track,
-                    perception=perception,
-                )
-            except ValueError as err:
-                fail(str(err))
+            report["agent"] = bench_agent(timed, progress=bar.update)
+        if remote:
+            with tqdm(total=episodes, desc=f"{agent} served and in process", unit="episode") as bar:
+                try:
+                    report["remote"] = bench_remote(timed, progress=bar.update)
+                except ValueError as err:
+                    fail(str(err))
     if throughput:
         given = {
             "expert_per_type": expert_per_type,
