@@ -174,6 +174,7 @@ def test_options_keep_what_differs_from_the_defaults_and_give_the_settings_back(
 @dataclass
 class _Episode:
     id: str = "scripted-episode"
+    expert_length: int = 20
     params: object = field(default_factory=lambda: type("Params", (), {"task_type": "pick_and_place_simple"})())
 
 

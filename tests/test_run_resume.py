@@ -27,6 +27,7 @@ from vsgm_bench.evaluation.runner import (
     JOBS_DIR,
     RESULTS_NAME,
     RUN_NAME,
+    TIMING_KEY,
     JobResult,
     RunFolderError,
     RunSettings,
@@ -85,8 +86,12 @@ def _run(out: Path, *extra: str):
     return cli.invoke(app, [*COMMAND, "--out", str(out), *extra])
 
 
-def _outputs(out: Path) -> tuple[bytes, bytes]:
-    return (out / RESULTS_NAME).read_bytes(), (out / EPISODES_NAME).read_bytes()
+def _outputs(out: Path) -> tuple[dict, bytes]:
+    """What a run folder's results say, but the command's own ``timing`` (its wall seconds and the
+    evaluations it ran, which differ between an uninterrupted and a resumed run by design)."""
+    report = json.loads((out / RESULTS_NAME).read_text())
+    report.pop(TIMING_KEY)
+    return report, (out / EPISODES_NAME).read_bytes()
 
 
 def test_a_rerun_resumes_where_the_run_stopped_and_ends_as_an_uninterrupted_run(tmp_path, evaluation):
