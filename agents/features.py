@@ -458,6 +458,11 @@ def _featurize_in_worker(job: FeatureJob) -> str:
     return job.path
 
 
+def cache_paths(episodes: list[dict[str, Any]], cache: Path) -> list[Path]:
+    """The feature cache files of a demo folder's ``episodes`` (its index's entries) in ``cache``, in order."""
+    return [cache / f"traj_{entry['episode_id']}.pt" for entry in episodes]
+
+
 def build_feature_cache(
     data: Path,
     cache: Path,
@@ -491,7 +496,7 @@ def build_feature_cache(
     else:
         write_json(marker, settings.to_dict(), indent=None)
     dataset = _open_dataset(data, settings)
-    paths = [cache / f"traj_{entry['episode_id']}.pt" for entry in dataset.episodes]
+    paths = cache_paths(dataset.episodes, cache)
     todo = [i for i, path in enumerate(paths) if not path.exists()]
     with tqdm(total=len(todo), desc="features", unit="traj", disable=not progress) as bar:
         if workers <= 1 and ray_address is None:

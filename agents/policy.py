@@ -229,6 +229,10 @@ class FrameEncoder(nn.Module):
         return self.fc(self.convs(frame).flatten(1))
 
 
+Rows = torch.Tensor | slice
+"""Rows of a batch: indices, or its first rows (``slice(0, n)``: views, no copies)."""
+
+
 @dataclass
 class EncodedLanguage:
     """One language stream as the decoder attends to it (``LanguageEncoder`` and the attention's
@@ -241,13 +245,15 @@ class EncodedLanguage:
     keys: torch.Tensor
     """(B, L, inner) ``ScaledDotAttention.key`` of the tokens."""
     filter_heads: torch.Tensor | None = None
-    """(B, L, filters·C) ``DynamicFilters.heads`` of every token, when teacher forcing: the heads
+    """(B', L, filters·C) ``DynamicFilters.heads`` of every token, when teacher forcing: the heads
     are affine and the attention weights sum to 1, so the heads of the attended language are the
     attention-weighted sum of these rows (a (B, L)·(B, L, 3·C) product per step instead of a
-    (B, 2·dhid)·(2·dhid, 3·C) one)."""
+    (B, 2·dhid)·(2·dhid, 3·C) one). Its first B rows are the B tokens' (``RecurrentWeights.mix``
+    reads as many as a step has), so that a batch's first rows keep the one tensor of them all."""
 
-    def select(self, rows: torch.Tensor) -> EncodedLanguage:
-        heads = None if self.filter_heads is None else self.filter_heads[rows]
+    def select(self, rows: Rows) -> EncodedLanguage:
+        """The rows ``rows``; the first ones (a slice) as views, the filter heads' tensor unchanged."""
+        heads = self.filter_heads if self.filter_heads is None or isinstance(rows, slice) else self.filter_heads[rows]
         return EncodedLanguage(self.tokens[rows], self.mask[rows], self.keys[rows], heads)
 
 
@@ -298,29 +304,35 @@ class _StepLinear(torch.autograd.Function):
 
 class _SumStepMixtures(torch.autograd.Function):
     """``_SumStepGradients`` for ``RecurrentWeights.mix``: the gradient of the mixed rows summed
-    over the steps, one batched product."""
+    over the steps, one batched product (the steps that mixed fewer rows padded with zero weights)."""
 
     @staticmethod
     def forward(ctx, values: torch.Tensor, record: _StepGradients) -> torch.Tensor:
         ctx.record = record
+        ctx.rows = values.shape[0]
         return values.new_zeros(())
 
     @staticmethod
     def backward(ctx, _):
-        weights, grads = torch.stack(ctx.record.inputs), torch.stack(ctx.record.grads)
+        steps, (inputs, grads) = len(ctx.record.inputs), (ctx.record.inputs, ctx.record.grads)
+        weights = inputs[0].new_zeros(steps, ctx.rows, inputs[0].shape[1])
+        mixed = grads[0].new_zeros(steps, ctx.rows, grads[0].shape[1])
+        for t, (w, g) in enumerate(zip(inputs, grads)):
+            weights[t, : len(w)], mixed[t, : len(g)] = w, g
         ctx.record.grads.clear()
         ctx.record.inputs.clear()
-        return weights.permute(1, 2, 0) @ grads.transpose(0, 1), None
+        return weights.permute(1, 2, 0) @ mixed.transpose(0, 1), None
 
 
 class _StepMix(torch.autograd.Function):
-    """``Σ_l weights_l · values_l`` per row at one step; records the weights and output gradient
-    for ``_SumStepMixtures``."""
+    """``Σ_l weights_l · values_l`` per row at one step (the first ``len(weights)`` rows of
+    ``values``); records the weights and output gradient for ``_SumStepMixtures``."""
 
     @staticmethod
     def forward(
         ctx, weights: torch.Tensor, token: torch.Tensor, values: torch.Tensor, record: _StepGradients
     ) -> torch.Tensor:
+        values = values[: len(weights)]
         ctx.save_for_backward(weights, values)
         ctx.record = record
         return (weights.unsqueeze(1) @ values).squeeze(1)
@@ -384,7 +396,8 @@ class RecurrentWeights:
         return _StepLinear.apply(x, token, weight.detach(), bias.detach(), record)
 
     def mix(self, values: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
-        """(B, L, D) rows that stay the same over the steps, (B, L) one step's weights -> (B, D)."""
+        """(B', L, D) rows that stay the same over the steps, (B, L) one step's weights of their first
+        B rows (B <= B') -> (B, D)."""
         if id(values) not in self._layers:
             record = _StepGradients()
             self._layers[id(values)] = (values, _SumStepMixtures.apply(values, record), record)
@@ -398,7 +411,7 @@ class DecoderState:
 
     lstm: dict[str, tuple[torch.Tensor, torch.Tensor]]
     language: dict[str, EncodedLanguage]
-    rows: torch.Tensor | None = None
+    rows: Rows | None = None
     """Which trajectories of the batch the state holds, in order (the ones still running); None:
     all of them."""
     masks: dict[str, torch.Tensor] | None = None
@@ -408,9 +421,9 @@ class DecoderState:
     """Set while training on whole trajectories: the per-step layers' weight gradients are summed
     once (``RecurrentWeights``); None: plain layers (acting, validation)."""
 
-    def select(self, keep: torch.Tensor) -> DecoderState:
-        """The state of the rows ``keep`` (indices into the rows held now) only."""
-        rows = keep if self.rows is None else self.rows[keep]
+    def select(self, keep: Rows) -> DecoderState:
+        """The state of the rows ``keep`` (indices into the rows held now, or the first of them) only."""
+        rows = keep if self.rows is None or isinstance(self.rows, slice) else self.rows[keep]
         return DecoderState(
             {s: (h[keep], c[keep]) for s, (h, c) in self.lstm.items()},
             {s: language.select(keep) for s, language in self.language.items()},
@@ -474,23 +487,30 @@ class _PolicyBase(nn.Module):
         encoded = self.encode_graphs(batch.graphs)
         masks = self.dropout_masks(batch.frames)
         running = [(lengths > t).nonzero().squeeze(1) for t in range(steps)]
+        # trajectories in decreasing length (as ``collate`` orders them): the running ones are always
+        # the batch's first, and their rows are views (no copies of the language, masks or frames)
+        first = bool((lengths[1:] <= lengths[:-1]).all())
+        picked = [slice(None) if len(rows) == size else slice(0, len(rows)) if first else rows for rows in running]
         slot = torch.cat([t * size + rows for t, rows in enumerate(running)])
-        frames = [batch.frames[t] if len(rows) == size else batch.frames[t][rows] for t, rows in enumerate(running)]
+        frames = [batch.frames[t][rows] for t, rows in enumerate(picked)]
         if masks is None:
             frames = [frame.float() for frame in frames]
         else:  # a float16 frame times a float32 mask: the product of the frame as float32
-            drawn = zip(frames, masks.pop("frame"), running)
-            frames = [frame * (mask if len(rows) == size else mask[rows]) for frame, mask, rows in drawn]
+            frames = [frame * mask[rows] for frame, mask, rows in zip(frames, masks.pop("frame"), picked)]
         visual = self.step_frame_features(frames)
         prev = self.action_embedding(batch.prev_actions.flatten()[slot]).split([len(rows) for rows in running])
         by_step = self.join_graphs(encoded, steps, size)
         features, attention = [], {}
-        row_of = None
+        row_of, held = None, size
         for t, rows in enumerate(running):
-            if len(rows) < (size if state.rows is None else len(state.rows)):
-                held = lengths if state.rows is None else lengths[state.rows]
-                state = state.select((held > t).nonzero().squeeze(1))
-                row_of = torch.full((size,), -1).index_put_((rows,), torch.arange(len(rows)))
+            if len(rows) < held:
+                if first:
+                    state = state.select(picked[t])
+                else:
+                    still = (lengths if state.rows is None else lengths[state.rows]) > t
+                    state = state.select(still.nonzero().squeeze(1))
+                    row_of = torch.full((size,), -1).index_put_((rows,), torch.arange(len(rows)))
+                held = len(rows)
             if masks is not None:
                 state.masks = {s: m[t] if state.rows is None else m[t][state.rows] for s, m in masks.items()}
             graphs = by_step[t] if row_of is None else by_step[t].renumbered(row_of)

@@ -50,6 +50,15 @@ CONFIG_DIR = Path(__file__).parent / "configs"
 """The shipped training configurations: one per agent and per ablation row of Table 4."""
 CLIP_NORM = 5.0
 """The norm behaviour cloning clips each step's gradient to."""
+LENGTH_POOL = 50
+"""``batching: length`` sorts the shuffled demonstrations by length in pools of this many batches."""
+BATCHINGS = {
+    "random": "the shuffled demonstrations cut into batches in their order (MOCA's)",
+    "length": f"the shuffled demonstrations in pools of {LENGTH_POOL} batches, each pool sorted by length and cut "
+    "into batches, the batches shuffled: batches of similar lengths, so less padding (fewer decoder steps and "
+    "dropout draws per frame trained)",
+}
+"""How an epoch's demonstrations form its batches (``TrainConfig.batching``)."""
 
 
 @dataclass
@@ -74,10 +83,15 @@ class TrainConfig:
     annotations: int | None = 1
     """Annotations of each trajectory trained (and validated) on, each its own sample: the first N, or
     None for every one (ALFRED's training)."""
+    batching: str = "random"
+    """How an epoch's demonstrations form its batches, a key of ``BATCHINGS`` (validation batches are
+    always ``random``'s, unshuffled, so that validation losses compare)."""
 
     def __post_init__(self):
         if self.annotations is not None and self.annotations < 1:
             raise ValueError(f"annotations must be at least 1 (or None: every one), got {self.annotations}")
+        if self.batching not in BATCHINGS:
+            raise ValueError(f"unknown batching {self.batching!r}; choose from {', '.join(BATCHINGS)}")
 
     @classmethod
     def load(cls, name_or_path: str, **overrides: Any) -> TrainConfig:
@@ -179,7 +193,9 @@ def demonstrations(
 def collate(
     samples: list[Demonstration], vocab: Vocabulary, config: PolicyConfig, prior: Data | None
 ) -> tuple[PolicyBatch, dict[str, torch.Tensor]]:
-    """Pads demonstrations into a time-major ``PolicyBatch`` and its targets."""
+    """Pads demonstrations into a time-major ``PolicyBatch`` and its targets, longest first (the
+    loss is a mean over the steps; ``forward`` then reads the running trajectories as views)."""
+    samples = sorted(samples, key=lambda sample: sample.steps, reverse=True)
     trajectories = [sample.features for sample in samples]
     steps = max(len(t.actions) for t in trajectories)
     batch = len(trajectories)
@@ -213,12 +229,24 @@ def collate(
     return PolicyBatch(goal, instructions, frames, prev_actions, graphs, lengths), targets
 
 
-def _batches(items: list[Demonstration], size: int, rng: random.Random | None) -> Iterator[list[Demonstration]]:
+def _batches(
+    items: list[Demonstration], size: int, rng: random.Random | None, batching: str = "random"
+) -> Iterator[list[Demonstration]]:
+    """``items`` in batches of ``size`` as ``BATCHINGS[batching]`` says, shuffled with ``rng`` (None: in order)."""
     order = list(range(len(items)))
     if rng is not None:
         rng.shuffle(order)
-    for start in range(0, len(order), size):
-        yield [items[i] for i in order[start : start + size]]
+    if batching == "length":
+        pool = size * LENGTH_POOL
+        order = [
+            i
+            for start in range(0, len(order), pool)
+            for i in sorted(order[start : start + pool], key=lambda i: items[i].steps)
+        ]
+    batches = [[items[i] for i in order[start : start + size]] for start in range(0, len(order), size)]
+    if batching == "length" and rng is not None:
+        rng.shuffle(batches)
+    yield from batches
 
 
 def _without_epochs(values: dict[str, Any]) -> dict[str, Any]:
@@ -274,7 +302,7 @@ class _PolicyTraining:
         self.steps_per_epoch = math.ceil(len(train_set) / config.batch_size)
 
     def batches(self, epoch: int, rng: random.Random | None) -> list[list[Demonstration]]:
-        return list(_batches(self.train_set, self.config.batch_size, rng))
+        return list(_batches(self.train_set, self.config.batch_size, rng, self.config.batching))
 
     def loss(self, batch: list[Demonstration]) -> StepLoss:
         inputs, targets = collate(batch, self.vocab, self.policy_config, self.prior)
@@ -389,25 +417,27 @@ def train_from_demos(
 ) -> dict[str, Any]:
     """Featurizes the demos (cached, resumable; in ``workers`` processes or as Ray tasks at
     ``ray_address``: ``build_feature_cache``) and trains; the CLI's ``vsgm-bench train``. Every
-    listed trajectory file and the checkpoint to resume from are checked before featurizing, so a
-    bad one is a ValueError naming it at the start, not after hours."""
-    from vsgm_bench.agents.features import build_feature_cache, node_dims, prior_graph_data
+    listed trajectory file not cached yet and the checkpoint to resume from are checked before
+    featurizing, so a bad one is a ValueError naming it at the start, not after hours; a cached
+    trajectory's file is not read again (it may be deleted once cached: the cache is the training set)."""
+    from vsgm_bench.agents.features import build_feature_cache, cache_paths, node_dims, prior_graph_data
     from vsgm_bench.agents.perception import perception_source
     from vsgm_bench.tasks.demos import DemoDataset
 
     settings = config.feature_settings()
     channels = perception_source(settings.perception).channels
-    for folder in (data, valid):
-        if folder is not None:
-            DemoDataset(folder, obs_keys=sorted(channels), masks=False).check()
+    folders = {folder: cache / folder.name if cache else folder / "features" for folder in (data, valid) if folder}
+    for folder, folder_cache in folders.items():
+        dataset = DemoDataset(folder, obs_keys=sorted(channels), masks=False)
+        uncached = [i for i, path in enumerate(cache_paths(dataset.episodes, folder_cache)) if not path.exists()]
+        dataset.check(uncached)
     resume_checkpoint(out, config)
     sets = []
     for folder in (data, valid):
         if folder is None:
             sets.append([])
             continue
-        folder_cache = cache / folder.name if cache else folder / "features"
-        paths = build_feature_cache(folder, folder_cache, settings, progress, workers, ray_address)
+        paths = build_feature_cache(folder, folders[folder], settings, progress, workers, ray_address)
         listed = [entry.get("annotations", []) for entry in DemoDataset(folder, masks=False).episodes]
         sets.append(demonstrations([TrajectoryFeatures.load(p) for p in paths], listed, config.annotations))
     if not sets[0]:

@@ -205,15 +205,17 @@ class DemoDataset(Dataset):
             *(["actions/mask"] if self.masks else []),
         ]
 
-    def check(self) -> None:
-        """Opens every listed trajectory file and checks what items are read from, reading only the
+    def check(self, indices: Sequence[int] | None = None) -> None:
+        """Opens every listed trajectory file (or those of ``indices`` only, positions in ``episodes``)
+        and checks what items are read from, reading only the
         small per-step arrays (cheap: run it before a long job): the arrays are there, every frame
         array holds one frame per step and one more (T+1), every step array and the masks T steps,
         the action ids are in ``action_names``, the target classes in ``class_names`` (or -1) and
         the subgoal indices in the trajectory's instructions. ValueError naming the first file that
         is missing, empty, not HDF5, incomplete or inconsistent, and what is wrong. Each file is
         closed again."""
-        for number, entry in enumerate(self.episodes):
+        for number in range(len(self.episodes)) if indices is None else indices:
+            entry = self.episodes[number]
             lacking = [key for key in ENTRY_KEYS if key not in entry]
             if lacking:
                 raise ValueError(

@@ -27,6 +27,9 @@ from vsgm_bench.agents.training import behaviour_cloning_loss
 
 LENGTHS = (5, 2, 4)
 """Real steps of each trajectory of the test batch: the second and third end before the first."""
+LONGEST_FIRST = (5, 4, 2)
+"""The same in decreasing order, as ``collate`` orders a batch: the running trajectories are always the
+first rows, which ``forward`` reads as views."""
 RTOL, ATOL = 1e-5, 1e-6
 
 
@@ -36,12 +39,12 @@ def _graph(nodes: int, dim: int, generator: torch.Generator) -> Data:
     return Data(x=torch.randn(nodes, dim, generator=generator), edge_index=edges)
 
 
-def _batch(config: PolicyConfig) -> tuple[PolicyBatch, dict[str, torch.Tensor]]:
+def _batch(config: PolicyConfig, lengths: tuple[int, ...] = LENGTHS) -> tuple[PolicyBatch, dict[str, torch.Tensor]]:
     """A random padded batch as ``collate`` makes it: empty graphs and ignored targets after each
     trajectory's length."""
     generator = torch.Generator().manual_seed(7)
-    steps, size = max(LENGTHS), len(LENGTHS)
-    real = torch.arange(steps)[:, None] < torch.tensor(LENGTHS)[None, :]
+    steps, size = max(lengths), len(lengths)
+    real = torch.arange(steps)[:, None] < torch.tensor(lengths)[None, :]
     graphs = {}
     for name in config.graphs:
         dim = config.node_dims[name]
@@ -69,7 +72,7 @@ def _batch(config: PolicyConfig) -> tuple[PolicyBatch, dict[str, torch.Tensor]]:
         torch.randn(steps, size, 8, 2, 2, generator=generator) * real[:, :, None, None, None],
         torch.randint(0, 14, (steps, size), generator=generator),
         graphs,
-        torch.tensor(LENGTHS),
+        torch.tensor(lengths),
     )
     return batch, targets
 
@@ -96,15 +99,16 @@ def _loss_and_grads(policy, batch, targets, run) -> tuple[PolicyOutput, torch.Te
     return output, loss.detach(), {n: p.grad.clone() for n, p in policy.named_parameters() if p.grad is not None}
 
 
+@pytest.mark.parametrize("lengths", [LENGTHS, LONGEST_FIRST])
 @pytest.mark.parametrize("kind", sorted(CONFIGS))
-def test_batched_forward_and_gradients_equal_the_per_step_computation_with_dropout_on(kind):
+def test_batched_forward_and_gradients_equal_the_per_step_computation_with_dropout_on(kind, lengths):
     torch.manual_seed(0)
     config = _config(kind)
     policy = build_policy(config).train()
-    batch, targets = _batch(config)
+    batch, targets = _batch(config, lengths)
     output, loss, grads = _loss_and_grads(policy, batch, targets, lambda p, b: p(b))
     reference, reference_loss, reference_grads = _loss_and_grads(policy, batch, targets, _per_step)
-    real = torch.arange(max(LENGTHS))[:, None] < torch.tensor(LENGTHS)[None, :]
+    real = torch.arange(max(lengths))[:, None] < torch.tensor(lengths)[None, :]
     for name in ("action_logits", "class_logits", "subgoal_progress", "progress"):
         torch.testing.assert_close(getattr(output, name)[real], getattr(reference, name)[real], rtol=RTOL, atol=ATOL)
         assert not getattr(output, name)[~real].any(), f"{name} at padded steps"

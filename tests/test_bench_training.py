@@ -63,14 +63,33 @@ def test_time_training_times_every_agent_at_each_batch_size_in_turn():
 
 def test_training_summary_takes_medians_over_epochs_and_runs():
     runs = [
-        TrainingRun("moca", 4, 100, (2.0, 4.0), 3.0, (1.0, 0.5)),
-        TrainingRun("vsgm", 4, 100, (5.0, 7.0), 6.0, (1.0, 0.5)),
-        TrainingRun("moca", 4, 100, (3.0, 3.0), 5.0, (1.0, 0.5)),
-        TrainingRun("vsgm", 4, 100, (6.0, 6.0), 7.0, (1.0, 0.5)),
+        TrainingRun("moca", 4, "random", 100, (2.0, 4.0), 3.0, (1.0, 0.5)),
+        TrainingRun("vsgm", 4, "random", 100, (5.0, 7.0), 6.0, (1.0, 0.5)),
+        TrainingRun("moca", 4, "random", 100, (3.0, 3.0), 5.0, (1.0, 0.5)),
+        TrainingRun("vsgm", 4, "random", 100, (6.0, 6.0), 7.0, (1.0, 0.5)),
     ]
     summary = training_summary(runs)
     assert summary["median"] == {"moca batch 4": {WALL: 3.0, CPU: 4.0}, "vsgm batch 4": {WALL: 6.0, CPU: 6.5}}
     assert summary["ratio"]["vsgm batch 4"] == {WALL: 2.0, CPU: 6.5 / 4.0}
+
+
+def test_time_training_times_each_batching_against_the_reference_agent_batched_alike():
+    config = _config("vsgm")
+    items = _demonstrations(3, 6, config)
+    sizes = TrainingSizes(epochs=1, rounds=1, batch_sizes=(2,), batchings=("random", "length"))
+    report = time_training(items, _graph(7, NODE_DIMS["prior"], 0), NODE_DIMS, {}, sizes)
+    assert [(run["agent"], run["batching"]) for run in report["runs"]] == [
+        (agent, batching) for batching in ("random", "length") for agent in TRAINING_AGENTS
+    ]
+    assert list(report["median"]) == [
+        "moca batch 2",
+        "vsgm batch 2",
+        "moca batch 2 by length",
+        "vsgm batch 2 by length",
+    ]
+    assert report["ratio"]["moca batch 2 by length"] == {WALL: 1.0, CPU: 1.0}
+    vsgm, moca = report["median"]["vsgm batch 2 by length"], report["median"]["moca batch 2 by length"]
+    assert report["ratio"]["vsgm batch 2 by length"][CPU] == vsgm[CPU] / moca[CPU]
 
 
 def test_training_sizes_must_be_positive():
@@ -78,6 +97,8 @@ def test_training_sizes_must_be_positive():
         TrainingSizes(rounds=0)
     with pytest.raises(ValueError, match=r"batch_sizes=\(4, 0\)"):
         TrainingSizes(batch_sizes=(4, 0))
+    with pytest.raises(ValueError, match=r"unknown batchings \['sorted'\]; choose from random, length"):
+        TrainingSizes(batchings=("length", "sorted"))
 
 
 @pytest.mark.parametrize(
@@ -86,6 +107,8 @@ def test_training_sizes_must_be_positive():
         (["--training", "--training-data", "nowhere"], "--training-data nowhere is not a demo folder"),
         (["--training-epochs", "2"], "go with --training"),
         (["--training-batch-size", "8"], "go with --training"),
+        (["--training-batching", "length"], "go with --training"),
+        (["--training", "--training-batching", "sorted"], "unknown batchings ['sorted']"),
     ],
 )
 def test_bench_training_options_are_checked_before_anything_runs(arguments, message):

@@ -14,9 +14,11 @@ from vsgm_bench.agents.features import FeatureSettings, GraphSequence, Trajector
 from vsgm_bench.agents.gnn import GraphEmbed, GraphEncoder, GraphReader
 from vsgm_bench.agents.policy import PolicyBatch, PolicyConfig, PolicyOutput, build_policy
 from vsgm_bench.agents.training import (
+    BATCHINGS,
     IGNORE,
     Demonstration,
     TrainConfig,
+    _batches,
     behaviour_cloning_loss,
     collate,
     demonstrations,
@@ -236,6 +238,37 @@ def test_collate_pads_time_major_and_ignores_padding():
     assert nodes["current"].numel() == 12
     assert nodes["current"][1 * 2 + 1] == items[1].features.graphs["current"].nodes[1]
     assert nodes["map"][5 * 2 + 1] == 0
+
+
+def test_collate_puts_the_longest_trajectory_first():
+    config = _config("vsgm")
+    items = [Demonstration.first(_trajectory(k, steps, config)) for k, steps in enumerate((3, 6, 4))]
+    vocab = Vocabulary.build([d.goal for d in items])
+    batch, targets = collate(items, vocab, config, _graph(7, NODE_DIMS["prior"], 0))
+    assert batch.lengths.tolist() == [6, 4, 3]
+    assert torch.equal(targets["actions"][:6, 0], items[1].features.actions)
+    assert torch.equal(batch.frames[:3, 2], items[0].features.frames)
+
+
+@pytest.mark.parametrize("size", [2, 3])
+def test_length_batching_groups_similar_lengths_and_keeps_every_demonstration_once(size):
+    import random
+
+    config = _config("moca")
+    lengths = [2, 7, 3, 6, 2, 5, 7, 3, 4, 6]
+    items = [Demonstration.first(_trajectory(k, steps, config)) for k, steps in enumerate(lengths)]
+    spread = {}
+    for batching in BATCHINGS:
+        batches = list(_batches(items, size, random.Random(3), batching))
+        assert sorted(d.features.trajectory_id for b in batches for d in b) == sorted(
+            d.features.trajectory_id for d in items
+        )
+        spread[batching] = sum(max(d.steps for d in b) - min(d.steps for d in b) for b in batches)
+    assert spread["length"] < spread["random"]
+    shuffled = [[d.steps for d in b] for b in _batches(items, size, random.Random(4), "length")]
+    assert shuffled != sorted(shuffled), "the batches of a pool come in a shuffled order"
+    with pytest.raises(ValueError, match="unknown batching 'sorted'; choose from random, length"):
+        TrainConfig(batching="sorted")
 
 
 def _annotation(k: int, goal: str, steps: int = 3) -> dict:

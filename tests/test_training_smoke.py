@@ -5,6 +5,7 @@ cloning of each learned agent -> a reloaded checkpoint acting in the household e
 from __future__ import annotations
 
 import json
+import shutil
 
 import gymnasium as gym
 import numpy as np
@@ -146,11 +147,29 @@ def test_train_cli_rejects_bad_input_in_one_line(demos, tmp_path):
         (["--agent", "moca", "--data", str(demos / "train"), "--config", "seq2seq"], "trains agent 'seq2seq'"),
         (["--agent", "moca", "--data", str(demos / "train"), "--annotations", "0"], "annotations must be at least 1"),
         (["--agent", "moca", "--data", str(demos / "train"), "--annotations", "two"], "not 'two'"),
+        (["--agent", "moca", "--data", str(demos / "train"), "--batching", "sorted"], "unknown batching 'sorted'"),
     ]
     for args, message in cases:
         result = runner.invoke(app, ["train", *args, "--out", str(tmp_path / "run")])
         assert result.exit_code != 0 and message in result.output, result.output
         assert "Traceback" not in result.output
+
+
+def test_training_reads_cached_trajectories_only_and_checks_the_uncached_files(demos, tmp_path):
+    """The campaign's order at scale (docs/AGENTS.md): record, cache, delete the trajectory files; a
+    later `train` trains from the cache alone and checks only the files it has not cached."""
+    data, cache = tmp_path / "train", tmp_path / "cache"
+    shutil.copytree(demos / "train", data, ignore=shutil.ignore_patterns("features"))
+    config = TrainConfig.load("seq2seq", epochs=1)
+    first = train_from_demos(config, data, None, tmp_path / "first", cache, progress=False)
+    episodes = json.loads((data / "trajectories.json").read_text())["episodes"]
+    for entry in episodes:
+        (data / entry["file"]).unlink(missing_ok=True)
+    again = train_from_demos(config, data, None, tmp_path / "again", cache, progress=False)
+    assert again["history"][0]["train_loss"] == first["history"][0]["train_loss"]
+    (cache / "train" / f"traj_{episodes[1]['episode_id']}.pt").unlink()
+    with pytest.raises(ValueError, match=str(data / episodes[1]["file"])):
+        train_from_demos(config, data, None, tmp_path / "third", cache, progress=False)
 
 
 def test_training_on_every_annotation_trains_each_as_its_own_sample(demos, tmp_path):

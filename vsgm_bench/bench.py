@@ -529,9 +529,19 @@ class TrainingSizes:
     """Trajectories per batch of each setting timed, every agent at each in turn within a round (per-step
     costs spread over more trajectories; the batch size is part of the training, not of its speed);
     empty: each configuration's own."""
+    batchings: tuple[str, ...] = ()
+    """How batches are formed in each setting timed (``agents.training.BATCHINGS``), every agent and batch
+    size at each in turn; empty: each configuration's own."""
 
     def __post_init__(self):
+        from vsgm_bench.agents.training import BATCHINGS
+
         for name, value in vars(self).items():
+            if name == "batchings":
+                unknown = [b for b in value if b not in BATCHINGS]
+                if unknown:
+                    raise ValueError(f"unknown batchings {unknown}; choose from {', '.join(BATCHINGS)}")
+                continue
             for number in value if isinstance(value, tuple) else (value,):
                 if number < 1:
                     raise ValueError(f"training sizes must be at least 1, got {name}={value}")
@@ -544,6 +554,8 @@ class TrainingRun:
     agent: str
     batch_size: int
     """Trajectories per batch."""
+    batching: str
+    """How the batches were formed (``agents.training.BATCHINGS``)."""
     frames: int
     """Frames (expert steps) per epoch."""
     wall_s_per_1k_frames: tuple[float, ...]
@@ -558,8 +570,15 @@ class TrainingRun:
 
     @property
     def setting(self) -> str:
-        """What the report's medians and ratios are keyed by: the agent and its batch size (``vsgm batch 4``)."""
-        return f"{self.agent} batch {self.batch_size}"
+        """What the report's medians and ratios are keyed by: the agent, its batch size and, unless random,
+        its batching (``vsgm batch 4``, ``vsgm batch 32 by length``)."""
+        by = "" if self.batching == "random" else f" by {self.batching}"
+        return f"{self.agent} batch {self.batch_size}{by}"
+
+    @property
+    def reference(self) -> tuple[int, str]:
+        """The runs its ratio compares with: the first of ``TRAINING_AGENTS`` at the same batch size and batching."""
+        return self.batch_size, self.batching
 
 
 def time_training(
@@ -585,8 +604,9 @@ def time_training(
     load_before = os.getloadavg()
     runs: list[TrainingRun] = []
     for _ in range(sizes.rounds):
-        for batch_size, agent in itertools.product(sizes.batch_sizes or (None,), TRAINING_AGENTS):
-            config = TrainConfig.load(agent, epochs=sizes.epochs, batch_size=batch_size)
+        settings = itertools.product(sizes.batchings or (None,), sizes.batch_sizes or (None,), TRAINING_AGENTS)
+        for batching, batch_size, agent in settings:
+            config = TrainConfig.load(agent, epochs=sizes.epochs, batch_size=batch_size, batching=batching)
             with tempfile.TemporaryDirectory(prefix="vsgm-bench-train-") as out:
                 begin = time.process_time()
                 state = train(config, train_set, [], Path(out), prior, node_dims, feature_settings, progress=False)
@@ -596,6 +616,7 @@ def time_training(
                 TrainingRun(
                     agent,
                     config.batch_size,
+                    config.batching,
                     frames,
                     tuple(h["seconds_per_1k_frames"] for h in history),
                     1000 * cpu / (frames * len(history)),
@@ -618,7 +639,7 @@ def time_training(
 def training_summary(runs: list[TrainingRun]) -> dict:
     """Per setting (``TrainingRun.setting``, in the order the runs first give them) the median seconds per
     1,000 frames (wall over every epoch, CPU over every run), and its medians over those of the first of
-    ``TRAINING_AGENTS`` at the same batch size."""
+    ``TRAINING_AGENTS`` at the same batch size and batching."""
     settings = {run.setting: run for run in runs}
     medians = {}
     for setting in settings:
@@ -628,12 +649,12 @@ def training_summary(runs: list[TrainingRun]) -> dict:
             CPU: float(np.median([run.cpu_s_per_1k_frames for run in mine])),
         }
     reference = {
-        run.batch_size: medians[setting] for setting, run in settings.items() if run.agent == TRAINING_AGENTS[0]
+        run.reference: medians[setting] for setting, run in settings.items() if run.agent == TRAINING_AGENTS[0]
     }
     return {
         "median": medians,
         "ratio": {
-            setting: {key: medians[setting][key] / reference[run.batch_size][key] for key in (WALL, CPU)}
+            setting: {key: medians[setting][key] / reference[run.reference][key] for key in (WALL, CPU)}
             for setting, run in settings.items()
         },
         "targets": {"vsgm_s_per_1k_frames": 2.0},

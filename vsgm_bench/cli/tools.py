@@ -97,6 +97,11 @@ def bench(
     training_batch_size: list[int] | None = typer.Option(
         None, min=1, help="--training's batch size; repeat it to time each in turn (default: the configurations')."
     ),
+    training_batching: list[str] | None = typer.Option(
+        None,
+        help="--training's batching, random or length (batches of similar lengths); repeat it to time each in "
+        "turn (default: the configurations').",
+    ),
 ) -> None:
     """Times the world's steps and resets against ManiSkill's PickCube-v1 in the same run."""
     from tqdm import tqdm
@@ -131,12 +136,31 @@ def bench(
         fail("--remote is an option of --agent: the agent it serves")
     if training_data is not None and not (training_data / "trajectories.json").is_file():
         fail(f"--training-data {training_data} is not a demo folder (no trajectories.json; `vsgm-bench generate`)")
-    given_training = (training_data, training_epochs, training_rounds, training_demos_per_type, training_batch_size)
+    given_training = (
+        training_data,
+        training_epochs,
+        training_rounds,
+        training_demos_per_type,
+        training_batch_size,
+        training_batching,
+    )
     if not training and any(given_training):
         fail(
-            "--training-data, --training-epochs, --training-rounds, --training-demos-per-type and "
-            "--training-batch-size go with --training"
+            "--training-data, --training-epochs, --training-rounds, --training-demos-per-type, "
+            "--training-batch-size and --training-batching go with --training"
         )
+    if training:
+        given = {
+            "epochs": training_epochs,
+            "rounds": training_rounds,
+            "demos_per_type": training_demos_per_type,
+            "batch_sizes": tuple(training_batch_size or ()),
+            "batchings": tuple(training_batching or ()),
+        }
+        try:
+            training_sizes = TrainingSizes(**{name: value for name, value in given.items() if value is not None})
+        except ValueError as err:
+            fail(str(err))
     if out is not None:
         writable_dir(out.parent)
     configure_threads()
@@ -164,17 +188,10 @@ def bench(
         with tqdm(total=THROUGHPUT_RUNS, desc="throughput", unit="run") as bar:
             report["throughput"] = bench_throughput(sizes, progress=bar.update)
     if training:
-        given = {
-            "epochs": training_epochs,
-            "rounds": training_rounds,
-            "demos_per_type": training_demos_per_type,
-            "batch_sizes": tuple(training_batch_size or ()),
-        }
-        sizes = TrainingSizes(**{name: value for name, value in given.items() if value is not None})
-        runs = sizes.rounds * len(TRAINING_AGENTS) * max(len(sizes.batch_sizes), 1)
-        with tqdm(total=runs, desc="training", unit="run") as bar:
+        settings = max(len(training_sizes.batch_sizes), 1) * max(len(training_sizes.batchings), 1)
+        with tqdm(total=training_sizes.rounds * len(TRAINING_AGENTS) * settings, desc="training", unit="run") as bar:
             try:
-                report["training"] = bench_training(sizes, training_data, progress=bar.update)
+                report["training"] = bench_training(training_sizes, training_data, progress=bar.update)
             except ValueError as err:
                 fail(str(err))
     typer.echo(report_table(report))

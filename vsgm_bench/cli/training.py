@@ -101,6 +101,9 @@ def train(
     ),
     epochs: int | None = typer.Option(None, min=1, help="Override the config's epochs."),
     seed: int | None = typer.Option(None, help="Override the config's seed."),
+    batching: str | None = typer.Option(
+        None, help="Override the config's batching: random (MOCA's) or length (batches of similar lengths)."
+    ),
     cache: Path | None = typer.Option(None, help="Feature cache folder (default: DATA/features)."),
     annotations: str | None = typer.Option(
         None,
@@ -123,7 +126,7 @@ def train(
     from vsgm_bench.core.workers import RayAddressError, WorkerFailed
 
     try:
-        run_config = TrainConfig.load(config or agent, epochs=epochs, seed=seed)
+        run_config = TrainConfig.load(config or agent, epochs=epochs, seed=seed, batching=batching)
         if annotations is not None:
             run_config = replace(run_config, annotations=_annotation_count(annotations))
     except ValueError as err:
