@@ -112,3 +112,59 @@ def test_the_llm_agent_runs_on_the_local_model_at_the_skill_and_text_levels(tmp_
                 assert "were unusable, more than 50%" in result.output, result.output
             check_accounting(run, level)
     assert not server.ready(), "the server was stopped"
+
+
+STAND_IN = """
+import os, subprocess, sys, time
+from pathlib import Path
+from vsgm_bench.local_llm import LocalServer, serving
+
+SERVER = '''
+import os, subprocess, sys, time
+model = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(600)"])
+open(sys.argv[1], "w").write(f"{os.getpid()} {model.pid}")
+time.sleep(600)
+'''
+
+class StandIn(LocalServer):
+    def command(self):
+        return [sys.executable, "-c", SERVER, sys.argv[1]]
+
+    def ready(self):
+        return Path(sys.argv[1]).exists()
+
+with serving(StandIn(Path("stand-in.gguf")), Path(sys.argv[2])):
+    print("serving", flush=True)
+    time.sleep(600)
+"""
+"""A process that serves a stand-in server (it starts a "model" child and writes both pids) until killed."""
+
+
+def _running(pid: int) -> bool:
+    """Whether process ``pid`` exists and is not a zombie (this container's init may not reap them)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+def test_a_sigterm_to_the_process_serving_stops_the_server_and_its_model(tmp_path):
+    """A test runner's timeout (SIGTERM) must not orphan the server, which leads its own session."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    pids = tmp_path / "pids"
+    outer = subprocess.Popen(
+        [sys.executable, "-c", STAND_IN, str(pids), str(tmp_path / "server.log")], stdout=subprocess.PIPE, text=True
+    )
+    assert outer.stdout.readline().strip() == "serving"
+    server, model = (int(pid) for pid in pids.read_text().split())
+    assert _running(server) and _running(model)
+    outer.send_signal(signal.SIGTERM)
+    assert outer.wait(30) == 128 + signal.SIGTERM
+    deadline = time.monotonic() + 15
+    while (_running(server) or _running(model)) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not _running(server) and not _running(model), "the server or its model outlived the serving process"

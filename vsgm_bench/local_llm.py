@@ -188,10 +188,15 @@ def stop(process: subprocess.Popen, grace_s: float = 10.0) -> None:
 
 @contextmanager
 def serving(server: LocalServer, log: Path, ready_timeout_s: float = READY_TIMEOUT_S) -> Iterator[LocalServer]:
-    """The server started and answering inside the block, stopped when it ends, on an error too."""
-    process = server.start(log)
-    try:
-        server.wait_ready(process, log, ready_timeout_s)
-        yield server
-    finally:
-        stop(process)
+    """The server started and answering inside the block, stopped when it ends, on an error too, and
+    when this process is sent SIGTERM (``core.runtime.sigterm_as_exit``: the server leads its own
+    session, so a signal to this process's group would not reach it)."""
+    from vsgm_bench.core.runtime import sigterm_as_exit
+
+    with sigterm_as_exit():
+        process = server.start(log)
+        try:
+            server.wait_ready(process, log, ready_timeout_s)
+            yield server
+        finally:
+            stop(process)

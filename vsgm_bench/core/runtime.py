@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import os
+import signal
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 
 def configure_threads() -> None:
@@ -24,3 +28,23 @@ def bare_scene():
     import sapien
 
     return sapien.Scene([sapien.physx.PhysxCpuSystem(), sapien.render.RenderSystem(sapien.Device(RENDER_DEVICE))])
+
+
+@contextmanager
+def sigterm_as_exit() -> Iterator[None]:
+    """Inside the block, SIGTERM (a test runner's or a scheduler's timeout) raises ``SystemExit(143)``
+    instead of ending the process at once, so that the ``finally`` clauses around it run (a server
+    that leads its own session is stopped, not orphaned); the previous handler is back after the
+    block. Outside the main thread (where Python runs signal handlers) it changes nothing."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def leave(signum, frame):
+        raise SystemExit(128 + signum)
+
+    previous = signal.signal(signal.SIGTERM, leave)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
