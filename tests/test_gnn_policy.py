@@ -378,3 +378,25 @@ def test_shipped_training_configs_load_and_name_their_ablation():
     assert TrainConfig.load("moca", epochs=3).epochs == 3
     with pytest.raises(ValueError, match="no training config"):
         TrainConfig.load("gpt")
+
+
+def test_gcn_sums_a_large_batch_as_a_sparse_product_with_the_same_values(monkeypatch):
+    """``SPARSE_PRODUCT_EDGES``: above it Eq. 1's sums are a CSR matrix product, below it PyG's message
+    passing; the same embeddings and gradients either way."""
+    from vsgm_bench.agents import gnn
+
+    generator = torch.Generator().manual_seed(2)
+    nodes = 3000
+    edges = torch.randint(0, nodes, (2, gnn.SPARSE_PRODUCT_EDGES), generator=generator)
+    x = torch.randn(nodes, 6, generator=generator)
+    encoder = GraphEncoder(6).eval()
+    results = []
+    for threshold in (gnn.SPARSE_PRODUCT_EDGES, 10 * gnn.SPARSE_PRODUCT_EDGES):
+        monkeypatch.setattr(gnn, "SPARSE_PRODUCT_EDGES", threshold)
+        encoder.zero_grad()
+        embedded = encoder(x, edges)
+        (embedded * torch.linspace(0, 1, embedded.numel()).view_as(embedded)).sum().backward()
+        results.append((embedded.detach(), encoder.conv1.lin.weight.grad.clone()))
+    (sparse, sparse_grad), (passed, passed_grad) = results
+    torch.testing.assert_close(sparse, passed)
+    torch.testing.assert_close(sparse_grad, passed_grad)
