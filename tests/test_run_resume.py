@@ -117,8 +117,12 @@ def test_a_rerun_resumes_where_the_run_stopped_and_ends_as_an_uninterrupted_run(
     assert len(report["episodes"]) == JOBS and len(report["subgoal_results"]) == JOBS
 
     evaluation.calls.clear()
+    timing = json.loads((tmp_path / "cut" / RESULTS_NAME).read_text())[TIMING_KEY]
     assert _run(tmp_path / "cut").exit_code == 0 and evaluation.calls == []
     assert _outputs(tmp_path / "cut") == _outputs(tmp_path / "whole")
+    again = json.loads((tmp_path / "cut" / RESULTS_NAME).read_text())[TIMING_KEY]
+    assert again["evaluations"] == timing["evaluations"] == JOBS - 3, "a rerun of a finished run keeps its cost"
+    assert again["seconds"] >= timing["seconds"]
 
 
 def test_the_previous_results_are_removed_when_a_run_starts(tmp_path, evaluation):

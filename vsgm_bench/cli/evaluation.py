@@ -278,10 +278,12 @@ def _evaluate_in(
         run_in_folder,
         start_run,
         write_results,
+        written_timing,
     )
     from vsgm_bench.evaluation.skill import aggregate_skill_results, unusable_replies_problem
     from vsgm_bench.results import table
 
+    earlier = None if overwrite else written_timing(out)  # start_run removes the results of a run it resumes
     jobs, finished = start_run(out, settings, overwrite)
     if finished:
         typer.echo(f"resuming the run in {out}: {len(finished)} of {len(jobs)} episodes already done")
@@ -307,7 +309,7 @@ def _evaluate_in(
             show_scores()
         started = time.monotonic()
         results = run_in_folder(out, jobs, finished, workers, progress, ray_address=ray, limits=limits)
-    timing = RunTiming(time.monotonic() - started, workers, len(jobs) - len(finished))
+    timing = RunTiming(time.monotonic() - started, workers, len(jobs) - len(finished)).after(earlier)
     report = write_results(out, settings.config(workers, ray), results, settings.manifest(), timing=timing)
     typer.echo(table(report))
     typer.echo(f"wrote {out / RESULTS_NAME} and {out / EPISODES_NAME}")

@@ -617,8 +617,8 @@ class RunTiming:
     workers: int
     """The worker processes it ran them in (1: serially); a Ray run's CPUs are not counted."""
     evaluations: int
-    """The evaluations it ran; fewer than the file's rows when it resumed a run, whose earlier part
-    is not in ``seconds``."""
+    """The evaluations it ran; fewer than the file's rows when it resumed a run whose earlier call was
+    interrupted (that call wrote no results.json, so its part is not in ``seconds``)."""
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -626,6 +626,23 @@ class RunTiming:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> RunTiming:
         return cls(**data)
+
+    def after(self, earlier: RunTiming | None) -> RunTiming:
+        """This call's timing added to ``earlier``, the timing of the results.json an earlier call wrote
+        in the same folder (its seconds and evaluations), when both ran with the same workers: a
+        finished run run again keeps what it cost. Otherwise this call's alone."""
+        if earlier is None or earlier.workers != self.workers:
+            return self
+        return RunTiming(earlier.seconds + self.seconds, self.workers, earlier.evaluations + self.evaluations)
+
+
+def written_timing(out: Path) -> RunTiming | None:
+    """The ``RunTiming`` of the results.json in run folder ``out``; None where there is none (no file,
+    an unreadable one, or one written before timings)."""
+    try:
+        return RunTiming.from_dict(json.loads((out / RESULTS_NAME).read_text())[TIMING_KEY])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
 
 
 def write_results(
