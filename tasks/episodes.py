@@ -72,6 +72,10 @@ class Episode:
     def expert_length(self) -> int:
         return len(self.expert_actions)
 
+    def subgoal_expert_length(self, index: int) -> int:
+        """The expert's low-level actions of subgoal ``index`` (the L* of its subgoal evaluation's PLW)."""
+        return sum(1 for _, _, high_idx in self.expert_actions if high_idx == index)
+
     @property
     def goal(self) -> str:
         """The first annotation's goal (``repeat_idx`` 0)."""

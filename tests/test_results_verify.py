@@ -10,7 +10,7 @@ from typer.testing import CliRunner
 import vsgm_bench
 from vsgm_bench.agents.base import ActionLevel
 from vsgm_bench.cli import app
-from vsgm_bench.evaluation.metrics import EpisodeResult
+from vsgm_bench.evaluation.metrics import EpisodeResult, SubgoalResult
 from vsgm_bench.evaluation.runner import JobResult, _JobRunner, aggregates_of
 from vsgm_bench.evaluation.verify import verify_results
 from vsgm_bench.tasks.episodes import load_episodes
@@ -80,6 +80,41 @@ def test_a_rows_own_expert_length_is_named(results_file, tmp_path):
     (problem,) = verify_results(_tampered(results_file, tmp_path, shorten)).problems
     episode = json.loads(results_file.read_text())["episodes"][2]["episode_name"]
     assert problem == f"1 rows' expert_length (PLW's L*) is not their listed episode's: {episode}"
+
+
+def _with_subgoals(job) -> JobResult:
+    """``_fake`` and a result for every subgoal of the episode, each with its listed L*."""
+    episode = load_episodes(job.spec.split)[job.episode_index]
+    lengths = [episode.subgoal_expert_length(i) for i in range(len(episode.subgoals))]
+    subgoals = [
+        SubgoalResult(job.episode_name, i, s.kind, i % 2 == 0, lengths[i], 4, repeat_idx=job.repeat_idx)
+        for i, s in enumerate(episode.subgoals)
+    ]
+    return JobResult(_fake(job).episode, subgoals)
+
+
+def test_a_subgoal_rows_own_expert_length_is_named(tmp_path):
+    out = tmp_path / "run"
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(_JobRunner, "__call__", lambda self, job: _with_subgoals(job))
+        result = CliRunner().invoke(app, [*RUN, "--subgoals", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    assert verify_results(out).passed, verify_results(out).problems
+
+    def lengthen(report):  # a longer subgoal L*, a higher PLW, the aggregates made to agree
+        report["subgoal_results"][3]["expert_length"] += 2
+        rows = [EpisodeResult.from_dict(row) for row in report["episodes"]]
+        subgoals = [SubgoalResult.from_dict(row) for row in report["subgoal_results"]]
+        report["aggregates"], report["subgoals"] = json.loads(
+            json.dumps(aggregates_of(ActionLevel.LOW, rows, subgoals))
+        )
+
+    (problem,) = verify_results(_tampered(out / "results.json", tmp_path, lengthen)).problems
+    row = json.loads((out / "results.json").read_text())["subgoal_results"][3]
+    assert problem == (
+        f"1 subgoal rows' expert_length (PLW's L*) is not their listed subgoal's: {row['episode_name']} "
+        f"subgoal {row['index']}"
+    )
 
 
 def test_a_tampered_aggregate_is_named(results_file, tmp_path):

@@ -114,7 +114,7 @@ def evaluate_subgoal(env, agent, episode: int, index: int, seed: int = 0, repeat
     expert = env.episode.expert_actions
     prefix = [k for k, (_, _, high_idx) in enumerate(expert) if high_idx < index]
     subgoal = env.episode.subgoals[index]
-    expert_length = sum(1 for _, _, high_idx in expert if high_idx == index)
+    expert_length = env.episode.subgoal_expert_length(index)
     agent.reset(agent_task(env, agent, obs))
     follow = getattr(agent, "follow", None)
     for k in prefix:

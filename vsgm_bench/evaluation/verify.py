@@ -56,7 +56,7 @@ def verify_results(path: Path, complete: bool = False) -> Verification:
     problems = [
         *_manifest_problems(report, manifest),
         *_coverage_problems(rows, manifest, complete),
-        *_expert_length_problems(rows, manifest),
+        *_expert_length_problems(rows, report.get("subgoal_results", []), manifest),
         *_aggregate_problems(report, manifest.spec.level, stored),
     ]
     return Verification(len(rows), tuple(problems))
@@ -125,26 +125,40 @@ def _coverage_problems(rows: list[dict[str, Any]], manifest: Manifest, complete:
     return problems
 
 
-def _expert_length_problems(rows: list[dict[str, Any]], manifest: Manifest) -> list[str]:
-    """Rows whose ``expert_length`` is not their listed episode's (``Episode.expert_length``): it is
-    the L* that PLW weighs the row's steps against (``metrics.EpisodeResult.path_weight``; at the skill
-    and text levels the board's, ``results.alfred_view``), so a row cannot set its own. Rows of
+def _expert_length_problems(
+    rows: list[dict[str, Any]], subgoal_rows: list[dict[str, Any]], manifest: Manifest
+) -> list[str]:
+    """Rows whose ``expert_length`` is not their listed episode's (``Episode.expert_length``), and
+    subgoal rows whose ``expert_length`` is not their subgoal's (``Episode.subgoal_expert_length``): it
+    is the L* that PLW weighs the row's steps against (``metrics.EpisodeResult.path_weight``; at the
+    skill and text levels the board's, ``results.alfred_view``), so a row cannot set its own. Rows of
     episodes the list does not have are the coverage check's."""
     from vsgm_bench.tasks.episodes import load_episodes
 
     try:
-        lengths = {e.id: e.expert_length for e in load_episodes(manifest.spec.split, manifest.spec.episode_list)}
+        listed = {e.id: e for e in load_episodes(manifest.spec.split, manifest.spec.episode_list)}
     except (ValueError, FileNotFoundError):
         return []
     wrong = [
-        row.get("episode_name")
+        str(row.get("episode_name"))
         for row in rows
-        if row.get("episode_name") in lengths and row.get("expert_length") != lengths[row.get("episode_name")]
+        if row.get("episode_name") in listed and row.get("expert_length") != listed[row["episode_name"]].expert_length
     ]
-    if not wrong:
-        return []
-    shown = ", ".join(map(str, wrong[:3])) + (", ..." if len(wrong) > 3 else "")
-    return [f"{len(wrong)} rows' expert_length (PLW's L*) is not their listed episode's: {shown}"]
+    wrong_subgoals = [
+        f"{row.get('episode_name')} subgoal {row.get('index')}"
+        for row in subgoal_rows
+        if row.get("episode_name") in listed
+        and isinstance(row.get("index"), int)
+        and row.get("expert_length") != listed[row["episode_name"]].subgoal_expert_length(row["index"])
+    ]
+    found = (("rows'", "episode's", wrong), ("subgoal rows'", "subgoal's", wrong_subgoals))
+    return [
+        f"{len(names)} {rows_of} expert_length (PLW's L*) is not their listed {whose}: "
+        + ", ".join(names[:3])
+        + (", ..." if len(names) > 3 else "")
+        for rows_of, whose, names in found
+        if names
+    ]
 
 
 def _aggregate_problems(report: dict[str, Any], level: ActionLevel, stored: tuple[dict, dict]) -> list[str]:
