@@ -141,7 +141,8 @@ def test_a_skill_run_records_its_timing_and_each_rows_expert_length(tmp_path):
     assert row["expert_length"] == listed[row["episode_name"]].expert_length
     again = CliRunner().invoke(app, command)  # every job done: a resumed run that evaluates nothing
     assert again.exit_code == 0, again.output
-    assert json.loads((out / RESULTS_NAME).read_text())[TIMING_KEY]["evaluations"] == 0
+    kept = RunTiming.from_dict(json.loads((out / RESULTS_NAME).read_text())[TIMING_KEY])
+    assert kept.evaluations == 1 and kept.seconds >= timing.seconds, "the rerun keeps what the run cost"
 
 
 def test_merged_shards_add_their_timings(tmp_path):

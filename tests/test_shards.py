@@ -43,10 +43,14 @@ def _measured(job) -> JobResult:
     if (job.episode_index + job.repeat_idx) % 5 == 0:
         return error_result(job, "no result within the 60 s time limit (2 tries)")
     k = job.episode_index + 3 * job.repeat_idx
-    expert = load_episodes(job.spec.split)[job.episode_index].expert_length  # results verify checks L*
-    episode = EpisodeResult(job.episode_name, "t", k % 2 == 0, k % 3, 2, expert, 12 + k, repeat_idx=job.repeat_idx)
+    listed = load_episodes(job.spec.split)[job.episode_index]  # results verify checks the L*s
+    episode = EpisodeResult(
+        job.episode_name, "t", k % 2 == 0, k % 3, 2, listed.expert_length, 12 + k, repeat_idx=job.repeat_idx
+    )
+    subgoal_length = listed.subgoal_expert_length(0)
     return JobResult(
-        episode, [SubgoalResult(job.episode_name, 0, "GotoLocation", k % 2 == 1, 4, 5, repeat_idx=job.repeat_idx)]
+        episode,
+        [SubgoalResult(job.episode_name, 0, "GotoLocation", k % 2 == 1, subgoal_length, 5, repeat_idx=job.repeat_idx)],
     )
 
 
