@@ -314,9 +314,9 @@ class _SumStepMixtures(torch.autograd.Function):
 
     @staticmethod
     def backward(ctx, _):
-        steps, (inputs, grads) = len(ctx.record.inputs), (ctx.record.inputs, ctx.record.grads)
-        weights = inputs[0].new_zeros(steps, ctx.rows, inputs[0].shape[1])
-        mixed = grads[0].new_zeros(steps, ctx.rows, grads[0].shape[1])
+        inputs, grads = ctx.record.inputs, ctx.record.grads
+        weights = inputs[0].new_zeros(len(inputs), ctx.rows, inputs[0].shape[1])
+        mixed = grads[0].new_zeros(len(grads), ctx.rows, grads[0].shape[1])
         for t, (w, g) in enumerate(zip(inputs, grads)):
             weights[t, : len(w)], mixed[t, : len(g)] = w, g
         ctx.record.grads.clear()

@@ -536,15 +536,24 @@ class TrainingSizes:
     def __post_init__(self):
         from vsgm_bench.agents.training import BATCHINGS
 
-        for name, value in vars(self).items():
-            if name == "batchings":
-                unknown = [b for b in value if b not in BATCHINGS]
-                if unknown:
-                    raise ValueError(f"unknown batchings {unknown}; choose from {', '.join(BATCHINGS)}")
-                continue
+        counts = {name: value for name, value in vars(self).items() if name != "batchings"}
+        for name, value in counts.items():
             for number in value if isinstance(value, tuple) else (value,):
                 if number < 1:
                     raise ValueError(f"training sizes must be at least 1, got {name}={value}")
+        unknown = [b for b in self.batchings if b not in BATCHINGS]
+        if unknown:
+            raise ValueError(f"unknown batchings {unknown}; choose from {', '.join(BATCHINGS)}")
+
+    def settings(self) -> list[tuple[str | None, int | None, str]]:
+        """(batching, batch size, agent) of each training run of a round, in the order they run; None:
+        the configuration's own."""
+        return list(itertools.product(self.batchings or (None,), self.batch_sizes or (None,), TRAINING_AGENTS))
+
+    @property
+    def runs(self) -> int:
+        """Training runs in all (every round's ``settings``)."""
+        return self.rounds * len(self.settings())
 
 
 @dataclass(frozen=True)
@@ -604,8 +613,7 @@ def time_training(
     load_before = os.getloadavg()
     runs: list[TrainingRun] = []
     for _ in range(sizes.rounds):
-        settings = itertools.product(sizes.batchings or (None,), sizes.batch_sizes or (None,), TRAINING_AGENTS)
-        for batching, batch_size, agent in settings:
+        for batching, batch_size, agent in sizes.settings():
             config = TrainConfig.load(agent, epochs=sizes.epochs, batch_size=batch_size, batching=batching)
             with tempfile.TemporaryDirectory(prefix="vsgm-bench-train-") as out:
                 begin = time.process_time()

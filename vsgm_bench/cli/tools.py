@@ -108,7 +108,6 @@ def bench(
 
     from vsgm_bench.bench import (
         THROUGHPUT_RUNS,
-        TRAINING_AGENTS,
         AgentBench,
         ThroughputSizes,
         TrainingSizes,
@@ -188,8 +187,7 @@ def bench(
         with tqdm(total=THROUGHPUT_RUNS, desc="throughput", unit="run") as bar:
             report["throughput"] = bench_throughput(sizes, progress=bar.update)
     if training:
-        settings = max(len(training_sizes.batch_sizes), 1) * max(len(training_sizes.batchings), 1)
-        with tqdm(total=training_sizes.rounds * len(TRAINING_AGENTS) * settings, desc="training", unit="run") as bar:
+        with tqdm(total=training_sizes.runs, desc="training", unit="run") as bar:
             try:
                 report["training"] = bench_training(training_sizes, training_data, progress=bar.update)
             except ValueError as err:
