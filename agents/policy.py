@@ -31,11 +31,11 @@ gradients against ``step`` over the whole padded batch.
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+import numpy as np
 import torch
 from torch import nn
 from torch.nn.utils.rnn import pack_padded_sequence, pad_packed_sequence
@@ -470,7 +470,7 @@ class _PolicyBase(nn.Module):
         self.config = config
         self.embedding = nn.Embedding(config.vocab_size, config.demb, padding_idx=0)
         self.action_embedding = nn.Embedding(config.num_actions + 1, config.demb)
-        self.dropout = nn.Dropout(config.dropout)
+        self.dropout = SeededDropout(config.dropout)
         self.dec = 2 * config.dhid
 
     def action_scores(self, features: torch.Tensor) -> torch.Tensor:
@@ -495,8 +495,12 @@ class _PolicyBase(nn.Module):
         frames = [batch.frames[t][rows] for t, rows in enumerate(picked)]
         if masks is None:
             frames = [frame.float() for frame in frames]
-        else:  # a float16 frame times a float32 mask: the product of the frame as float32
-            frames = [frame * mask[rows] for frame, mask, rows in zip(frames, masks.pop("frame"), picked)]
+        else:  # a float16 frame times a float32 mask: the frame as float32, times the mask in place (half
+            # the time of the mixed-type product, whose values are the same)
+            frames = [
+                frame.to(torch.float32, copy=True).mul_(mask[rows])
+                for frame, mask, rows in zip(frames, masks.pop("frame"), picked)
+            ]
         visual = self.step_frame_features(frames)
         prev = self.action_embedding(batch.prev_actions.flatten()[slot]).split([len(rows) for rows in running])
         by_step = self.join_graphs(encoded, steps, size)
@@ -563,9 +567,9 @@ class _PolicyBase(nn.Module):
         so that they are the per-step ones; None without dropout."""
         if not self.training or self.dropout.p == 0:
             return None
-        size, keep = frames.shape[1], 1 - self.dropout.p
+        size = frames.shape[1]
         drawn = [
-            [_dropout_mask(frames.shape[1:], keep)] + [_dropout_mask((size, self.dec), keep) for _ in self.streams]
+            [self.dropout.mask(tuple(frames.shape[1:]))] + [self.dropout.mask((size, self.dec)) for _ in self.streams]
             for _ in range(frames.shape[0])
         ]
         return {name: [step[i] for step in drawn] for i, name in enumerate(("frame", *self.streams))}
@@ -728,26 +732,25 @@ class Seq2SeqPolicy(_PolicyBase):
         return (context, context), {}
 
 
-@functools.cache
-def _bernoulli_is_serial() -> bool:
-    """Whether ``bernoulli_(p)`` draws ``torch.rand(dtype=torch.float64) < p`` on this machine: its
-    serial CPU kernel does (uniform doubles from the generator, one per element), on Intel CPUs
-    PyTorch's MKL builds draw from MKL's generator instead. Probed once, the global generator's
-    state restored."""
-    with torch.random.fork_rng():
-        torch.manual_seed(0)
-        drawn = torch.empty(64).bernoulli_(0.5)
-        torch.manual_seed(0)
-        return torch.equal(drawn, (torch.rand(64, dtype=torch.float64) < 0.5).float())
+class SeededDropout(nn.Dropout):
+    """``nn.Dropout`` (zero an element with probability ``p``, scale the rest by ``1 / (1 - p)``) whose
+    masks come from NumPy's PCG64 generator, seeded by one draw of torch's global generator per mask
+    (so ``torch.manual_seed`` still fixes every mask): 32 random bits an element, kept where they are
+    below ``(1 - p) · 2³²``. Torch's CPU dropout draws a double from its serial Mersenne Twister per
+    element, ~4x slower, which was a sixth of a training step (the frame features' masks)."""
 
+    def mask(self, shape: tuple[int, ...]) -> torch.Tensor:
+        """One mask of ``shape``: ``1 / (1 - p)`` where kept, 0 where dropped (float32)."""
+        keep = 1 - self.p
+        count = math.prod(shape)
+        bits = np.random.PCG64(int(torch.randint(2**63 - 1, ()))).random_raw((count + 1) // 2).view(np.uint32)
+        kept = torch.from_numpy(bits[:count] < np.uint32(min(round(keep * 2**32), 2**32 - 1))).view(shape)
+        return kept.float().div_(keep)
 
-def _dropout_mask(shape: tuple[int, ...], keep: float) -> torch.Tensor:
-    """``nn.functional.dropout(torch.ones(shape), 1 - keep)``, the same draw and values (its CPU kernel
-    draws ``bernoulli_(keep)`` and divides by ``keep``), without the ones and the product; where
-    ``bernoulli_`` is serial, from ``torch.rand``, which draws the same doubles twice as fast."""
-    if _bernoulli_is_serial():
-        return (torch.rand(shape, dtype=torch.float64) < keep).float().div_(keep)
-    return torch.empty(shape).bernoulli_(keep).div_(keep)
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if not self.training or self.p == 0:
+            return x
+        return x * self.mask(tuple(x.shape))
 
 
 def _unpack(values: torch.Tensor, slot: torch.Tensor, steps: int, batch: int) -> torch.Tensor:

@@ -19,7 +19,7 @@ from vsgm_bench.agents.policy import (
     PolicyConfig,
     PolicyOutput,
     ScaledDotAttention,
-    _dropout_mask,
+    SeededDropout,
     _LSTMGates,
     build_policy,
 )
@@ -178,12 +178,19 @@ def test_joined_graphs_read_each_step_like_each_reader_alone():
                     torch.testing.assert_close(mine, expected, rtol=RTOL, atol=ATOL, msg=f"{name} at step {t}")
 
 
-def test_dropout_masks_are_the_masks_dropout_draws():
+def test_seeded_dropout_keeps_one_minus_p_scaled_and_torch_seeds_it():
+    dropout = SeededDropout(0.3)
     torch.manual_seed(5)
-    drawn = [torch.nn.functional.dropout(torch.ones(shape), 0.3) for shape in ((3, 8, 2, 2), (3, 16))]
+    mask = dropout.mask((200, 8, 5, 5))
+    assert mask.unique().tolist() == pytest.approx([0.0, 1 / 0.7])
+    assert (mask > 0).float().mean().item() == pytest.approx(0.7, abs=0.01)  # 40,000 draws: sd 0.0023
     torch.manual_seed(5)
-    for shape, expected in zip(((3, 8, 2, 2), (3, 16)), drawn):
-        assert torch.equal(_dropout_mask(shape, 0.7), expected)
+    assert torch.equal(dropout.mask((200, 8, 5, 5)), mask)
+    assert not torch.equal(dropout.mask((200, 8, 5, 5)), mask)
+    x = torch.randn(200, 8, 5, 5)
+    torch.manual_seed(5)
+    torch.testing.assert_close(dropout(x), x * mask)
+    assert torch.equal(dropout.eval()(x), x)
 
 
 def _growing_graphs(steps: int, dim: int, generator: torch.Generator) -> list[Data]:
