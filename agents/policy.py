@@ -485,20 +485,20 @@ class _PolicyBase(nn.Module):
         if torch.is_grad_enabled():
             self.prepare_training(state)
         encoded = self.encode_graphs(batch.graphs)
-        masks = self.dropout_masks(batch.frames)
         running = [(lengths > t).nonzero().squeeze(1) for t in range(steps)]
         # trajectories in decreasing length (as ``collate`` orders them): the running ones are always
-        # the batch's first, and their rows are views (no copies of the language, masks or frames)
+        # the batch's first, and their rows are views (no copies of the language, masks or frames);
+        # their masks are the first rows of the whole batch's, drawn alone
         first = bool((lengths[1:] <= lengths[:-1]).all())
         picked = [slice(None) if len(rows) == size else slice(0, len(rows)) if first else rows for rows in running]
+        masks = self.dropout_masks(batch.frames, [len(rows) for rows in running] if first else None)
         slot = torch.cat([t * size + rows for t, rows in enumerate(running)])
         frames = [batch.frames[t][rows] for t, rows in enumerate(picked)]
         if masks is None:
             frames = [frame.float() for frame in frames]
-        else:  # a float16 frame times a float32 mask: the frame as float32, times the mask in place (half
-            # the time of the mixed-type product, whose values are the same)
+        else:
             frames = [
-                frame.to(torch.float32, copy=True).mul_(mask[rows])
+                self.dropout.apply(frame, mask if first else mask[rows])
                 for frame, mask, rows in zip(frames, masks.pop("frame"), picked)
             ]
         visual = self.step_frame_features(frames)
@@ -516,7 +516,7 @@ class _PolicyBase(nn.Module):
                     row_of = torch.full((size,), -1).index_put_((rows,), torch.arange(len(rows)))
                 held = len(rows)
             if masks is not None:
-                state.masks = {s: m[t] if state.rows is None else m[t][state.rows] for s, m in masks.items()}
+                state.masks = {s: m[t] if first or state.rows is None else m[t][state.rows] for s, m in masks.items()}
             graphs = by_step[t] if row_of is None else by_step[t].renumbered(row_of)
             out, attention = self.recurrent_step(state, visual[t], prev[t], graphs)
             features.append(out)
@@ -561,22 +561,25 @@ class _PolicyBase(nn.Module):
         """Teacher forcing with gradients: the per-step layers' weight gradients are summed once."""
         state.weights = RecurrentWeights()
 
-    def dropout_masks(self, frames: torch.Tensor) -> dict[str, list[torch.Tensor]] | None:
-        """The dropout masks of every step of a batch: per step, (B, ...) for ``frame`` and each
-        stream's state, drawn in the order the steps would draw them (the frame, then ``streams``),
-        so that they are the per-step ones; None without dropout."""
+    def dropout_masks(
+        self, frames: torch.Tensor, rows: list[int] | None = None
+    ) -> dict[str, list[torch.Tensor]] | None:
+        """The dropout masks (``SeededDropout.mask``) of every step of a batch: per step, (B, ...) for
+        ``frame`` and each stream's state, drawn in the order the steps would draw them (the frame,
+        then ``streams``), so that they are the per-step ones; with ``rows``, only the first
+        ``rows[t]`` rows of step ``t``'s (the same values). None without dropout."""
         if not self.training or self.dropout.p == 0:
             return None
-        size = frames.shape[1]
+        shape = tuple(frames.shape[1:])
         drawn = [
-            [self.dropout.mask(tuple(frames.shape[1:]))] + [self.dropout.mask((size, self.dec)) for _ in self.streams]
-            for _ in range(frames.shape[0])
+            [self.dropout.mask(shape, n)] + [self.dropout.mask((shape[0], self.dec), n) for _ in self.streams]
+            for n in (rows or [shape[0]] * frames.shape[0])
         ]
         return {name: [step[i] for step in drawn] for i, name in enumerate(("frame", *self.streams))}
 
     def drop(self, x: torch.Tensor, state: DecoderState, stream: str) -> torch.Tensor:
         """Dropout on a stream's state, with the step's mask where ``state`` holds one."""
-        return self.dropout(x) if state.masks is None else x * state.masks[stream]
+        return self.dropout(x) if state.masks is None else self.dropout.apply(x, state.masks[stream])
 
     def encode_graphs(self, graphs: dict[str, Batch]) -> dict[str, EncodedGraphs]:
         return {}
@@ -737,20 +740,29 @@ class SeededDropout(nn.Dropout):
     masks come from NumPy's PCG64 generator, seeded by one draw of torch's global generator per mask
     (so ``torch.manual_seed`` still fixes every mask): 32 random bits an element, kept where they are
     below ``(1 - p) · 2³²``. Torch's CPU dropout draws a double from its serial Mersenne Twister per
-    element, ~4x slower, which was a sixth of a training step (the frame features' masks)."""
+    element and its boolean-to-float products are scalar loops, ~5x the time of this; they were a
+    sixth of a training step (the frame features' masks)."""
 
-    def mask(self, shape: tuple[int, ...]) -> torch.Tensor:
-        """One mask of ``shape``: ``1 / (1 - p)`` where kept, 0 where dropped (float32)."""
-        keep = 1 - self.p
-        count = math.prod(shape)
+    def mask(self, shape: tuple[int, ...], rows: int | None = None) -> torch.Tensor:
+        """One mask of ``shape`` (float32: ``1 / (1 - p)`` where kept, 0 where dropped); with ``rows``,
+        only its first ``rows`` rows, the same values (the bits are drawn row after row), for what a
+        batch would draw for its padding."""
+        rows = shape[0] if rows is None else rows
+        count = rows * math.prod(shape[1:])
         bits = np.random.PCG64(int(torch.randint(2**63 - 1, ()))).random_raw((count + 1) // 2).view(np.uint32)
-        kept = torch.from_numpy(bits[:count] < np.uint32(min(round(keep * 2**32), 2**32 - 1))).view(shape)
-        return kept.float().div_(keep)
+        kept = bits[:count] < np.uint32(min(round((1 - self.p) * 2**32), 2**32 - 1))
+        return torch.from_numpy(np.multiply(kept, np.float32(1 / (1 - self.p)), dtype=np.float32)).view(
+            rows, *shape[1:]
+        )
+
+    def apply(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """``x`` (any float type) as float32 times ``mask``, in a new tensor."""
+        return x.to(torch.float32, copy=True).mul_(mask)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if not self.training or self.p == 0:
             return x
-        return x * self.mask(tuple(x.shape))
+        return self.apply(x, self.mask(tuple(x.shape)))
 
 
 def _unpack(values: torch.Tensor, slot: torch.Tensor, steps: int, batch: int) -> torch.Tensor:

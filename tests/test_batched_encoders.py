@@ -182,14 +182,19 @@ def test_seeded_dropout_keeps_one_minus_p_scaled_and_torch_seeds_it():
     dropout = SeededDropout(0.3)
     torch.manual_seed(5)
     mask = dropout.mask((200, 8, 5, 5))
+    assert mask.dtype == torch.float32 and mask.shape == (200, 8, 5, 5)
     assert mask.unique().tolist() == pytest.approx([0.0, 1 / 0.7])
     assert (mask > 0).float().mean().item() == pytest.approx(0.7, abs=0.01)  # 40,000 draws: sd 0.0023
     torch.manual_seed(5)
     assert torch.equal(dropout.mask((200, 8, 5, 5)), mask)
     assert not torch.equal(dropout.mask((200, 8, 5, 5)), mask)
+    torch.manual_seed(5)
+    assert torch.equal(dropout.mask((200, 8, 5, 5), rows=3), mask[:3]), "the first rows alone, the same values"
     x = torch.randn(200, 8, 5, 5)
     torch.manual_seed(5)
-    torch.testing.assert_close(dropout(x), x * mask)
+    dropped = dropout(x.half())
+    assert dropped.dtype == torch.float32
+    torch.testing.assert_close(dropped, x.half().float() * mask)
     assert torch.equal(dropout.eval()(x), x)
 
 
