@@ -3,6 +3,7 @@ resampled independently, the episodes jointly for both rows, each with all its a
 
 from __future__ import annotations
 
+import json
 from dataclasses import replace
 from itertools import product
 
@@ -95,3 +96,49 @@ def test_the_paired_table_says_the_seeds_were_resampled():
     assert "| VSGM (all SGs + map) | +75.0 [+0.0, +100.0] (2) |" in text
     single = {"moca": {"valid_seen": _runs({1: {0: [False]}})}, "vsgm": {"valid_seen": _runs({1: {0: [True]}})}}
     assert "one seed per row: the episodes resampled" in results_markdown(summarise_runs(single, 200, paired="moca"))
+
+
+A_SPREAD = _runs({1: {0: [True], 1: [False]}, 2: {0: [False], 1: [False]}})
+B_SPREAD = _runs({1: {0: [True], 1: [True]}, 2: {0: [True], 1: [False]}})
+"""Two rows whose seeds differ (task success 1/2 and 0; 1 and 1/2) but whose pooled difference is +1/2
+on both episodes."""
+
+
+def test_the_seed_projection_is_worked_by_hand():
+    """Each row's seeds: SR 1/2 and 0 (A), 1 and 1/2 (B): σ² = 1/8 each. Pooled per episode, A (1/2, 0)
+    and B (1, 1/2): the difference is 1/2 on both episodes, no variance. Within an episode the seeds'
+    variance is 1/2 on one episode and 0 on the other in each row (mean 1/4), over 2 seeds x 2 episodes:
+    1/16 a row, 1/8 in all, more than the 0 between: the floor is 0. So half-width(n) =
+    1.96 · sqrt(1/4 / n): at 6 seeds 1.96 x 0.2041 = 0.400; for ±0.05, n >= 1/4 / (0.05/1.96)² = 384.1: 385."""
+    projection = paired_difference(A_SPREAD, B_SPREAD, resamples=200).projection
+    assert projection.seed_sd == pytest.approx((np.sqrt(1 / 8), np.sqrt(1 / 8)))
+    assert projection.floor == 0.0 and projection.episodes == 2
+    assert projection.half_width(6) == pytest.approx(1.959964 * np.sqrt(1 / 24))
+    assert projection.seeds_for(0.05) == 385
+    assert projection.seeds_for(projection.half_width(6)) == 6
+
+
+def test_a_floor_wider_than_the_target_asks_for_episodes_not_seeds():
+    """Seeds identical within each row (σ = 0): A solves episode 0 of 4, B episodes 0 and 1. The
+    differences (0, 1, 0, 0) have variance 1/4, over 4 episodes 1/16: the floor is 1/4, so ±0.05 takes
+    no seed count, but 4 x (1/16) / (0.05/1.96)² = 384.1 -> 385 episodes of this spread; ±0.5 takes 1 seed."""
+    a = _runs({s: {0: [True], 1: [False], 2: [False], 3: [False]} for s in (1, 2)})
+    b = _runs({s: {0: [True], 1: [True], 2: [False], 3: [False]} for s in (1, 2)})
+    projection = paired_difference(a, b, resamples=200).projection
+    assert projection.seed_sd == (0.0, 0.0) and projection.floor == pytest.approx(0.25)
+    assert projection.seeds_for(0.05) is None and projection.episodes_for(0.05) == 385
+    assert projection.seeds_for(0.5) == 1
+    summary = summarise_runs({"moca": {"valid_seen": a}, "vsgm": {"valid_seen": b}}, 200, paired="moca")
+    text = results_markdown(summary)
+    assert (
+        "| VSGM (all SGs + map) | valid_seen | 2, 2 | 0.0, 0.0 | ±49.0 | ±49.0 | none: the floor is wider; ~385" in text
+    )
+    assert results_markdown(json.loads(json.dumps(summary))) == text, "a results.json renders the same table"
+
+
+def test_one_seed_in_a_row_projects_nothing():
+    assert paired_difference(_runs({1: {0: [False], 1: [False]}}), OTHER, resamples=200).projection is None
+    summary = summarise_runs(
+        {"moca": {"valid_seen": _runs({1: {0: [False]}})}, "vsgm": {"valid_seen": OTHER}}, 200, paired="moca"
+    )
+    assert "Seeds a row for" not in results_markdown(summary)

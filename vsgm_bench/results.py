@@ -51,6 +51,12 @@ T = TypeVar("T")
 RUN_FOLDER = re.compile(r"^(?P<row>.+)-s(?P<seed>\d+)$")
 SPLITS_SHOWN = ("valid_seen", "valid_unseen", "tests_seen", "tests_unseen")
 EPISODE_METRICS = ("sr", "gc", "plw_sr", "plw_gc")
+TARGET_HALF_WIDTH = 0.05
+"""The paired difference's 95% half-width that issue 34 asks the headline comparisons for (±5 points)."""
+HEADLINE_SEEDS = 6
+"""The seeds a row issue 34 asks of the headline rows (MOCA, VSGM, VSGM •*): the projection's other column."""
+Z95 = 1.959964
+"""The standard normal's 97.5th percentile: a 95% interval is ±Z95 standard errors."""
 PAPER_SCOPE = ("pick_and_place_simple",)
 """The task types the paper's numbers are for; runs over other types are shown without them."""
 
@@ -276,6 +282,9 @@ class PairedDifference:
     seeds: tuple[int, int]
     """Seeds of the baseline row and of the other row."""
 
+    projection: SeedProjection | None = None
+    """How the interval would narrow with more seeds; None unless both rows have two or more."""
+
     @property
     def seeds_resampled(self) -> bool:
         """Whether the interval resampled seeds: a row had several (with one each, only episodes)."""
@@ -283,7 +292,75 @@ class PairedDifference:
 
     def to_dict(self, against: str) -> dict[str, Any]:
         """The summary's ``"paired"`` entry (results.json)."""
-        return {"against": against, "sr": list(self.sr), "episodes": self.episodes, "seeds": list(self.seeds)}
+        entry = {"against": against, "sr": list(self.sr), "episodes": self.episodes, "seeds": list(self.seeds)}
+        return entry | ({} if self.projection is None else {"projection": self.projection.to_dict()})
+
+
+@dataclass(frozen=True)
+class SeedProjection:
+    """The paired difference's 95% half-width as a function of the seeds a row, from the variance
+    components of the runs at hand (issue 34, item 3: how many seeds make the interval ±5 points).
+    A normal approximation of the two-level bootstrap, with ``n`` seeds in each row:
+
+        half-width(n) = Z95 · sqrt((σ_A² + σ_B²) / n + F²)
+
+    ``σ_row``: the between-seed standard deviation of the row's task success on the compared episodes;
+    ``F``: the floor, the standard error that the episodes alone leave, which no number of seeds
+    removes: the variance of the mean per-episode difference of the seed-pooled rates, less the part
+    of it that is the seeds' noise within an episode (its variance across a row's seeds, averaged
+    over the episodes, over the row's seeds and episodes):
+
+        F² = max(0, Var_e(p_B,e − p_A,e) / E − Σ_row mean_e Var_s(r_row,s,e) / (S_row · E))
+
+    (``r_row,s,e``: seed ``s``'s success rate on episode ``e`` over its annotations; ``p_row,e``: the
+    row's seeds pooled; variances with one degree of freedom removed; E episodes, S_row seeds)."""
+
+    seed_sd: tuple[float, float]
+    """σ of the baseline row and of the other row, as fractions."""
+    floor: float
+    """F, as a fraction."""
+    episodes: int
+    """E: the episodes the components were measured on."""
+
+    def half_width(self, seeds: int) -> float:
+        """The projected 95% half-width with ``seeds`` seeds in each row."""
+        return Z95 * float(np.sqrt((self.seed_sd[0] ** 2 + self.seed_sd[1] ** 2) / seeds + self.floor**2))
+
+    def seeds_for(self, half_width: float = TARGET_HALF_WIDTH) -> int | None:
+        """The fewest seeds a row whose projected half-width is at most ``half_width``; None when the
+        floor alone is wider (then only more episodes help: ``episodes_for``)."""
+        room = (half_width / Z95) ** 2 - self.floor**2
+        if room <= 0:
+            return None
+        return max(1, int(np.ceil((self.seed_sd[0] ** 2 + self.seed_sd[1] ** 2) / room - 1e-9)))
+
+    def episodes_for(self, half_width: float = TARGET_HALF_WIDTH) -> int:
+        """The episodes (of the same spread) whose floor alone is ``half_width``: E · F² / (half-width / Z95)²."""
+        return int(np.ceil(self.episodes * self.floor**2 / (half_width / Z95) ** 2 - 1e-9))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"seed_sd": list(self.seed_sd), "floor": self.floor, "episodes": self.episodes}
+
+    @classmethod
+    def from_dict(cls, entry: dict[str, Any]) -> SeedProjection:
+        """The inverse of ``to_dict`` (a results.json's ``"projection"``)."""
+        return cls(tuple(entry["seed_sd"]), entry["floor"], entry["episodes"])
+
+
+def seed_projection(tables: Sequence[tuple[np.ndarray, np.ndarray]]) -> SeedProjection | None:
+    """``SeedProjection`` of the baseline's and the other row's (successes, evaluations) tables (each
+    (seeds, episodes), ``_success_table``); None unless both have two or more seeds."""
+    if min(len(successes) for successes, _ in tables) < 2:
+        return None
+    episodes = tables[0][0].shape[1]
+    seed_sd = tuple(float(np.std(successes.sum(1) / evaluations.sum(1), ddof=1)) for successes, evaluations in tables)
+    pooled = [successes.sum(0) / evaluations.sum(0) for successes, evaluations in tables]
+    between = float(np.var(pooled[1] - pooled[0], ddof=1)) / episodes if episodes > 1 else 0.0
+    within = sum(
+        float(np.mean(np.var(successes / evaluations, axis=0, ddof=1))) / (len(successes) * episodes)
+        for successes, evaluations in tables
+    )
+    return SeedProjection(seed_sd, float(np.sqrt(max(between - within, 0.0))), episodes)
 
 
 def _success_table(runs: SplitRuns, names: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
@@ -341,7 +418,9 @@ def paired_difference(baseline: SplitRuns, other: SplitRuns, resamples: int = 20
     everything = np.ones((1, len(shared)))
     estimate = float((rate(tables[1], ones[1], everything) - rate(tables[0], ones[0], everything))[0])
     low, high = np.percentile(values, [2.5, 97.5])
-    return PairedDifference((estimate, float(low), float(high)), len(shared), (len(seeds[0]), len(seeds[1])))
+    return PairedDifference(
+        (estimate, float(low), float(high)), len(shared), (len(seeds[0]), len(seeds[1])), seed_projection(tables)
+    )
 
 
 def summarise(root: Path, resamples: int = 2000, paired: str | None = None) -> dict[str, dict[str, dict]]:
@@ -606,6 +685,42 @@ def _paired_table(summary: dict[str, dict[str, dict]]) -> list[str]:
                 for s in splits
             ]
             lines.append(f"| {row_title(row, summary[row])} | " + " | ".join(row_cells) + " |")
+    return lines + _projection_table(summary, cells)
+
+
+def _projection_table(summary: dict[str, dict[str, dict]], cells: dict[tuple[str, str], dict]) -> list[str]:
+    """The seeds each paired comparison would need for a ±5-point interval (``SeedProjection``), where
+    both rows have several seeds; nothing otherwise."""
+    projected = {
+        key: SeedProjection.from_dict(cell["projection"]) for key, cell in cells.items() if "projection" in cell
+    }
+    if not projected:
+        return []
+    against = next(iter(cells.values()))["against"]
+    base, target = ROW_TITLES.get(against, against), f"±{100 * TARGET_HALF_WIDTH:.0f}"
+    lines = [
+        "",
+        f"Seeds a row for a {target}-point interval (normal approximation from the seeds at hand, `SeedProjection`: "
+        f"the between-seed SD of each row, and the floor that the episodes alone leave, which only more episodes "
+        f"narrow):",
+        "",
+        f"| model | split | seeds ({base}, model) | seed SD ({base}, model) | floor "
+        f"| half-width at {HEADLINE_SEEDS} seeds | seeds for {target} |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for (row, split), projection in projected.items():
+        needed = projection.seeds_for()
+        answer = (
+            str(needed)
+            if needed is not None
+            else f"none: the floor is wider; ~{projection.episodes_for()} episodes (now {projection.episodes})"
+        )
+        sd = ", ".join(f"{100 * v:.1f}" for v in projection.seed_sd)
+        seeds = ", ".join(str(n) for n in cells[row, split]["seeds"])
+        lines.append(
+            f"| {row_title(row, summary[row])} | {split} | {seeds} | {sd} | ±{100 * Z95 * projection.floor:.1f} | "
+            f"±{100 * projection.half_width(HEADLINE_SEEDS):.1f} | {answer} |"
+        )
     return lines
 
 
