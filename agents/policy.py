@@ -498,7 +498,7 @@ class _PolicyBase(nn.Module):
             frames = [frame.float() for frame in frames]
         else:
             frames = [
-                self.dropout.apply(frame, mask if first else mask[rows])
+                self.dropout.masked(frame, mask if first else mask[rows])
                 for frame, mask, rows in zip(frames, masks.pop("frame"), picked)
             ]
         visual = self.step_frame_features(frames)
@@ -579,7 +579,7 @@ class _PolicyBase(nn.Module):
 
     def drop(self, x: torch.Tensor, state: DecoderState, stream: str) -> torch.Tensor:
         """Dropout on a stream's state, with the step's mask where ``state`` holds one."""
-        return self.dropout(x) if state.masks is None else self.dropout.apply(x, state.masks[stream])
+        return self.dropout(x) if state.masks is None else self.dropout.masked(x, state.masks[stream])
 
     def encode_graphs(self, graphs: dict[str, Batch]) -> dict[str, EncodedGraphs]:
         return {}
@@ -755,14 +755,14 @@ class SeededDropout(nn.Dropout):
             rows, *shape[1:]
         )
 
-    def apply(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    def masked(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """``x`` (any float type) as float32 times ``mask``, in a new tensor."""
         return x.to(torch.float32, copy=True).mul_(mask)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if not self.training or self.p == 0:
             return x
-        return self.apply(x, self.mask(tuple(x.shape)))
+        return self.masked(x, self.mask(tuple(x.shape)))
 
 
 def _unpack(values: torch.Tensor, slot: torch.Tensor, steps: int, batch: int) -> torch.Tensor:
