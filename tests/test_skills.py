@@ -285,6 +285,25 @@ def test_skill_expert_gives_the_role_to_the_apple_the_executor_slices():
     assert {expert.alias[f"Apple|1|AppleSliced_{k}"].split("|")[1] for k in range(1, 5)} == {"2"}
 
 
+TWO_WHOLES = "valid_seen/pick_two_obj_and_place-PotatoSliced-None-Microwave-23/17"
+"""A sliced pick two whose plan slices two potatoes: once one is cut, ``slice the Potato`` resolves to
+a slice (EB's names), and the first slice put in the open microwave is the nearest potato of all."""
+
+
+def test_skill_expert_cuts_one_whole_and_closes_over_the_first_slice():
+    skill_env = make_skill_env(split="valid_seen", resolution=RESOLUTION)
+    expert = make_agent("skill-expert")
+    result = evaluate_skill_episode(skill_env, expert, episode_number("valid_seen", TWO_WHOLES))
+    skill_env.close()
+    assert result.success and result.invalid_actions == 0, result
+    skills = [step.skill for step in result.trace]
+    assert skills.count("slice the Potato") == 1, "the second whole is not sliced"
+    # the episode ends at success, after the second put: the plan's own close never runs
+    assert skills.count("open the Microwave") == 2 and skills.count("close the Microwave") == 1
+    assert skills.index("close the Microwave") == len(skills) - 1 - skills[::-1].index("pick up the Potato") - 1
+    assert {expert.alias["Potato|1|PotatoSliced_1"].split("|")[1]} == {"2"}, "a slice of the cut potato"
+
+
 @pytest.mark.slow
 def test_skill_expert_acts_on_the_planned_object_of_a_type():
     skill_env = make_skill_env(split="tests_unseen")  # EB-ALFRED's 500x500, the default

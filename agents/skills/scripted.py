@@ -76,7 +76,9 @@ class SkillExpertAgent:
     preceded by a ``find`` of its target when the target is out of sight (the low-level expert walks
     there too) and, for a put, when the receptacle is not the remembered one. As the low-level
     expert, it takes the object a type's ``pick up`` chose in place of the planned one (the two
-    swap their roles in the plan) and skips opening what is open.
+    swap their roles in the plan) and skips opening what is open, and a slice of a second whole of
+    a type already cut, which EB's names cannot reach (``_slices_of_another``); it closes a
+    receptacle over a placed object that a type's pick up would take back (``_closes_over``).
 
     A pick up or a slice names a type, and the executor acts on the type's best-ranked object
     (``tasks.skills.executor``, EB's ``thor_connector.py`` ``get_obj_id_from_name``), which need not
@@ -116,6 +118,8 @@ class SkillExpertAgent:
         self.adjusted = False
         """Whether the current plan step already changed course (a swap of roles or a route of
         finds): once per step, so that the expert never goes round in circles."""
+        self.closed_over: set[str] = set()
+        """The planned objects whose pick up closed a receptacle first (``_closes_over``)."""
         self.skills_run = 0
 
     def _object(self, object_id: str) -> WorldObject:
@@ -249,6 +253,65 @@ class SkillExpertAgent:
         self.route.extend(self._route(lambda: self._acts_on(action, obj), obj, RELOCATION_FINDS) or [obj])
         return self._find(self.route.popleft())
 
+    def _slices_of_another(self, whole: WorldObject) -> bool:
+        """Where the plan slices a second whole of a type already cut: EB's names then resolve ``slice
+        the <type>`` to a slice (``SkillExecutor.slice_target``), so that slice cannot run. The goal
+        counts slices of the class, not of one whole, so ``whole``'s pieces that the plan acts on take
+        the roles of the cut whole's pieces that it does not (one for one, none used yet nor the
+        goal's one instance), and the step is skipped: True. False where the executor's choice is
+        not another whole's piece, or too few pieces are free."""
+        world = self.env.world
+        choice = self.env.executor.slice_target(type_name(whole.object_id))
+        cut = next((o for o in world.objects.values() if choice is not None and choice.object_id in o.pieces), None)
+        if cut is None or cut is whole or not whole.active:
+            return False
+        planned = [object_id for _, object_id in self.plan]
+        mine = [piece for piece in whole.pieces if piece in planned]
+        acted_on = {self._object(object_id).object_id for object_id in planned}
+        free = [
+            piece
+            for piece in cut.pieces
+            if world.objects[piece].active and piece not in self.used | acted_on and piece != self.env.task_env.target
+        ]
+        if len(free) < len(mine):
+            return False
+        for piece, other in zip(mine, free):
+            self._swap(piece, other)
+        return True
+
+    def _closes_over(self, obj: WorldObject) -> bool:
+        """Where the type's ``pick up`` would take back an object the plan already put into an open
+        receptacle (the nearest of the type, as EB ranks them: a second slice beside the first one in
+        the microwave), the plan closes that receptacle first (an object in a closed one ranks last)
+        and opens it again before its next put there: True. Once per planned object; False where the
+        choice is not such an object or no later put goes there."""
+        world = self.env.world
+        choice = self._choice(Action.PickupObject, obj, self.env.executor.found)
+        parent = world.objects.get(choice.parent) if choice is not None and choice.parent else None
+        if (
+            parent is None
+            or obj.object_id in self.closed_over
+            or choice.object_id not in self.used
+            or "openable" not in parent.cls.affordances
+            or not parent.flags["isOpen"]
+        ):
+            return False
+        steps = list(self.plan)
+        put = next(
+            (
+                i
+                for i, (action, object_id) in enumerate(steps)
+                if action == Action.PutObject and self._object(object_id) is parent
+            ),
+            None,
+        )
+        if put is None:
+            return False
+        self.closed_over.add(obj.object_id)
+        self.plan.insert(put, (Action.OpenObject, parent.object_id))
+        self.plan.appendleft((Action.CloseObject, parent.object_id))
+        return True
+
     def _acts_on(self, action: Action, obj: WorldObject) -> list[WorldObject] | None:
         """At the current (previewed) pose, after a ``find`` of something else: the finds still
         needed for the executor's pick up or slice to act on ``obj`` (none: it does now; ``obj``:
@@ -310,6 +373,11 @@ class SkillExpertAgent:
                 if not env.sim.sees(obj) and self.found != obj.object_id:
                     self.found = obj.object_id
                     return self._find(obj)
+            elif action == Action.SliceObject and self._slices_of_another(obj):
+                self.plan.popleft()
+                continue
+            elif action == Action.PickupObject and self._closes_over(obj):
+                continue
             else:
                 first = self._typed(action, object_id)
                 if first is not None:
