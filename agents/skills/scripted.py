@@ -265,8 +265,8 @@ class SkillExpertAgent:
         cut = next((o for o in world.objects.values() if choice is not None and choice.object_id in o.pieces), None)
         if cut is None or cut is whole or not whole.active:
             return False
-        planned = [object_id for _, object_id in self.plan]
-        mine = [piece for piece in whole.pieces if piece in planned]
+        planned = list(dict.fromkeys(object_id for _, object_id in self.plan))
+        mine = [object_id for object_id in planned if self._object(object_id).object_id in whole.pieces]
         acted_on = {self._object(object_id).object_id for object_id in planned}
         free = [
             piece
