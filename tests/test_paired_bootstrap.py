@@ -136,6 +136,17 @@ def test_a_floor_wider_than_the_target_asks_for_episodes_not_seeds():
     assert results_markdown(json.loads(json.dumps(summary))) == text, "a results.json renders the same table"
 
 
+def test_two_seeds_that_score_alike_on_different_episodes_still_project_a_spread():
+    """A's seeds solve 1 of 2 episodes each, not the same one: their task successes agree (variance 0)
+    but within each episode the seeds differ (variance 1/2 each, W = 1/2), so σ_A = sqrt(W / E) =
+    sqrt(1/4) = 1/2. B never succeeds (σ 0). Pooled, A is 1/2 on both episodes: the floor is 0, and
+    half-width(n) = 1.96 · sqrt(1/4 / n), at 2 seeds ±0.69."""
+    a = _runs({1: {0: [True], 1: [False]}, 2: {0: [False], 1: [True]}})
+    projection = paired_difference(NONE, a, resamples=200).projection
+    assert projection.seed_sd == (0.0, pytest.approx(0.5)) and projection.floor == 0.0
+    assert projection.half_width(2) == pytest.approx(1.959964 * np.sqrt(1 / 8))
+
+
 def test_one_seed_in_a_row_projects_nothing():
     assert paired_difference(_runs({1: {0: [False], 1: [False]}}), OTHER, resamples=200).projection is None
     summary = summarise_runs(

@@ -304,13 +304,16 @@ class SeedProjection:
 
         half-width(n) = Z95 · sqrt((σ_A² + σ_B²) / n + F²)
 
-    ``σ_row``: the between-seed standard deviation of the row's task success on the compared episodes;
-    ``F``: the floor, the standard error that the episodes alone leave, which no number of seeds
-    removes: the variance of the mean per-episode difference of the seed-pooled rates, less the part
-    of it that is the seeds' noise within an episode (its variance across a row's seeds, averaged
-    over the episodes, over the row's seeds and episodes):
+    ``σ_row``: the between-seed standard deviation of the row's task success on the compared episodes,
+    at least ``sqrt(W_row / E)`` (``W_row = mean_e Var_s(r_row,s,e)``, the seeds' variance within an
+    episode: r = episode + seed + noise gives Var_s(SR) = σ_seed² + σ_noise²/E and W = σ_seed² +
+    σ_noise², so σ_seed² >= 0 means Var_s(SR) >= W/E; W has E·(S−1) degrees of freedom where
+    Var_s(SR) has S−1, which keeps two seeds that happen to score alike, on different episodes, from
+    projecting no spread); ``F``: the floor, the standard error that the episodes alone leave, which
+    no number of seeds removes: the variance of the mean per-episode difference of the seed-pooled
+    rates, less the seeds' noise within it:
 
-        F² = max(0, Var_e(p_B,e − p_A,e) / E − Σ_row mean_e Var_s(r_row,s,e) / (S_row · E))
+        F² = max(0, Var_e(p_B,e − p_A,e) / E − Σ_row W_row / (S_row · E))
 
     (``r_row,s,e``: seed ``s``'s success rate on episode ``e`` over its annotations; ``p_row,e``: the
     row's seeds pooled; variances with one degree of freedom removed; E episodes, S_row seeds)."""
@@ -353,14 +356,15 @@ def seed_projection(tables: Sequence[tuple[np.ndarray, np.ndarray]]) -> SeedProj
     if min(len(successes) for successes, _ in tables) < 2:
         return None
     episodes = tables[0][0].shape[1]
-    seed_sd = tuple(float(np.std(successes.sum(1) / evaluations.sum(1), ddof=1)) for successes, evaluations in tables)
+    within = [float(np.mean(np.var(successes / evaluations, axis=0, ddof=1))) for successes, evaluations in tables]
+    seed_sd = tuple(
+        float(np.sqrt(max(np.var(successes.sum(1) / evaluations.sum(1), ddof=1), w / episodes)))
+        for (successes, evaluations), w in zip(tables, within)
+    )
     pooled = [successes.sum(0) / evaluations.sum(0) for successes, evaluations in tables]
     between = float(np.var(pooled[1] - pooled[0], ddof=1)) / episodes if episodes > 1 else 0.0
-    within = sum(
-        float(np.mean(np.var(successes / evaluations, axis=0, ddof=1))) / (len(successes) * episodes)
-        for successes, evaluations in tables
-    )
-    return SeedProjection(seed_sd, float(np.sqrt(max(between - within, 0.0))), episodes)
+    noise = sum(w / (len(successes) * episodes) for (successes, _), w in zip(tables, within))
+    return SeedProjection(seed_sd, float(np.sqrt(max(between - noise, 0.0))), episodes)
 
 
 def _success_table(runs: SplitRuns, names: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
