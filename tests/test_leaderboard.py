@@ -16,8 +16,8 @@ from vsgm_bench.evaluation.runner import JobResult, Manifest, RunSpec, write_res
 from vsgm_bench.leaderboard import NO_MANIFEST, load_board
 
 ROOT = Path(__file__).resolve().parents[1]
-COMMITTED = ["docs/results_expert_alfred/runs", "docs/results_pp1034/runs", "docs/results_sgg/runs",
-             "docs/results_shipped_alfred/runs", "docs/results_modular/runs",
+COMMITTED = ["docs/results_expert_alfred/runs", "docs/results_pp1034/runs", "docs/results_pp1034_all/runs",
+             "docs/results_sgg/runs", "docs/results_shipped_alfred/runs", "docs/results_modular/runs",
              "docs/results_baselines/runs"]  # fmt: skip
 """The collections docs/LEADERBOARD.md is rendered from (its header names them)."""
 
