@@ -7,8 +7,10 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 from vsgm_bench.agents.base import AgentTask, make_agent
+from vsgm_bench.agents.skills.scripted import SkillExpertAgent
 from vsgm_bench.evaluation.low import evaluate_episode
 from vsgm_bench.evaluation.skill import (
+    SkillEpisodeResult,
     aggregate_skill_results,
     evaluate_skill_agent,
     evaluate_skill_episode,
@@ -275,11 +277,19 @@ def episode_number(split: str, name: str) -> int:
     return next(i for i, episode in enumerate(load_episodes(split)) if episode.id == name)
 
 
-def test_skill_expert_gives_the_role_to_the_apple_the_executor_slices():
-    skill_env = make_skill_env(split="tests_unseen", resolution=RESOLUTION)
+def _expert_run(name: str) -> tuple[SkillEpisodeResult, SkillExpertAgent]:
+    """The skill expert on the listed episode ``name`` at ``RESOLUTION``, and the expert after it."""
+    split = name.split("/")[0]
+    skill_env = make_skill_env(split=split, resolution=RESOLUTION)
     expert = make_agent("skill-expert")
-    result = evaluate_skill_episode(skill_env, expert, episode_number("tests_unseen", SLICE_ELSEWHERE))
-    skill_env.close()
+    try:
+        return evaluate_skill_episode(skill_env, expert, episode_number(split, name)), expert
+    finally:
+        skill_env.close()
+
+
+def test_skill_expert_gives_the_role_to_the_apple_the_executor_slices():
+    result, expert = _expert_run(SLICE_ELSEWHERE)
     assert result.success and result.invalid_actions == 0, result
     assert expert.alias["Apple|1"] == "Apple|2"
     assert {expert.alias[f"Apple|1|AppleSliced_{k}"].split("|")[1] for k in range(1, 5)} == {"2"}
@@ -291,10 +301,7 @@ a slice (EB's names), and the first slice put in the open microwave is the neare
 
 
 def test_skill_expert_cuts_one_whole_and_closes_over_the_first_slice():
-    skill_env = make_skill_env(split="valid_seen", resolution=RESOLUTION)
-    expert = make_agent("skill-expert")
-    result = evaluate_skill_episode(skill_env, expert, episode_number("valid_seen", TWO_WHOLES))
-    skill_env.close()
+    result, expert = _expert_run(TWO_WHOLES)
     assert result.success and result.invalid_actions == 0, result
     skills = [step.skill for step in result.trace]
     assert skills.count("slice the Potato") == 1, "the second whole is not sliced"

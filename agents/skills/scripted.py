@@ -260,11 +260,12 @@ class SkillExpertAgent:
         the roles of the cut whole's pieces that it does not (one for one, none used yet nor the
         goal's one instance), and the step is skipped: True. False where the executor's choice is
         not another whole's piece, or too few pieces are free."""
-        world = self.env.world
-        choice = self.env.executor.slice_target(type_name(whole.object_id))
-        cut = next((o for o in world.objects.values() if choice is not None and choice.object_id in o.pieces), None)
-        if cut is None or cut is whole or not whole.active:
+        world, executor = self.env.world, self.env.executor
+        choice = executor.slice_target(type_name(whole.object_id))
+        cut_id = executor.names.wholes.get(choice.object_id) if choice is not None else None
+        if cut_id is None or cut_id == whole.object_id or not whole.active:
             return False
+        cut = world.objects[cut_id]
         planned = list(dict.fromkeys(object_id for _, object_id in self.plan))
         mine = [object_id for object_id in planned if self._object(object_id).object_id in whole.pieces]
         acted_on = {self._object(object_id).object_id for object_id in planned}
@@ -296,11 +297,10 @@ class SkillExpertAgent:
             or not parent.flags["isOpen"]
         ):
             return False
-        steps = list(self.plan)
         put = next(
             (
                 i
-                for i, (action, object_id) in enumerate(steps)
+                for i, (action, object_id) in enumerate(self.plan)
                 if action == Action.PutObject and self._object(object_id) is parent
             ),
             None,
